@@ -1,0 +1,19 @@
+# Robot-laptop deployment: the node suite on the host network (DDS discovery with the robot's
+# Nav2 and camera driver), shared memory for iceoryx2 frames, parameters and maps mounted.
+services:
+  o3dsim:
+    image: o3dsim:latest
+    build:
+      context: ..
+      dockerfile: docker/Dockerfile
+    network_mode: host
+    ipc: host            # iceoryx2 zero-copy frames between ingest and map builder
+    shm_size: "2gb"
+    environment:
+      ROS_DOMAIN_ID: "${ROS_DOMAIN_ID:-0}"
+      RUST_LOG: "${RUST_LOG:-info}"
+    volumes:
+      - ../params:/opt/o3dsim/params:ro
+      - ./maps:/opt/o3dsim/maps
+    command: ["launch", "params/robot.yaml"]
+    restart: unless-stopped

@@ -1,0 +1,25 @@
+//! goal_planner: turns a target object of the 3D instance map into a Nav2 goal pose.
+//!
+//! The scene cloud becomes a 2D occupancy grid (floor band → free, obstacle band → occupied,
+//! rest unknown), obstacles are inflated by the robot radius with an exact distance transform,
+//! an 8-connected flood from the robot finds every reachable cell, and the goal is the reachable
+//! cell nearest the primitive's target point, facing the object. Also: conversion to
+//! `nav_msgs/OccupancyGrid`, Nav2 map_server YAML+PGM export and a top-down PNG.
+//! No ROS I/O here; the node wires TF, parameters and topics.
+
+mod error;
+mod export;
+mod grid;
+mod params;
+mod planner;
+mod render;
+
+pub use error::{ExportError, PlanError};
+pub use export::{
+    map_server_yaml, read_pgm, to_pgm_pixels, write_map_server_files, MapServerFiles, PgmImage, FREE_THRESH,
+    OCCUPIED_THRESH, PGM_FREE, PGM_OCCUPIED, PGM_UNKNOWN,
+};
+pub use grid::{CellState, Grid, GridStats, OccupancyLayer};
+pub use params::{GoalPlannerNodeParams, GridParams, PlannerParams};
+pub use planner::{path_length_m, GoalPlan, GoalPlanner, Pose2D, Reachability, Target, TargetKind, TargetObject};
+pub use render::{render_top_down, RenderMark};

@@ -1,0 +1,672 @@
+//! Reachability flood from the robot and goal selection for the language primitives.
+//!
+//! The flood is an 8-connected Dijkstra over traversable cells with a bucket queue (integer step
+//! costs 70 and 99, i.e. 1 : 1.4143 ≈ 1 : √2), linear in the number of cells. Diagonal steps may
+//! not cut an obstacle corner. Reported path lengths are exact along the returned cell path
+//! (resolution per straight step, √2·resolution per diagonal step), in metres.
+
+use std::fmt;
+use std::str::FromStr;
+
+use o3dsim_msgs::{Header, Point, Pose, PoseStamped, Quaternion};
+use serde::{Deserialize, Serialize};
+use tracing::warn;
+
+use crate::{Grid, PlanError, PlannerParams};
+
+const COST_STRAIGHT: u32 = 70;
+const COST_DIAGONAL: u32 = 99;
+const BUCKETS: usize = 100;
+const NO_PARENT: u8 = u8::MAX;
+/// The 8 moves as (dcol, drow); 0..4 straight, 4..8 diagonal.
+const MOVES: [(i32, i32); 8] = [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)];
+
+/// A planar pose in the `map` frame (REP 103: yaw counter-clockwise from +x).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Pose2D {
+    /// x, m.
+    pub x_m: f64,
+    /// y, m.
+    pub y_m: f64,
+    /// Heading about +z, rad.
+    pub yaw_rad: f64,
+}
+
+impl Pose2D {
+    /// A pose from its parts.
+    pub fn new(x_m: f64, y_m: f64, yaw_rad: f64) -> Self {
+        Self { x_m, y_m, yaw_rad }
+    }
+    /// The planar part of a 3D pose (yaw of the quaternion; e.g. from TF map→base_link).
+    pub fn from_pose(pose: &Pose) -> Self {
+        let q = pose.orientation;
+        let yaw_rad = (2.0 * (q.w * q.z + q.x * q.y)).atan2(1.0 - 2.0 * (q.y * q.y + q.z * q.z));
+        Self { x_m: pose.position.x, y_m: pose.position.y, yaw_rad }
+    }
+    /// As a 3D pose at z = 0.
+    pub fn to_pose(&self) -> Pose {
+        Pose { position: Point { x: self.x_m, y: self.y_m, z: 0.0 }, orientation: Quaternion::from_yaw(self.yaw_rad) }
+    }
+    /// As a `PoseStamped` in `frame_id` (normally `map`), e.g. the Nav2 goal.
+    pub fn to_pose_stamped(&self, stamp_ns: i64, frame_id: &str) -> PoseStamped {
+        PoseStamped { header: Header::new(stamp_ns, frame_id), pose: self.to_pose() }
+    }
+    fn is_finite(&self) -> bool {
+        self.x_m.is_finite() && self.y_m.is_finite() && self.yaw_rad.is_finite()
+    }
+}
+
+/// An object of the map that a target refers to (plain data, borrowed from the map).
+#[derive(Debug, Clone, Copy)]
+pub struct TargetObject<'a> {
+    /// Instance id.
+    pub id: u32,
+    /// Label, for messages.
+    pub label: &'a str,
+    /// Centroid in the map frame, m.
+    pub centroid_m: [f64; 3],
+    /// The instance's points in the map frame (their xy projection is the footprint), m.
+    pub points_m: &'a [[f32; 3]],
+}
+
+/// The language primitives that end in a goal pose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TargetKind {
+    /// Reachable cell nearest the centroid (at `standoff_m` from the footprint), facing it.
+    GoTo,
+    /// As go_to with `near_standoff_m`.
+    GoNear,
+    /// Reachable cell nearest the midpoint of two objects, facing across the a–b line.
+    GoBetween,
+    /// Offset to the object's left as seen from the robot, facing the object.
+    LeftOf,
+    /// Offset to the object's right as seen from the robot, facing the object.
+    RightOf,
+    /// Offset towards the robot (the side the robot sees), facing the object.
+    InFrontOf,
+    /// Offset away from the robot (the far side), facing the object.
+    Behind,
+    /// Stay and rotate towards the object.
+    Face,
+}
+
+impl TargetKind {
+    /// Every kind, in declaration order.
+    pub const ALL: [TargetKind; 8] = [
+        Self::GoTo,
+        Self::GoNear,
+        Self::GoBetween,
+        Self::LeftOf,
+        Self::RightOf,
+        Self::InFrontOf,
+        Self::Behind,
+        Self::Face,
+    ];
+    /// The snake_case name used in programs and parameters.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::GoTo => "go_to",
+            Self::GoNear => "go_near",
+            Self::GoBetween => "go_between",
+            Self::LeftOf => "left_of",
+            Self::RightOf => "right_of",
+            Self::InFrontOf => "in_front_of",
+            Self::Behind => "behind",
+            Self::Face => "face",
+        }
+    }
+    /// Objects the kind needs (2 for go_between, else 1).
+    pub fn arity(&self) -> usize {
+        if *self == Self::GoBetween {
+            2
+        } else {
+            1
+        }
+    }
+}
+
+impl fmt::Display for TargetKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for TargetKind {
+    type Err = PlanError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| PlanError::InvalidTarget(format!("unknown target kind '{s}'")))
+    }
+}
+
+/// A primitive with its object(s).
+#[derive(Debug, Clone, Copy)]
+pub struct Target<'a> {
+    /// What to do.
+    pub kind: TargetKind,
+    /// The object (go_between: the first one).
+    pub object: TargetObject<'a>,
+    /// The second object of go_between.
+    pub other: Option<TargetObject<'a>>,
+}
+
+impl<'a> Target<'a> {
+    /// A target of `kind` on `objects` (exactly `kind.arity()` of them).
+    pub fn new(kind: TargetKind, objects: &[TargetObject<'a>]) -> Result<Self, PlanError> {
+        if objects.len() != kind.arity() {
+            return Err(PlanError::InvalidTarget(format!("{kind} needs {} object(s), got {}", kind.arity(), objects.len())));
+        }
+        Ok(Self { kind, object: objects[0], other: objects.get(1).copied() })
+    }
+    /// A go_to target.
+    pub fn go_to(object: TargetObject<'a>) -> Self {
+        Self { kind: TargetKind::GoTo, object, other: None }
+    }
+    fn ids(&self) -> Vec<u32> {
+        std::iter::once(self.object.id).chain(self.other.map(|o| o.id)).collect()
+    }
+}
+
+/// A planned goal: pose, path and bookkeeping. Serialises to JSON for the CLI.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GoalPlan {
+    /// The primitive.
+    pub kind: TargetKind,
+    /// The instance id(s) of the target.
+    pub instance_ids: Vec<u32>,
+    /// Goal pose in `map` (face: the robot's position with the new yaw).
+    pub goal: Pose2D,
+    /// The point the goal was chosen nearest to (centroid, midpoint or offset point), m.
+    pub target_xy_m: [f64; 2],
+    /// Distance from the goal to `target_xy_m`, m.
+    pub goal_to_target_m: f64,
+    /// Distance from the goal to the object's footprint, m.
+    pub goal_to_footprint_m: f64,
+    /// Length of the 8-connected path (√2 per diagonal step), m.
+    pub path_length_m: f64,
+    /// Path cells `[col, row]` from the start cell to the goal cell.
+    pub path_cells: Vec<[u32; 2]>,
+    /// Where the flood started (differs from the robot's cell when that was blocked).
+    pub start_cell: [u32; 2],
+    /// The goal cell.
+    pub goal_cell: [u32; 2],
+    /// Non-fatal problems (start moved out of an obstacle, standoff relaxed, ...).
+    pub warnings: Vec<String>,
+}
+
+impl GoalPlan {
+    /// The goal as a `PoseStamped` in `map`, for Nav2's NavigateToPose.
+    pub fn goal_pose_stamped(&self, stamp_ns: i64) -> PoseStamped {
+        self.goal.to_pose_stamped(stamp_ns, "map")
+    }
+    /// Path cell centres in the map frame, m.
+    pub fn path_xy_m(&self, grid: &Grid) -> Vec<[f64; 2]> {
+        self.path_cells.iter().map(|c| grid.cell_center_m(*c)).collect()
+    }
+}
+
+/// Costs from one start over the whole grid; reusable for several targets from the same pose.
+#[derive(Debug, Clone)]
+pub struct Reachability {
+    start_pose: Pose2D,
+    start_cell: [u32; 2],
+    cost: Vec<u32>,
+    parent: Vec<u8>,
+    reachable_cells: usize,
+    warnings: Vec<String>,
+}
+
+impl Reachability {
+    /// The robot pose the flood was made for.
+    pub fn start_pose(&self) -> Pose2D {
+        self.start_pose
+    }
+    /// The cell the flood started from.
+    pub fn start_cell(&self) -> [u32; 2] {
+        self.start_cell
+    }
+    /// Cells reachable from the start (including it).
+    pub fn reachable_cells(&self) -> usize {
+        self.reachable_cells
+    }
+    /// Warnings from the start search.
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+    /// Whether a row-major cell index is reachable.
+    pub fn is_reachable(&self, index: usize) -> bool {
+        self.cost.get(index).is_some_and(|c| *c != u32::MAX)
+    }
+}
+
+/// Plans goals on one grid; holds the traversability mask so floods do not recompute it.
+#[derive(Debug, Clone)]
+pub struct GoalPlanner {
+    grid: Grid,
+    params: PlannerParams,
+    passable: Vec<bool>,
+}
+
+/// Geometry of a target object on the grid.
+struct Footprint {
+    centroid_xy_m: [f64; 2],
+    points_xy_m: Vec<[f64; 2]>,
+    /// Half-extents of the xy bounding box around the centroid, m.
+    half_extent_m: [f64; 2],
+}
+
+impl Footprint {
+    fn new(grid: &Grid, object: &TargetObject<'_>) -> Result<Self, PlanError> {
+        let c = object.centroid_m;
+        if !(c[0].is_finite() && c[1].is_finite()) {
+            return Err(PlanError::InvalidTarget(format!("{} #{} has a non-finite centroid", object.label, object.id)));
+        }
+        // One point per grid cell keeps distance queries cheap on dense instance clouds.
+        let mut cells: Vec<(i64, i64)> = object
+            .points_m
+            .iter()
+            .filter(|p| p[0].is_finite() && p[1].is_finite())
+            .map(|p| {
+                (
+                    ((f64::from(p[0]) - grid.origin_xy_m()[0]) / grid.resolution_m()).floor() as i64,
+                    ((f64::from(p[1]) - grid.origin_xy_m()[1]) / grid.resolution_m()).floor() as i64,
+                )
+            })
+            .collect();
+        cells.sort_unstable();
+        cells.dedup();
+        let res = grid.resolution_m();
+        let o = grid.origin_xy_m();
+        let mut points_xy_m: Vec<[f64; 2]> =
+            cells.iter().map(|(cx, cy)| [o[0] + (*cx as f64 + 0.5) * res, o[1] + (*cy as f64 + 0.5) * res]).collect();
+        if points_xy_m.is_empty() {
+            points_xy_m.push([c[0], c[1]]);
+        }
+        let mut half_extent_m = [0.0f64; 2];
+        for p in &points_xy_m {
+            half_extent_m[0] = half_extent_m[0].max((p[0] - c[0]).abs() + 0.5 * res);
+            half_extent_m[1] = half_extent_m[1].max((p[1] - c[1]).abs() + 0.5 * res);
+        }
+        Ok(Self { centroid_xy_m: [c[0], c[1]], points_xy_m, half_extent_m })
+    }
+
+    fn distance_m(&self, xy: [f64; 2]) -> f64 {
+        self.points_xy_m
+            .iter()
+            .map(|p| (p[0] - xy[0]).powi(2) + (p[1] - xy[1]).powi(2))
+            .fold(f64::INFINITY, f64::min)
+            .sqrt()
+    }
+
+    /// Extent of the box from the centroid along unit direction `d`, m.
+    fn extent_along_m(&self, d: [f64; 2]) -> f64 {
+        d[0].abs() * self.half_extent_m[0] + d[1].abs() * self.half_extent_m[1]
+    }
+}
+
+fn unit(v: [f64; 2]) -> Option<[f64; 2]> {
+    let n = v[0].hypot(v[1]);
+    (n > 1e-9 && n.is_finite()).then(|| [v[0] / n, v[1] / n])
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+impl GoalPlanner {
+    /// A planner over `grid` with `params` (validated).
+    pub fn new(grid: Grid, params: PlannerParams) -> Result<Self, PlanError> {
+        params.validate()?;
+        let passable = grid.traversable_mask();
+        if !passable.iter().any(|p| *p) {
+            warn!("occupancy grid has no traversable cell");
+        }
+        Ok(Self { grid, params, passable })
+    }
+    /// The grid.
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+    /// The parameters.
+    pub fn params(&self) -> &PlannerParams {
+        &self.params
+    }
+
+    /// Floods from the robot pose (`None` = unknown → error). A blocked start cell (occupied,
+    /// inflated or unknown) is replaced by the nearest traversable cell within
+    /// `start_search_radius_m`, with a warning.
+    pub fn flood(&self, start: Option<Pose2D>) -> Result<Reachability, PlanError> {
+        let start_pose = start.ok_or(PlanError::RobotPoseUnknown)?;
+        if !start_pose.is_finite() {
+            return Err(PlanError::RobotPoseUnknown);
+        }
+        let g = &self.grid;
+        let robot_cell = g
+            .cell_of(start_pose.x_m, start_pose.y_m)
+            .ok_or(PlanError::StartOutsideMap { x_m: start_pose.x_m, y_m: start_pose.y_m })?;
+        let mut warnings = Vec::new();
+        let start_cell = if self.passable[g.index(robot_cell)] {
+            robot_cell
+        } else {
+            let r = self.params.start_search_radius_m;
+            let found = self.nearest_cell([start_pose.x_m, start_pose.y_m], Some(r), |i| self.passable[i]);
+            let (i, d) = found.ok_or(PlanError::StartBlocked { x_m: start_pose.x_m, y_m: start_pose.y_m, radius_m: r })?;
+            let cell = g.cell_of_index(i);
+            let msg = format!(
+                "robot at ({:.2}, {:.2}) is in a {:?}/inflated cell; starting from the nearest free cell {:.2} m away",
+                start_pose.x_m,
+                start_pose.y_m,
+                g.state(robot_cell),
+                d
+            );
+            warn!("{msg}");
+            warnings.push(msg);
+            cell
+        };
+        let (cost, parent, reachable_cells) = self.dijkstra(g.index(start_cell));
+        Ok(Reachability { start_pose, start_cell, cost, parent, reachable_cells, warnings })
+    }
+
+    fn dijkstra(&self, start: usize) -> (Vec<u32>, Vec<u8>, usize) {
+        let g = &self.grid;
+        let (w, h) = (g.width_cells() as i64, g.height_cells() as i64);
+        let n = self.passable.len();
+        let mut cost = vec![u32::MAX; n];
+        let mut parent = vec![NO_PARENT; n];
+        let mut buckets: Vec<Vec<u32>> = (0..BUCKETS).map(|_| Vec::new()).collect();
+        cost[start] = 0;
+        buckets[0].push(start as u32);
+        let mut pending = 1usize;
+        let mut reached = 0usize;
+        let mut d: u32 = 0;
+        let offsets: [i64; 8] = MOVES.map(|(dc, dr)| i64::from(dr) * w + i64::from(dc));
+        while pending > 0 {
+            let b = d as usize % BUCKETS;
+            while let Some(iu) = buckets[b].pop() {
+                pending -= 1;
+                let i = iu as usize;
+                if cost[i] != d {
+                    continue;
+                }
+                reached += 1;
+                let (col, row) = (i as i64 % w, i as i64 / w);
+                let interior = col > 0 && row > 0 && col < w - 1 && row < h - 1;
+                for (m, &(dc, dr)) in MOVES.iter().enumerate() {
+                    if !interior {
+                        let (c2, r2) = (col + i64::from(dc), row + i64::from(dr));
+                        if c2 < 0 || r2 < 0 || c2 >= w || r2 >= h {
+                            continue;
+                        }
+                    }
+                    let j = (i as i64 + offsets[m]) as usize;
+                    if !self.passable[j] {
+                        continue;
+                    }
+                    let step = if m < 4 {
+                        COST_STRAIGHT
+                    } else {
+                        // No corner cutting: both straight neighbours must be passable.
+                        let a = (i as i64 + i64::from(dc)) as usize;
+                        let b2 = (i as i64 + i64::from(dr) * w) as usize;
+                        if !(self.passable[a] && self.passable[b2]) {
+                            continue;
+                        }
+                        COST_DIAGONAL
+                    };
+                    let nd = d + step;
+                    if nd < cost[j] {
+                        cost[j] = nd;
+                        parent[j] = m as u8;
+                        buckets[nd as usize % BUCKETS].push(j as u32);
+                        pending += 1;
+                    }
+                }
+            }
+            d += 1;
+        }
+        (cost, parent, reached)
+    }
+
+    /// Nearest cell (by centre distance to `xy`) that satisfies `accept`, searching square rings
+    /// outwards from the cell of `xy` (or all cells when `xy` is outside the grid), at most
+    /// `max_radius_m` away. Ties go to the lower index.
+    fn nearest_cell(&self, xy: [f64; 2], max_radius_m: Option<f64>, accept: impl Fn(usize) -> bool) -> Option<(usize, f64)> {
+        let g = &self.grid;
+        let res = g.resolution_m();
+        let (w, h) = (i64::from(g.width_cells()), i64::from(g.height_cells()));
+        let mut best: Option<(usize, f64)> = None;
+        let consider = |i: usize, best: &mut Option<(usize, f64)>| {
+            if !accept(i) {
+                return;
+            }
+            let d = dist(g.cell_center_m(g.cell_of_index(i)), xy);
+            if max_radius_m.is_some_and(|r| d > r) {
+                return;
+            }
+            if best.is_none_or(|(_, bd)| d < bd) {
+                *best = Some((i, d));
+            }
+        };
+        let Some(center) = g.cell_of(xy[0], xy[1]) else {
+            for i in 0..self.passable.len() {
+                consider(i, &mut best);
+            }
+            return best;
+        };
+        let (cc, cr) = (i64::from(center[0]), i64::from(center[1]));
+        let k_max = w.max(h);
+        let k_limit = max_radius_m.map(|r| (r / res).ceil() as i64 + 1).unwrap_or(k_max).min(k_max);
+        for k in 0..=k_limit {
+            if let Some((_, bd)) = best {
+                if (k as f64 - 0.5) * res > bd {
+                    break;
+                }
+            }
+            let (r0, r1) = ((cr - k).max(0), (cr + k).min(h - 1));
+            for r in r0..=r1 {
+                let full_row = (r - cr).abs() == k;
+                if full_row {
+                    for c in (cc - k).max(0)..=(cc + k).min(w - 1) {
+                        consider((r * w + c) as usize, &mut best);
+                    }
+                } else {
+                    for c in [cc - k, cc + k] {
+                        if c >= 0 && c < w && (k > 0 || c == cc) {
+                            consider((r * w + c) as usize, &mut best);
+                        }
+                    }
+                }
+            }
+        }
+        best
+    }
+
+    /// Floods from `start` and plans `target` (see [`GoalPlanner::plan_from`]).
+    pub fn plan(&self, start: Option<Pose2D>, target: &Target<'_>) -> Result<GoalPlan, PlanError> {
+        if target.kind == TargetKind::Face {
+            return self.face(start.ok_or(PlanError::RobotPoseUnknown)?, target);
+        }
+        let reach = self.flood(start)?;
+        self.plan_from(&reach, target)
+    }
+
+    fn face(&self, start: Pose2D, target: &Target<'_>) -> Result<GoalPlan, PlanError> {
+        if !start.is_finite() {
+            return Err(PlanError::RobotPoseUnknown);
+        }
+        let fp = Footprint::new(&self.grid, &target.object)?;
+        let here = [start.x_m, start.y_m];
+        let yaw_rad = unit([fp.centroid_xy_m[0] - here[0], fp.centroid_xy_m[1] - here[1]])
+            .map_or(start.yaw_rad, |d| d[1].atan2(d[0]));
+        let cell = self.grid.cell_of(here[0], here[1]).unwrap_or([0, 0]);
+        Ok(GoalPlan {
+            kind: TargetKind::Face,
+            instance_ids: target.ids(),
+            goal: Pose2D::new(here[0], here[1], yaw_rad),
+            target_xy_m: fp.centroid_xy_m,
+            goal_to_target_m: dist(here, fp.centroid_xy_m),
+            goal_to_footprint_m: fp.distance_m(here),
+            path_length_m: 0.0,
+            path_cells: vec![cell],
+            start_cell: cell,
+            goal_cell: cell,
+            warnings: Vec::new(),
+        })
+    }
+
+    /// Plans `target` on an existing flood: computes the target point for the primitive, takes
+    /// the reachable cell nearest to it (respecting the standoff), checks it is within
+    /// `max_goal_distance_m` of the target region, and backtracks the path.
+    pub fn plan_from(&self, reach: &Reachability, target: &Target<'_>) -> Result<GoalPlan, PlanError> {
+        if target.kind == TargetKind::Face {
+            return self.face(reach.start_pose, target);
+        }
+        let g = &self.grid;
+        let p = &self.params;
+        let fp = Footprint::new(g, &target.object)?;
+        let start_xy = [reach.start_pose.x_m, reach.start_pose.y_m];
+        let mut warnings = reach.warnings.clone();
+        // Viewer-centric direction robot → object (REP 103: left is +90° counter-clockwise).
+        let view = unit([fp.centroid_xy_m[0] - start_xy[0], fp.centroid_xy_m[1] - start_xy[1]]).unwrap_or([1.0, 0.0]);
+        let offset_point = |dir: [f64; 2]| {
+            let s = fp.extent_along_m(dir) + p.side_offset_m;
+            [fp.centroid_xy_m[0] + dir[0] * s, fp.centroid_xy_m[1] + dir[1] * s]
+        };
+        let other = match (target.kind, target.other) {
+            (TargetKind::GoBetween, Some(o)) => Some(Footprint::new(g, &o)?),
+            (TargetKind::GoBetween, None) => {
+                return Err(PlanError::InvalidTarget("go_between needs two objects".into()));
+            }
+            _ => None,
+        };
+        let (target_xy, standoff_m, footprint_goal) = match target.kind {
+            TargetKind::GoTo => (fp.centroid_xy_m, p.standoff_m, true),
+            TargetKind::GoNear => (fp.centroid_xy_m, p.near_standoff_m, true),
+            TargetKind::GoBetween => {
+                let o = other.as_ref().map_or(fp.centroid_xy_m, |o| o.centroid_xy_m);
+                ([(fp.centroid_xy_m[0] + o[0]) / 2.0, (fp.centroid_xy_m[1] + o[1]) / 2.0], 0.0, false)
+            }
+            TargetKind::LeftOf => (offset_point([-view[1], view[0]]), 0.0, false),
+            TargetKind::RightOf => (offset_point([view[1], -view[0]]), 0.0, false),
+            TargetKind::InFrontOf => (offset_point([-view[0], -view[1]]), 0.0, false),
+            TargetKind::Behind => (offset_point(view), 0.0, false),
+            TargetKind::Face => unreachable!("handled above"),
+        };
+        let reachable = |i: usize| reach.cost[i] != u32::MAX;
+        let pick = |standoff: f64| {
+            self.nearest_cell(target_xy, None, |i| {
+                reachable(i) && (standoff <= 0.0 || fp.distance_m(g.cell_center_m(g.cell_of_index(i))) >= standoff)
+            })
+        };
+        let mut found = pick(standoff_m);
+        if found.is_none() && standoff_m > 0.0 {
+            found = pick(0.0);
+            if found.is_some() {
+                let msg = format!("no reachable cell {standoff_m:.2} m from {} #{}; standoff relaxed", target.object.label, target.object.id);
+                warn!("{msg}");
+                warnings.push(msg);
+            }
+        }
+        let describe = || match &target.other {
+            Some(o) => format!("{} {} #{} and {} #{}", target.kind, target.object.label, target.object.id, o.label, o.id),
+            None => format!("{} {} #{}", target.kind, target.object.label, target.object.id),
+        };
+        let (goal_i, goal_to_target_m) = found.ok_or_else(|| {
+            PlanError::Unreachable(format!("{}: no free cell reachable from the robot ({} reachable cells)", describe(), reach.reachable_cells))
+        })?;
+        let goal_cell = g.cell_of_index(goal_i);
+        let goal_xy = g.cell_center_m(goal_cell);
+        let goal_to_footprint_m = fp.distance_m(goal_xy);
+        let (gap_m, allowed_m) = if footprint_goal {
+            (goal_to_footprint_m, standoff_m.max(0.0) + p.max_goal_distance_m)
+        } else {
+            (goal_to_target_m, p.max_goal_distance_m)
+        };
+        if gap_m > allowed_m {
+            return Err(PlanError::Unreachable(format!(
+                "{}: the nearest reachable free cell is {gap_m:.2} m from the target (limit {allowed_m:.2} m)",
+                describe()
+            )));
+        }
+        let travel = unit([goal_xy[0] - start_xy[0], goal_xy[1] - start_xy[1]]);
+        let yaw_rad = match (target.kind, other.as_ref()) {
+            (TargetKind::GoBetween, Some(o)) => {
+                let ab = [o.centroid_xy_m[0] - fp.centroid_xy_m[0], o.centroid_xy_m[1] - fp.centroid_xy_m[1]];
+                match unit([-ab[1], ab[0]]) {
+                    Some(n) => {
+                        let t = travel.unwrap_or(n);
+                        let s = if n[0] * t[0] + n[1] * t[1] >= 0.0 { 1.0 } else { -1.0 };
+                        (s * n[1]).atan2(s * n[0])
+                    }
+                    None => travel.map_or(reach.start_pose.yaw_rad, |t| t[1].atan2(t[0])),
+                }
+            }
+            _ => unit([fp.centroid_xy_m[0] - goal_xy[0], fp.centroid_xy_m[1] - goal_xy[1]])
+                .or(travel)
+                .map_or(reach.start_pose.yaw_rad, |d| d[1].atan2(d[0])),
+        };
+        let path_cells = self.backtrack(reach, goal_i);
+        let path_length_m = path_length_m(&path_cells, g.resolution_m());
+        Ok(GoalPlan {
+            kind: target.kind,
+            instance_ids: target.ids(),
+            goal: Pose2D::new(goal_xy[0], goal_xy[1], yaw_rad),
+            target_xy_m: target_xy,
+            goal_to_target_m,
+            goal_to_footprint_m,
+            path_length_m,
+            path_cells,
+            start_cell: reach.start_cell,
+            goal_cell,
+            warnings,
+        })
+    }
+
+    fn backtrack(&self, reach: &Reachability, goal: usize) -> Vec<[u32; 2]> {
+        let g = &self.grid;
+        let w = i64::from(g.width_cells());
+        let mut out = vec![g.cell_of_index(goal)];
+        let mut i = goal as i64;
+        while let Some(&m) = reach.parent.get(i as usize) {
+            if m == NO_PARENT {
+                break;
+            }
+            let (dc, dr) = MOVES[m as usize];
+            i -= i64::from(dr) * w + i64::from(dc);
+            out.push(g.cell_of_index(i as usize));
+        }
+        out.reverse();
+        out
+    }
+}
+
+/// Length of an 8-connected cell path: `resolution_m` per straight step, √2× per diagonal, m.
+pub fn path_length_m(cells: &[[u32; 2]], resolution_m: f64) -> f64 {
+    cells
+        .windows(2)
+        .map(|s| {
+            let diag = s[0][0] != s[1][0] && s[0][1] != s[1][1];
+            if diag {
+                std::f64::consts::SQRT_2 * resolution_m
+            } else {
+                resolution_m
+            }
+        })
+        .sum()
+}
+
+impl<'a> TargetObject<'a> {
+    /// The target view of a map instance (its centroid and points).
+    pub fn from_instance(instance: &'a o3dsim_msgs::map::MapInstance) -> Self {
+        let c = instance.centroid_m;
+        Self {
+            id: instance.id,
+            label: &instance.label,
+            centroid_m: [f64::from(c[0]), f64::from(c[1]), f64::from(c[2])],
+            points_m: &instance.points_m,
+        }
+    }
+}

@@ -1,0 +1,243 @@
+//! Importers that turn recorded RGB-D data into rosbag2 MCAP bags with the Azure Kinect ROS
+//! driver's topic names, so every later stage sees a recording exactly as it sees a live camera.
+//!
+//! Sources: Redwood/Open3D folders (`image/`, `depth/`, `.log` trajectories), TUM RGB-D folders
+//! (`rgb.txt`, `depth.txt`, `groundtruth.txt`) and Azure Kinect `.mkv` recordings.
+
+pub mod azure;
+pub mod folder;
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Isometry3, Matrix3, Matrix4, Quaternion, Rotation3, Translation3, UnitQuaternion, Vector3};
+use o3dsim_msgs as m;
+
+use crate::bag::{BagError, BagWriter, RecordedQos};
+
+/// Topic names of the Azure Kinect ROS driver, used for everything we write.
+pub mod topics {
+    /// Raw colour (rgb8 / bgra8).
+    pub const COLOR: &str = "/rgb/image_raw";
+    /// JPEG colour.
+    pub const COLOR_COMPRESSED: &str = "/rgb/image_raw/compressed";
+    /// Colour calibration.
+    pub const COLOR_INFO: &str = "/rgb/camera_info";
+    /// Depth registered to colour, 16UC1 mm.
+    pub const DEPTH_TO_RGB: &str = "/depth_to_rgb/image_raw";
+    /// Calibration of the registered depth (the colour camera's).
+    pub const DEPTH_TO_RGB_INFO: &str = "/depth_to_rgb/camera_info";
+    /// Raw depth in the depth camera, 16UC1 mm.
+    pub const DEPTH: &str = "/depth/image_raw";
+    /// Depth camera calibration.
+    pub const DEPTH_INFO: &str = "/depth/camera_info";
+    /// Dynamic transforms.
+    pub const TF: &str = "/tf";
+    /// Static transforms.
+    pub const TF_STATIC: &str = "/tf_static";
+    /// Ground-truth instance ids (simulators).
+    pub const INSTANCE_IDS: &str = "/semantic/instance_ids";
+    /// Ground-truth label table (simulators).
+    pub const LABELS: &str = "/semantic/labels";
+}
+
+/// Frame ids as the Azure Kinect driver names them.
+pub mod frames {
+    /// World frame (REP 105).
+    pub const MAP: &str = "map";
+    /// Colour camera optical frame.
+    pub const RGB_CAMERA: &str = "rgb_camera_link";
+    /// Depth camera optical frame.
+    pub const DEPTH_CAMERA: &str = "depth_camera_link";
+}
+
+/// Why an import failed. Every variant names the file and the fault.
+#[derive(Debug, thiserror::Error)]
+pub enum ImportError {
+    /// A file could not be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// OS error.
+        source: std::io::Error,
+    },
+    /// The source has the wrong shape (missing frames, bad lines, unknown layout...).
+    #[error("{path}: {message}")]
+    Invalid {
+        /// The file or folder.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// An image could not be decoded.
+    #[error("{path}: cannot decode image: {source}")]
+    Image {
+        /// The image file.
+        path: PathBuf,
+        /// Codec error.
+        source: image::ImageError,
+    },
+    /// Writing the bag failed.
+    #[error(transparent)]
+    Bag(#[from] BagError),
+}
+
+impl ImportError {
+    /// An [`ImportError::Invalid`] for `path`.
+    pub fn invalid(path: &Path, message: impl Into<String>) -> Self {
+        Self::Invalid { path: path.to_owned(), message: message.into() }
+    }
+}
+
+/// What an import wrote.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct ImportSummary {
+    /// Colour/depth pairs written.
+    pub frames: usize,
+    /// Messages in the bag.
+    pub messages: u64,
+    /// Size of the bag, bytes.
+    pub size_bytes: u64,
+    /// First and last header stamps, ns.
+    pub stamp_range_ns: (i64, i64),
+    /// Source kind (`redwood`, `tum`, `azure_kinect_mkv`).
+    pub source: String,
+}
+
+/// Options shared by the folder importers.
+#[derive(Debug, Clone, Default)]
+pub struct ImportOptions {
+    /// Overrides fx, fy, cx, cy.
+    pub intrinsics: Option<[f64; 4]>,
+    /// Overrides raw depth units per metre (1000 = mm, TUM 5000).
+    pub depth_scale: Option<f64>,
+    /// Decode colour and store raw rgb8 on `/rgb/image_raw` instead of passing JPEG through.
+    pub raw_color: bool,
+    /// Import at most this many frames.
+    pub max_frames: Option<usize>,
+}
+
+/// Progress callback: (frames done, frames in all).
+pub type Progress<'a> = &'a mut dyn FnMut(usize, usize);
+
+/// Imports `source` (a folder or an `.mkv`) into the bag at `out`; the bag appears only on success.
+pub fn import(source: &Path, out: &Path, opts: &ImportOptions, progress: Progress<'_>) -> Result<ImportSummary, ImportError> {
+    if source.is_dir() {
+        folder::import_folder(source, out, opts, progress)
+    } else if source.extension().is_some_and(|e| e.eq_ignore_ascii_case("mkv")) {
+        azure::import_mkv(source, out, opts, progress)
+    } else if !source.exists() {
+        Err(ImportError::invalid(source, "no such file or folder"))
+    } else {
+        Err(ImportError::invalid(source, "not a dataset folder or an Azure Kinect .mkv recording"))
+    }
+}
+
+/// `parent_from_child` as a geometry_msgs Transform.
+pub fn transform_msg(parent_from_child: &Isometry3<f64>) -> m::Transform {
+    let t = parent_from_child.translation.vector;
+    let q = parent_from_child.rotation.quaternion();
+    m::Transform {
+        translation: m::Vector3 { x: t.x, y: t.y, z: t.z },
+        rotation: m::Quaternion { x: q.i, y: q.j, z: q.k, w: q.w },
+    }
+}
+
+/// A geometry_msgs Transform as an isometry (`parent_from_child`).
+pub fn isometry_from_msg(t: &m::Transform) -> Isometry3<f64> {
+    let q = UnitQuaternion::from_quaternion(Quaternion::new(t.rotation.w, t.rotation.x, t.rotation.y, t.rotation.z));
+    Isometry3::from_parts(Translation3::new(t.translation.x, t.translation.y, t.translation.z), q)
+}
+
+/// A rigid 4x4 matrix as an isometry; the rotation part is re-orthonormalised.
+pub fn isometry_from_matrix(mat: &Matrix4<f64>) -> Isometry3<f64> {
+    let r: Matrix3<f64> = mat.fixed_view::<3, 3>(0, 0).into_owned();
+    let rot = Rotation3::from_matrix_eps(&r, 1e-9, 100, Rotation3::identity());
+    Isometry3::from_parts(Translation3::from(Vector3::new(mat[(0, 3)], mat[(1, 3)], mat[(2, 3)])), UnitQuaternion::from_rotation_matrix(&rot))
+}
+
+/// `map_from_world` for a y-up world: +90° about x, so world +y becomes map +z (REP 103).
+pub fn map_from_y_up_world() -> Isometry3<f64> {
+    Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2))
+}
+
+/// Writes one posed frame's messages with the driver's topics and frame ids.
+pub(crate) struct FrameWriter {
+    pub bag: BagWriter,
+    pub frames: usize,
+    pub first_ns: Option<i64>,
+    pub last_ns: i64,
+}
+
+impl FrameWriter {
+    pub fn new(out: &Path) -> Result<Self, ImportError> {
+        Ok(Self { bag: BagWriter::create(out)?, frames: 0, first_ns: None, last_ns: 0 })
+    }
+
+    /// Writes colour (`format` names a compressed payload's codec), depth, camera infos and the `map`→camera transform of one frame.
+    pub fn write_frame_with_format(&mut self, stamp_ns: i64, color: ColorPayload, format: &str, depth: m::Image, info: &m::CameraInfo, map_from_camera: Option<&Isometry3<f64>>) -> Result<(), ImportError> {
+        let log = stamp_ns.max(0) as u64;
+        let header = m::Header::new(stamp_ns, frames::RGB_CAMERA);
+        match color {
+            ColorPayload::Compressed(data) => {
+                let msg = m::CompressedImage { header: header.clone(), format: format.into(), data };
+                self.bag.write_with_qos(topics::COLOR_COMPRESSED, log, &msg, RecordedQos::SensorData)?;
+            }
+            ColorPayload::Raw(mut img) => {
+                img.header = header.clone();
+                self.bag.write_with_qos(topics::COLOR, log, &img, RecordedQos::SensorData)?;
+            }
+        }
+        let mut info = info.clone();
+        info.header = header.clone();
+        self.bag.write_with_qos(topics::COLOR_INFO, log, &info, RecordedQos::SensorData)?;
+        let mut depth = depth;
+        depth.header = header.clone();
+        self.bag.write_with_qos(topics::DEPTH_TO_RGB, log, &depth, RecordedQos::SensorData)?;
+        self.bag.write_with_qos(topics::DEPTH_TO_RGB_INFO, log, &info, RecordedQos::SensorData)?;
+        if let Some(pose) = map_from_camera {
+            let tf = m::TFMessage {
+                transforms: vec![m::TransformStamped {
+                    header: m::Header::new(stamp_ns, frames::MAP),
+                    child_frame_id: frames::RGB_CAMERA.into(),
+                    transform: transform_msg(pose),
+                }],
+            };
+            self.bag.write(topics::TF, log, &tf)?;
+        }
+        self.frames += 1;
+        self.first_ns.get_or_insert(stamp_ns);
+        self.last_ns = stamp_ns;
+        Ok(())
+    }
+
+    pub fn finish(self, out: &Path, source: &str) -> Result<ImportSummary, ImportError> {
+        let messages = u64::from(self.bag.message_count());
+        self.bag.finish()?;
+        let size_bytes = std::fs::metadata(out).map(|md| md.len()).unwrap_or(0);
+        Ok(ImportSummary {
+            frames: self.frames,
+            messages,
+            size_bytes,
+            stamp_range_ns: (self.first_ns.unwrap_or(0), self.last_ns),
+            source: source.into(),
+        })
+    }
+}
+
+/// Colour as it goes into the bag.
+pub(crate) enum ColorPayload {
+    /// JPEG or PNG bytes for `/rgb/image_raw/compressed`.
+    Compressed(Vec<u8>),
+    /// Raw image for `/rgb/image_raw`.
+    Raw(m::Image),
+}
+
+/// A 16UC1 little-endian depth image in millimetres.
+pub fn depth_mm_image(width: u32, height: u32, depth_mm: &[u16]) -> m::Image {
+    let mut data = Vec::with_capacity(depth_mm.len() * 2);
+    for d in depth_mm {
+        data.extend_from_slice(&d.to_le_bytes());
+    }
+    m::Image { header: m::Header::default(), height, width, encoding: "16UC1".into(), is_bigendian: 0, step: width * 2, data }
+}

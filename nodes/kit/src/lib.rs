@@ -1,0 +1,13 @@
+//! o3dsim's node kit: what every node and the CLI share — rosbag2 MCAP I/O, and (see the other
+//! modules) the ROS 2 node context, parameters, QoS presets and the iceoryx2 frame channel.
+
+pub mod bag;
+pub mod import;
+pub mod frames;
+pub mod logging;
+pub mod node;
+pub mod params;
+pub mod play;
+pub mod qos;
+pub mod raw;
+pub mod testing;

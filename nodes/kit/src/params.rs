@@ -1,0 +1,378 @@
+//! ROS 2 command-line arguments (`--ros-args -p k:=v -r from:=to --params-file F`, `__ns:=`,
+//! `__node:=`) and parameters from ROS 2 params YAML files, with typed getters. No DDS here.
+//!
+//! Precedence, lowest first: the default given to [`Params::get`], params files in order
+//! (`/**` entries before the node's own entry in each file), `-p` on the command line.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde_yaml::Value;
+
+/// Why arguments or parameters are invalid.
+#[derive(Debug, thiserror::Error)]
+pub enum ParamError {
+    /// A `--ros-args` flag lacks its value or has a malformed one.
+    #[error("bad ROS argument {arg:?}: {why}")]
+    BadArg {
+        /// The argument.
+        arg: String,
+        /// What is wrong.
+        why: &'static str,
+    },
+    /// A params file could not be read.
+    #[error("params file {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// OS error.
+        source: std::io::Error,
+    },
+    /// A params file is not valid YAML of the ROS 2 layout.
+    #[error("params file {path}: {why}")]
+    Yaml {
+        /// The file.
+        path: PathBuf,
+        /// Parser message.
+        why: String,
+    },
+    /// A parameter has a value of another type than asked for.
+    #[error("parameter {name}: {value} is not a {expected}: {why}")]
+    Type {
+        /// Parameter name.
+        name: String,
+        /// Its value, as YAML.
+        value: String,
+        /// The Rust type asked for.
+        expected: &'static str,
+        /// Decoder message.
+        why: String,
+    },
+}
+
+/// What `--ros-args` (and legacy `__ns:=`/`__node:=`) said.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RosArgs {
+    /// `-p name:=value` in order (values parsed as YAML, as rcl does).
+    pub params: Vec<(String, Value)>,
+    /// `--params-file F` in order.
+    pub params_files: Vec<PathBuf>,
+    /// `-r from:=to` topic/service remaps (node-prefixed `node:from:=to` kept with the prefix
+    /// stripped only when the prefix matches; see [`RosArgs::remaps_for`]).
+    pub remaps: Vec<Remap>,
+    /// `-r __ns:=/ns`.
+    pub namespace: Option<String>,
+    /// `-r __node:=name`.
+    pub node_name: Option<String>,
+    /// `--log-level L` (used as the default tracing filter when RUST_LOG is unset).
+    pub log_level: Option<String>,
+}
+
+/// One `-r from:=to` rule.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Remap {
+    /// Node the rule is limited to (`node:from:=to`), if any.
+    pub node: Option<String>,
+    /// Name to replace.
+    pub from: String,
+    /// Replacement.
+    pub to: String,
+}
+
+fn split_assign(arg: &str) -> Option<(&str, &str)> {
+    arg.split_once(":=")
+}
+
+impl RosArgs {
+    /// Parses a full argv (program name first) and returns the ROS arguments and the other
+    /// arguments (program name included) for the node's own parser.
+    pub fn parse<I, S>(argv: I) -> Result<(RosArgs, Vec<String>), ParamError>
+    where
+        I: IntoIterator<Item = S>,
+        S: Into<String>,
+    {
+        let mut out = RosArgs::default();
+        let mut rest = Vec::new();
+        let mut it = argv.into_iter().map(Into::into);
+        let mut in_ros = false;
+        while let Some(arg) = it.next() {
+            if !in_ros {
+                if arg == "--ros-args" {
+                    in_ros = true;
+                } else if arg.starts_with("__ns:=") || arg.starts_with("__node:=") || arg.starts_with("__name:=") {
+                    out.apply_remap(&arg)?; // legacy ROS 1 style
+                } else {
+                    rest.push(arg);
+                }
+                continue;
+            }
+            let mut value = |flag: &str| {
+                it.next().ok_or_else(|| ParamError::BadArg { arg: flag.to_string(), why: "missing value" })
+            };
+            match arg.as_str() {
+                "--" => in_ros = false,
+                "--ros-args" => {}
+                "-p" | "--param" => {
+                    let v = value(&arg)?;
+                    let Some((k, val)) = split_assign(&v) else {
+                        return Err(ParamError::BadArg { arg: v, why: "expected name:=value" });
+                    };
+                    let parsed = serde_yaml::from_str::<Value>(val).unwrap_or_else(|_| Value::String(val.to_string()));
+                    out.params.push((k.trim_start_matches('/').to_string(), parsed));
+                }
+                "-r" | "--remap" => {
+                    let v = value(&arg)?;
+                    out.apply_remap(&v)?;
+                }
+                "--params-file" => out.params_files.push(PathBuf::from(value(&arg)?)),
+                "--log-level" => out.log_level = Some(value(&arg)?),
+                "-e" | "--enclave" => {
+                    value(&arg)?;
+                }
+                "--enable-rosout-logs" | "--disable-rosout-logs" | "--enable-stdout-logs" | "--disable-stdout-logs"
+                | "--enable-external-lib-logs" | "--disable-external-lib-logs" => {}
+                _ => return Err(ParamError::BadArg { arg, why: "unknown --ros-args flag" }),
+            }
+        }
+        Ok((out, rest))
+    }
+
+    fn apply_remap(&mut self, rule: &str) -> Result<(), ParamError> {
+        let Some((from, to)) = split_assign(rule) else {
+            return Err(ParamError::BadArg { arg: rule.into(), why: "expected from:=to" });
+        };
+        if to.is_empty() || from.is_empty() {
+            return Err(ParamError::BadArg { arg: rule.into(), why: "empty name" });
+        }
+        match from {
+            "__ns" => self.namespace = Some(to.to_string()),
+            "__node" | "__name" => self.node_name = Some(to.to_string()),
+            _ => {
+                let (node, from) = match from.split_once(':') {
+                    Some((n, f)) if !n.is_empty() && !n.starts_with('/') && !n.starts_with('~') => (Some(n.to_string()), f),
+                    _ => (None, from),
+                };
+                self.remaps.push(Remap { node, from: from.to_string(), to: to.to_string() });
+            }
+        }
+        Ok(())
+    }
+
+    /// The remap rules that apply to node `node_name`.
+    pub fn remaps_for<'a>(&'a self, node_name: &'a str) -> impl Iterator<Item = &'a Remap> + 'a {
+        self.remaps.iter().filter(move |r| r.node.as_deref().is_none_or(|n| n == node_name))
+    }
+}
+
+/// Normalises a namespace to `/a/b` form (`/` for the root).
+pub fn normalize_namespace(ns: &str) -> String {
+    let parts: Vec<&str> = ns.split('/').filter(|p| !p.is_empty()).collect();
+    format!("/{}", parts.join("/"))
+}
+
+/// Expands a topic name to its fully qualified form: relative names go under the namespace,
+/// `~/x` under `namespace/node`.
+pub fn resolve_name(name: &str, namespace: &str, node_name: &str) -> String {
+    let ns = normalize_namespace(namespace);
+    let join = |a: &str, b: &str| if a == "/" { format!("/{b}") } else { format!("{a}/{b}") };
+    let out = if let Some(rest) = name.strip_prefix("~/") {
+        join(&join(&ns, node_name), rest)
+    } else if name == "~" {
+        join(&ns, node_name)
+    } else if name.starts_with('/') {
+        name.to_string()
+    } else {
+        join(&ns, name)
+    };
+    out.trim_end_matches('/').to_string()
+}
+
+/// Applies remap rules to a topic name: both sides are resolved, the first matching rule wins.
+pub fn remap_name<'a>(name: &str, namespace: &str, node_name: &str, rules: impl IntoIterator<Item = &'a Remap>) -> String {
+    let resolved = resolve_name(name, namespace, node_name);
+    for r in rules {
+        if resolve_name(&r.from, namespace, node_name) == resolved {
+            return resolve_name(&r.to, namespace, node_name);
+        }
+    }
+    resolved
+}
+
+/// A node's parameter values (flattened, dot-separated names).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Params {
+    values: BTreeMap<String, Value>,
+}
+
+fn flatten(prefix: &str, v: &Value, out: &mut BTreeMap<String, Value>) {
+    match v {
+        Value::Mapping(m) => {
+            for (k, v) in m {
+                let key = match k {
+                    Value::String(s) => s.clone(),
+                    other => serde_yaml::to_string(other).unwrap_or_default().trim().to_string(),
+                };
+                let name = if prefix.is_empty() { key } else { format!("{prefix}.{key}") };
+                flatten(&name, v, out);
+            }
+        }
+        other => {
+            out.insert(prefix.to_string(), other.clone());
+        }
+    }
+}
+
+/// Whether a params-file node key (`/**`, `name`, `/ns/name`, `/**/name`) applies to the node.
+fn key_matches(key: &str, namespace: &str, node_name: &str) -> Option<u8> {
+    let fq = resolve_name(node_name, namespace, node_name);
+    let key_n = if key.starts_with('/') { key.to_string() } else { format!("/{key}") };
+    if key_n == "/**" {
+        Some(0)
+    } else if key_n == format!("/**/{node_name}") {
+        Some(1)
+    } else if key_n == fq || key == node_name {
+        Some(2)
+    } else {
+        None
+    }
+}
+
+impl Params {
+    /// Parameters for a node: params files then `-p` overrides, from parsed ROS arguments.
+    pub fn load(args: &RosArgs, namespace: &str, node_name: &str) -> Result<Self, ParamError> {
+        let mut p = Params::default();
+        for f in &args.params_files {
+            p.merge_file(f, namespace, node_name)?;
+        }
+        for (k, v) in &args.params {
+            p.values.insert(k.clone(), v.clone());
+        }
+        Ok(p)
+    }
+
+    /// Merges the entries of one params file that apply to the node (wildcards first).
+    pub fn merge_file(&mut self, path: &Path, namespace: &str, node_name: &str) -> Result<(), ParamError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ParamError::Io { path: path.into(), source })?;
+        self.merge_yaml(&text, namespace, node_name).map_err(|why| ParamError::Yaml { path: path.into(), why })
+    }
+
+    /// Merges params YAML text (`node: {ros__parameters: {...}}`).
+    pub fn merge_yaml(&mut self, text: &str, namespace: &str, node_name: &str) -> Result<(), String> {
+        let doc: Value = serde_yaml::from_str(text).map_err(|e| e.to_string())?;
+        let Value::Mapping(top) = doc else {
+            return if doc.is_null() { Ok(()) } else { Err("top level is not a mapping of node names".into()) };
+        };
+        let mut matched: Vec<(u8, &Value)> = Vec::new();
+        for (k, v) in &top {
+            let Value::String(key) = k else { continue };
+            if let Some(rank) = key_matches(key, namespace, node_name) {
+                let Some(params) = v.get("ros__parameters") else {
+                    return Err(format!("entry {key:?} has no ros__parameters"));
+                };
+                matched.push((rank, params));
+            }
+        }
+        matched.sort_by_key(|(r, _)| *r);
+        for (_, v) in matched {
+            flatten("", v, &mut self.values);
+        }
+        Ok(())
+    }
+
+    /// Sets one value (a test or a node's computed default).
+    pub fn set(&mut self, name: &str, value: Value) {
+        self.values.insert(name.to_string(), value);
+    }
+
+    /// The raw value of a parameter.
+    pub fn raw(&self, name: &str) -> Option<&Value> {
+        self.values.get(name)
+    }
+
+    /// Every parameter name and value.
+    pub fn iter(&self) -> impl Iterator<Item = (&str, &Value)> {
+        self.values.iter().map(|(k, v)| (k.as_str(), v))
+    }
+
+    /// A typed parameter, or `default` when unset; an error when set with a value that does not
+    /// convert (an integer for an f64 is fine).
+    pub fn get<T: serde::de::DeserializeOwned>(&self, name: &str, default: T) -> Result<T, ParamError> {
+        match self.values.get(name) {
+            None => Ok(default),
+            Some(v) => serde_yaml::from_value::<T>(v.clone()).map_err(|e| ParamError::Type {
+                name: name.to_string(),
+                value: serde_yaml::to_string(v).unwrap_or_default().trim().to_string(),
+                expected: std::any::type_name::<T>(),
+                why: e.to_string(),
+            }),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn argv(s: &str) -> Vec<String> {
+        s.split_whitespace().map(String::from).collect()
+    }
+
+    #[test]
+    fn parses_ros_args() {
+        let (a, rest) = RosArgs::parse(argv(
+            "node --foo --ros-args -p rate:=2.5 -p name:=hello -p flag:=true -r /rgb/image_raw:=/cam/rgb -r __ns:=/robot1 -r __node:=ingest --params-file p.yaml --log-level debug -- --bar",
+        ))
+        .unwrap();
+        assert_eq!(rest, vec!["node", "--foo", "--bar"]);
+        assert_eq!(a.namespace.as_deref(), Some("/robot1"));
+        assert_eq!(a.node_name.as_deref(), Some("ingest"));
+        assert_eq!(a.params_files, vec![PathBuf::from("p.yaml")]);
+        assert_eq!(a.log_level.as_deref(), Some("debug"));
+        assert_eq!(a.params[0], ("rate".into(), Value::from(2.5)));
+        assert_eq!(a.params[2].1, Value::Bool(true));
+        assert_eq!(a.remaps, vec![Remap { node: None, from: "/rgb/image_raw".into(), to: "/cam/rgb".into() }]);
+        assert!(RosArgs::parse(argv("n --ros-args -p novalue")).is_err());
+        assert!(RosArgs::parse(argv("n --ros-args -p")).is_err());
+        assert!(RosArgs::parse(argv("n --ros-args --bogus")).is_err());
+        let (legacy, _) = RosArgs::parse(argv("n __ns:=/a __node:=b")).unwrap();
+        assert_eq!((legacy.namespace.as_deref(), legacy.node_name.as_deref()), (Some("/a"), Some("b")));
+    }
+
+    #[test]
+    fn resolves_and_remaps() {
+        assert_eq!(resolve_name("rgb/image", "/robot", "n"), "/robot/rgb/image");
+        assert_eq!(resolve_name("/tf", "/robot", "n"), "/tf");
+        assert_eq!(resolve_name("~/status", "/", "n"), "/n/status");
+        assert_eq!(resolve_name("x", "", "n"), "/x");
+        let (a, _) = RosArgs::parse(argv("n --ros-args -r image:=/cam/image -r other:x:=/y -r n:depth:=/d")).unwrap();
+        assert_eq!(remap_name("image", "/", "n", a.remaps_for("n")), "/cam/image");
+        assert_eq!(remap_name("/image", "/", "n", a.remaps_for("n")), "/cam/image");
+        assert_eq!(remap_name("x", "/", "n", a.remaps_for("n")), "/x");
+        assert_eq!(remap_name("depth", "/", "n", a.remaps_for("n")), "/d");
+    }
+
+    #[test]
+    fn params_files_and_overrides() {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("p.yaml");
+        std::fs::write(
+            &f,
+            "/**:\n  ros__parameters:\n    use_sim_time: true\n    rate: 1\nrgbd_ingest:\n  ros__parameters:\n    rate: 30.0\n    sync:\n      max_stamp_diff_ms: 5\n    topics: [a, b]\nother:\n  ros__parameters:\n    rate: 99\n",
+        )
+        .unwrap();
+        let (a, _) = RosArgs::parse(vec!["n".to_string(), "--ros-args".into(), "--params-file".into(), f.display().to_string(), "-p".into(), "sync.max_stamp_diff_ms:=7".into()]).unwrap();
+        let p = Params::load(&a, "/", "rgbd_ingest").unwrap();
+        assert!(p.get("use_sim_time", false).unwrap());
+        assert_eq!(p.get("rate", 0.0f64).unwrap(), 30.0);
+        assert_eq!(p.get("sync.max_stamp_diff_ms", 0i64).unwrap(), 7);
+        assert_eq!(p.get("topics", Vec::<String>::new()).unwrap(), vec!["a", "b"]);
+        assert_eq!(p.get("missing", 3u32).unwrap(), 3);
+        assert!(p.get::<bool>("rate", false).is_err());
+        let p2 = Params::load(&a, "/robot", "other").unwrap();
+        assert_eq!(p2.get("rate", 0i64).unwrap(), 99);
+        let mut p3 = Params::default();
+        assert!(p3.merge_yaml("n:\n  rate: 1\n", "/", "n").is_err());
+        std::fs::write(&f, "[not: valid").unwrap();
+        assert!(Params::load(&a, "/", "n").is_err());
+    }
+}

@@ -1,0 +1,40 @@
+//! llm_bridge: language commands → typed navigation programs → goals, without ROS.
+//!
+//! A command ("go to the second chair from the left, then face the tv") becomes a [`Program`]
+//! of typed primitives, either by the built-in [`RuleParser`] (offline, microseconds) or by an
+//! OpenAI-compatible chat model ([`LlmClient`]) whose JSON reply is parsed and validated, never
+//! executed. The [`Resolver`] picks instances of a [`SceneObject`] list; [`execute`] drives a
+//! [`Navigator`] through the steps with goals from a [`GoalPlanner`].
+
+#![warn(missing_docs)]
+
+pub mod backend;
+pub mod executor;
+pub mod llm;
+pub mod matcher;
+pub mod params;
+pub mod parser;
+pub mod program;
+pub mod referit;
+pub mod resolve;
+pub mod scene;
+
+pub use backend::{Backend, BackendKind, CommandError, CommandParser};
+pub use executor::{
+    execute, run_command, CancelToken, ExecConfig, ExecError, ExecReport, GeometricGoalPlanner,
+    GoalError, GoalPlanner, NavError, NavGoal, NavOutcome, Navigator, Pose2d, StatusEvent,
+    StepContext, Target,
+};
+pub use llm::{LlmClient, LlmConfig, LlmError};
+pub use matcher::{normalize_phrase, LabelMatcher, Matcher};
+pub use params::BridgeParams;
+pub use parser::{ParseError, RuleParser};
+pub use program::{
+    program_from_json, validate, Ordinal, OrdinalFrom, PrimitiveKind, Program, ProgramError,
+    ProgramLimits, Reference, Relation, Step,
+};
+pub use resolve::{
+    AmbiguityPolicy, InstanceResolver, ResolveError, Resolved, Resolver, ResolverConfig,
+    SideConvention,
+};
+pub use scene::{load_scene, Scene, SceneError, SceneObject, Viewer};

@@ -1,0 +1,168 @@
+//! The scene the resolver works on: object instances with boxes, and the viewer (robot) pose.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use thiserror::Error;
+
+/// One object instance of the map (z up, metres, map frame).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SceneObject {
+    /// Instance id, unique within the scene.
+    pub id: u32,
+    /// Class label ("chair", "kitchen cabinets").
+    pub label: String,
+    /// Box centre.
+    pub center: [f64; 3],
+    /// Axis-aligned box, lower corner.
+    pub aabb_min: [f64; 3],
+    /// Axis-aligned box, upper corner.
+    pub aabb_max: [f64; 3],
+    /// A point on the object's front face, for objects with an intrinsic front (chairs, sofas).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub front_point: Option<[f64; 3]>,
+    /// Heading of the oriented box about z, when known.
+    #[serde(default, skip_serializing_if = "Option::is_none", alias = "obb_yaw_rad")]
+    pub yaw_rad: Option<f64>,
+}
+
+impl SceneObject {
+    /// Unit xy vector of the intrinsic front (centre → front point), when the object has one.
+    pub fn front_dir_xy(&self) -> Option<[f64; 2]> {
+        let f = self.front_point?;
+        let d = [f[0] - self.center[0], f[1] - self.center[1]];
+        let n = d[0].hypot(d[1]);
+        if n > 1e-6 && n.is_finite() {
+            Some([d[0] / n, d[1] / n])
+        } else {
+            None
+        }
+    }
+
+    /// Box extent along each axis.
+    pub fn size_m(&self) -> [f64; 3] {
+        [
+            self.aabb_max[0] - self.aabb_min[0],
+            self.aabb_max[1] - self.aabb_min[1],
+            self.aabb_max[2] - self.aabb_min[2],
+        ]
+    }
+
+    /// True when every coordinate is finite and the box is not inverted.
+    pub fn is_valid(&self) -> bool {
+        let all = self
+            .center
+            .iter()
+            .chain(&self.aabb_min)
+            .chain(&self.aabb_max)
+            .all(|v| v.is_finite());
+        all && (0..3).all(|k| self.aabb_min[k] <= self.aabb_max[k])
+    }
+}
+
+/// The pose egocentric words ("leftmost", "second from the left") are measured from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Viewer {
+    /// Position in the map frame.
+    pub position: [f64; 3],
+    /// Heading about z; the viewer looks along +x of its frame, its left is +y.
+    pub yaw_rad: f64,
+}
+
+impl Viewer {
+    /// A point in the viewer frame (x forward, y left), xy only.
+    pub fn to_viewer_xy(&self, p: [f64; 3]) -> [f64; 2] {
+        let dx = p[0] - self.position[0];
+        let dy = p[1] - self.position[1];
+        let (s, c) = self.yaw_rad.sin_cos();
+        [c * dx + s * dy, -s * dx + c * dy]
+    }
+
+    /// Bearing of a point from the viewer, positive to the left, in (-π, π].
+    pub fn bearing_rad(&self, p: [f64; 3]) -> f64 {
+        let v = self.to_viewer_xy(p);
+        v[1].atan2(v[0])
+    }
+
+    /// A viewer standing at the centroid of the objects looking along +x; the ReferIt3D default,
+    /// where no robot pose is given.
+    pub fn at_centroid(objects: &[SceneObject]) -> Viewer {
+        let n = objects.len().max(1) as f64;
+        let mut c = [0.0; 3];
+        for o in objects {
+            for (ck, ok) in c.iter_mut().zip(o.center) {
+                *ck += ok / n;
+            }
+        }
+        Viewer {
+            position: c,
+            yaw_rad: 0.0,
+        }
+    }
+}
+
+/// Why a scene file could not be read.
+#[derive(Debug, Error)]
+pub enum SceneError {
+    /// The file could not be opened or read.
+    #[error("cannot read scene {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is not a scene in the expected format.
+    #[error("bad scene {path}: {detail}")]
+    Format {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        detail: String,
+    },
+}
+
+#[derive(Deserialize)]
+struct SceneFile {
+    #[serde(default)]
+    scan_id: Option<String>,
+    objects: Vec<SceneObject>,
+}
+
+/// A loaded scene: its id (ReferIt3D `scan_id`) and objects.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    /// The scan id from the file, or the file stem.
+    pub scan_id: String,
+    /// All object instances.
+    pub objects: Vec<SceneObject>,
+}
+
+/// Load a ReferIt3D-style scene (`{"scan_id":..,"objects":[{id,label,center,aabb_min,aabb_max,
+/// front_point?,obb_yaw_rad?}]}`); objects with non-finite or inverted boxes are rejected.
+pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
+    let shown = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+        path: shown.clone(),
+        source,
+    })?;
+    let file: SceneFile = serde_json::from_str(&text).map_err(|e| SceneError::Format {
+        path: shown.clone(),
+        detail: e.to_string(),
+    })?;
+    if let Some(bad) = file.objects.iter().find(|o| !o.is_valid()) {
+        return Err(SceneError::Format {
+            path: shown,
+            detail: format!("object #{} has a non-finite or inverted box", bad.id),
+        });
+    }
+    let scan_id = file.scan_id.unwrap_or_else(|| {
+        path.file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    });
+    Ok(Scene {
+        scan_id,
+        objects: file.objects,
+    })
+}

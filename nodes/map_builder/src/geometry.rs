@@ -1,0 +1,666 @@
+//! Point-cloud geometry of the fusion: back-projection, voxel downsampling, DBSCAN, boxes and
+//! nearest-neighbour overlap (nnratio).
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use nalgebra::{Isometry3, Point3};
+use o3dsim_msgs::frame::Intrinsics;
+use o3dsim_msgs::map::{Aabb3, Obb3};
+
+use crate::params::NnBackend;
+
+/// A cloud of points with one colour each (parallel vectors).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ColoredCloud {
+    /// Positions, m.
+    pub points_m: Vec<[f32; 3]>,
+    /// RGB8 colours, one per point.
+    pub colors_rgb8: Vec<[u8; 3]>,
+}
+
+impl ColoredCloud {
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.points_m.len()
+    }
+    /// True when there is no point.
+    pub fn is_empty(&self) -> bool {
+        self.points_m.is_empty()
+    }
+    /// Appends all points of `other`.
+    pub fn extend(&mut self, other: &ColoredCloud) {
+        self.points_m.extend_from_slice(&other.points_m);
+        self.colors_rgb8.extend_from_slice(&other.colors_rgb8);
+    }
+    /// The points whose indices are listed.
+    pub fn select(&self, indices: &[usize]) -> ColoredCloud {
+        ColoredCloud {
+            points_m: indices.iter().map(|&i| self.points_m[i]).collect(),
+            colors_rgb8: indices.iter().map(|&i| self.colors_rgb8[i]).collect(),
+        }
+    }
+}
+
+/// Back-projects pixel `(u, v)` with depth `z_m` into the camera optical frame (z forward).
+pub fn pixel_to_camera(intr: &Intrinsics, u: f64, v: f64, z_m: f64) -> Point3<f64> {
+    Point3::new((u - intr.cx) * z_m / intr.fx, (v - intr.cy) * z_m / intr.fy, z_m)
+}
+
+/// True when a depth value is a usable measurement in `[min_depth_m, max_depth_m]`.
+pub fn depth_valid(z_m: f32, min_depth_m: f32, max_depth_m: f32) -> bool {
+    z_m.is_finite() && z_m > 0.0 && z_m >= min_depth_m && z_m <= max_depth_m
+}
+
+/// Back-projects the selected pixels (row-major indices) with their depth and colour and
+/// transforms them into the world with `world_from_camera`; invalid depth is skipped.
+///
+/// `depth_m` and `color_rgb8` must have `intr.width * intr.height` (x3) entries; pixels outside
+/// are skipped.
+pub fn backproject_pixels(
+    pixels: impl Iterator<Item = usize>,
+    intr: &Intrinsics,
+    depth_m: &[f32],
+    color_rgb8: &[u8],
+    world_from_camera: &Isometry3<f64>,
+    min_depth_m: f32,
+    max_depth_m: f32,
+) -> ColoredCloud {
+    let w = intr.width as usize;
+    let mut out = ColoredCloud::default();
+    if w == 0 {
+        return out;
+    }
+    for idx in pixels {
+        let Some(&z) = depth_m.get(idx) else { continue };
+        if !depth_valid(z, min_depth_m, max_depth_m) {
+            continue;
+        }
+        let (u, v) = ((idx % w) as f64, (idx / w) as f64);
+        let p = world_from_camera * pixel_to_camera(intr, u, v, z as f64);
+        let c = color_rgb8.get(3 * idx..3 * idx + 3).map(|c| [c[0], c[1], c[2]]).unwrap_or([128, 128, 128]);
+        out.points_m.push([p.x as f32, p.y as f32, p.z as f32]);
+        out.colors_rgb8.push(c);
+    }
+    out
+}
+
+const KEY_BITS: u32 = 21;
+const KEY_OFFSET: i64 = 1 << (KEY_BITS - 1);
+const KEY_MASK: u64 = (1 << KEY_BITS) - 1;
+
+/// Integer voxel coordinates of `p` for voxels of `1 / inv_voxel` metres.
+pub fn voxel_coords(p: &[f32; 3], inv_voxel: f32) -> [i64; 3] {
+    p.map(|c| (c * inv_voxel).floor() as i64)
+}
+
+/// Packs integer voxel coordinates into one key (21 bits per axis: ±26 km at 2.5 cm voxels).
+pub fn pack_voxel(c: [i64; 3]) -> u64 {
+    c.iter().fold(0u64, |key, &i| (key << KEY_BITS) | ((i + KEY_OFFSET).clamp(0, KEY_MASK as i64) as u64))
+}
+
+/// The packed voxel key of `p` (see [`pack_voxel`]).
+pub fn voxel_key(p: &[f32; 3], inv_voxel: f32) -> u64 {
+    pack_voxel(voxel_coords(p, inv_voxel))
+}
+
+/// A fast, deterministic hasher for packed voxel keys (a splitmix64 finaliser): several times
+/// faster than SipHash, and iteration order does not depend on a random seed.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct VoxelKeyHasher(u64);
+
+impl std::hash::Hasher for VoxelKeyHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0.rotate_left(8) ^ b as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        }
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 ^= v;
+    }
+    fn finish(&self) -> u64 {
+        let mut z = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+}
+
+/// A hash map keyed by packed voxel keys.
+pub type VoxelMap<V> = std::collections::HashMap<u64, V, std::hash::BuildHasherDefault<VoxelKeyHasher>>;
+
+/// Accumulator of one voxel: sums of positions and colours.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct VoxelAccum {
+    sum_m: [f64; 3],
+    sum_rgb: [u32; 3],
+    count: u32,
+}
+
+impl VoxelAccum {
+    /// Adds one point.
+    pub fn add(&mut self, p: &[f32; 3], c: &[u8; 3]) {
+        for k in 0..3 {
+            self.sum_m[k] += p[k] as f64;
+            self.sum_rgb[k] += c[k] as u32;
+        }
+        self.count += 1;
+    }
+    /// Adds everything another accumulator holds.
+    pub fn merge(&mut self, other: &VoxelAccum) {
+        for k in 0..3 {
+            self.sum_m[k] += other.sum_m[k];
+            self.sum_rgb[k] += other.sum_rgb[k];
+        }
+        self.count += other.count;
+    }
+    /// Mean position and colour.
+    pub fn mean(&self) -> ([f32; 3], [u8; 3]) {
+        let n = self.count.max(1);
+        (
+            std::array::from_fn(|k| (self.sum_m[k] / n as f64) as f32),
+            std::array::from_fn(|k| (self.sum_rgb[k] / n) as u8),
+        )
+    }
+}
+
+/// A voxel-downsampled cloud that can grow: one point per occupied voxel at the mean of
+/// everything inserted into it, plus a voxel hash for O(1) fixed-radius neighbour tests.
+#[derive(Debug, Clone)]
+pub struct VoxelGrid {
+    voxel_size_m: f32,
+    inv: f32,
+    slots: VoxelMap<u32>,
+    accum: Vec<VoxelAccum>,
+    cloud: ColoredCloud,
+}
+
+impl VoxelGrid {
+    /// An empty grid of `voxel_size_m` voxels.
+    pub fn new(voxel_size_m: f32) -> Self {
+        Self { voxel_size_m, inv: 1.0 / voxel_size_m, slots: VoxelMap::default(), accum: Vec::new(), cloud: ColoredCloud::default() }
+    }
+
+    /// The grid of a cloud.
+    pub fn from_cloud(cloud: &ColoredCloud, voxel_size_m: f32) -> Self {
+        let mut g = Self::new(voxel_size_m);
+        g.slots.reserve(cloud.len() / 4);
+        g.extend(cloud);
+        g
+    }
+
+    /// Voxel size, m.
+    pub fn voxel_size_m(&self) -> f32 {
+        self.voxel_size_m
+    }
+
+    /// Occupied voxels.
+    pub fn len(&self) -> usize {
+        self.accum.len()
+    }
+
+    /// True when no voxel is occupied.
+    pub fn is_empty(&self) -> bool {
+        self.accum.is_empty()
+    }
+
+    /// The voxel means (positions and colours), in first-insertion order.
+    pub fn cloud(&self) -> &ColoredCloud {
+        &self.cloud
+    }
+
+    /// The voxel means, consuming the grid.
+    pub fn into_cloud(self) -> ColoredCloud {
+        self.cloud
+    }
+
+    fn slot(&mut self, key: u64) -> usize {
+        let next = self.accum.len() as u32;
+        let slot = *self.slots.entry(key).or_insert(next) as usize;
+        if slot == self.accum.len() {
+            self.accum.push(VoxelAccum::default());
+            self.cloud.points_m.push([0.0; 3]);
+            self.cloud.colors_rgb8.push([0; 3]);
+        }
+        slot
+    }
+
+    fn refresh(&mut self, slot: usize) {
+        let (p, c) = self.accum[slot].mean();
+        self.cloud.points_m[slot] = p;
+        self.cloud.colors_rgb8[slot] = c;
+    }
+
+    /// Adds one point.
+    pub fn insert(&mut self, p: &[f32; 3], c: &[u8; 3]) {
+        let slot = self.slot(voxel_key(p, self.inv));
+        self.accum[slot].add(p, c);
+        self.refresh(slot);
+    }
+
+    /// Adds every point of a cloud.
+    pub fn extend(&mut self, cloud: &ColoredCloud) {
+        for (p, c) in cloud.points_m.iter().zip(&cloud.colors_rgb8) {
+            let slot = self.slot(voxel_key(p, self.inv));
+            self.accum[slot].add(p, c);
+        }
+        for slot in 0..self.accum.len() {
+            self.refresh(slot);
+        }
+    }
+
+    /// Adds everything of another grid of the same voxel size (sums, so means stay exact).
+    pub fn absorb(&mut self, other: &VoxelGrid) {
+        for (key, &oslot) in &other.slots {
+            let slot = self.slot(*key);
+            self.accum[slot].merge(&other.accum[oslot as usize]);
+            self.refresh(slot);
+        }
+    }
+
+    /// True when some voxel mean lies within `radius_m` of `q` (the centre cell first, then the
+    /// neighbours: a handful of hash look-ups).
+    pub fn has_neighbour(&self, q: &[f32; 3], radius_m: f32) -> bool {
+        let r2 = radius_m * radius_m;
+        let c = voxel_coords(q, self.inv);
+        let near = |cell: [i64; 3]| {
+            self.slots.get(&pack_voxel(cell)).is_some_and(|&s| dist_sq(&self.cloud.points_m[s as usize], q) <= r2)
+        };
+        if near(c) {
+            return true;
+        }
+        let r = ((radius_m * self.inv) - 1e-4).ceil().max(1.0) as i64;
+        for dx in -r..=r {
+            for dy in -r..=r {
+                for dz in -r..=r {
+                    if (dx, dy, dz) != (0, 0, 0) && near([c[0] + dx, c[1] + dy, c[2] + dz]) {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+
+    /// nnratio of `points` against this grid: the share with a voxel mean within `delta_nn_m`.
+    pub fn nnratio_of(&self, points: &[[f32; 3]], delta_nn_m: f32) -> f32 {
+        if points.is_empty() {
+            return 0.0;
+        }
+        points.iter().filter(|p| self.has_neighbour(p, delta_nn_m)).count() as f32 / points.len() as f32
+    }
+}
+
+/// Voxel-downsamples a cloud: one point per occupied voxel of `voxel_size_m`, at the mean of its
+/// points with their mean colour (as Open3D's `voxel_down_sample`), in first-occurrence order.
+pub fn voxel_downsample(cloud: &ColoredCloud, voxel_size_m: f32) -> ColoredCloud {
+    VoxelGrid::from_cloud(cloud, voxel_size_m).into_cloud()
+}
+
+/// A nearest-neighbour index over one cloud (kiddo kd-tree or brute force).
+pub enum PointIndex {
+    /// kiddo immutable kd-tree over the points.
+    Tree(ImmutableKdTree<f32, 3>),
+    /// Exhaustive search over a copy of the points (the paper's `faiss.IndexFlatL2`).
+    Brute(Vec<[f32; 3]>),
+    /// No points: nothing is ever near.
+    Empty,
+}
+
+impl std::fmt::Debug for PointIndex {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Tree(t) => write!(f, "PointIndex::Tree({} points)", t.size()),
+            Self::Brute(p) => write!(f, "PointIndex::Brute({} points)", p.len()),
+            Self::Empty => write!(f, "PointIndex::Empty"),
+        }
+    }
+}
+
+impl PointIndex {
+    /// Builds an index of `points` with `backend` (a kd-tree for `VoxelHash`, whose hash lives in
+    /// [`VoxelGrid`]).
+    pub fn build(points: &[[f32; 3]], backend: NnBackend) -> Self {
+        if points.is_empty() {
+            return Self::Empty;
+        }
+        match backend {
+            NnBackend::BruteForce => Self::Brute(points.to_vec()),
+            NnBackend::KdTree | NnBackend::VoxelHash => match ImmutableKdTree::new_from_slice(points) {
+                Ok(t) => Self::Tree(t),
+                Err(e) => {
+                    tracing::warn!(error = ?e, "kd-tree construction failed; falling back to brute force");
+                    Self::Brute(points.to_vec())
+                }
+            },
+        }
+    }
+
+    /// Squared distance from `q` to its nearest indexed point (infinity when empty).
+    pub fn nearest_sq_m2(&self, q: &[f32; 3]) -> f32 {
+        match self {
+            Self::Tree(t) => t.query(q).nearest_one::<SquaredEuclidean<f32>>().execute().distance,
+            Self::Brute(pts) => pts.iter().map(|p| dist_sq(p, q)).fold(f32::INFINITY, f32::min),
+            Self::Empty => f32::INFINITY,
+        }
+    }
+
+    /// Indices of the indexed points within `radius_m` of `q` (inclusive), unsorted.
+    pub fn within(&self, q: &[f32; 3], radius_m: f32, out: &mut Vec<usize>) {
+        out.clear();
+        let r2 = radius_m * radius_m;
+        match self {
+            Self::Tree(t) => out.extend(
+                t.query(q).within::<SquaredEuclidean<f32>>(r2).unsorted().execute().into_iter().map(|n| n.item as usize),
+            ),
+            Self::Brute(pts) => out.extend(pts.iter().enumerate().filter(|(_, p)| dist_sq(p, q) <= r2).map(|(i, _)| i)),
+            Self::Empty => {}
+        }
+    }
+}
+
+/// Squared Euclidean distance, m².
+pub fn dist_sq(a: &[f32; 3], b: &[f32; 3]) -> f32 {
+    let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+}
+
+/// Volumetric overlap nnratio(p_i, p_j): the share of `points_i` that have a neighbour of the
+/// indexed cloud `index_j` within `delta_nn_m` (0 when `points_i` is empty).
+pub fn nnratio(points_i: &[[f32; 3]], index_j: &PointIndex, delta_nn_m: f32) -> f32 {
+    if points_i.is_empty() {
+        return 0.0;
+    }
+    let r2 = delta_nn_m * delta_nn_m;
+    let near = points_i.iter().filter(|p| index_j.nearest_sq_m2(p) <= r2).count();
+    near as f32 / points_i.len() as f32
+}
+
+/// DBSCAN over `points` (neighbours from a kiddo kd-tree) returning the indices of the largest
+/// cluster (ties: the one found first), empty when no point is a core point.
+pub fn dbscan_largest_cluster(points: &[[f32; 3]], eps_m: f32, min_points: usize) -> Vec<usize> {
+    const UNVISITED: u32 = u32::MAX;
+    const NOISE: u32 = u32::MAX - 1;
+    let n = points.len();
+    if n == 0 {
+        return Vec::new();
+    }
+    let index = PointIndex::build(points, NnBackend::KdTree);
+    let mut label = vec![UNVISITED; n];
+    let mut sizes: Vec<usize> = Vec::new();
+    let mut neigh = Vec::new();
+    let mut stack = Vec::new();
+    for start in 0..n {
+        if label[start] != UNVISITED {
+            continue;
+        }
+        index.within(&points[start], eps_m, &mut neigh);
+        if neigh.len() < min_points {
+            label[start] = NOISE;
+            continue;
+        }
+        let cluster = sizes.len() as u32;
+        sizes.push(0);
+        label[start] = cluster;
+        stack.clear();
+        stack.extend(neigh.iter().copied());
+        while let Some(q) = stack.pop() {
+            if label[q] == NOISE {
+                label[q] = cluster; // border point
+                continue;
+            }
+            if label[q] != UNVISITED {
+                continue;
+            }
+            label[q] = cluster;
+            index.within(&points[q], eps_m, &mut neigh);
+            if neigh.len() >= min_points {
+                stack.extend(neigh.iter().copied().filter(|&r| label[r] == UNVISITED || label[r] == NOISE));
+            }
+        }
+    }
+    for &l in &label {
+        if (l as usize) < sizes.len() {
+            sizes[l as usize] += 1;
+        }
+    }
+    let Some((best, _)) = sizes.iter().enumerate().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0))) else {
+        return Vec::new();
+    };
+    (0..n).filter(|&i| label[i] == best as u32).collect()
+}
+
+/// Axis-aligned box of the points (all zero when empty).
+pub fn aabb_of(points: &[[f32; 3]]) -> Aabb3 {
+    if points.is_empty() {
+        return Aabb3::default();
+    }
+    let mut min_m = [f32::INFINITY; 3];
+    let mut max_m = [f32::NEG_INFINITY; 3];
+    for p in points {
+        for k in 0..3 {
+            min_m[k] = min_m[k].min(p[k]);
+            max_m[k] = max_m[k].max(p[k]);
+        }
+    }
+    Aabb3 { min_m, max_m }
+}
+
+/// The parry3d AABB of an [`Aabb3`], for overlap tests.
+pub fn to_parry(a: &Aabb3) -> parry3d::bounding_volume::Aabb {
+    parry3d::bounding_volume::Aabb::new(
+        parry3d::math::Vector::new(a.min_m[0], a.min_m[1], a.min_m[2]),
+        parry3d::math::Vector::new(a.max_m[0], a.max_m[1], a.max_m[2]),
+    )
+}
+
+/// True when the two boxes, each grown by `margin_m`, intersect (parry3d).
+pub fn aabbs_overlap(a: &Aabb3, b: &Aabb3, margin_m: f32) -> bool {
+    use parry3d::bounding_volume::BoundingVolume;
+    to_parry(a).loosened(margin_m).intersects(&to_parry(b).loosened(margin_m))
+}
+
+/// Mean of the points (zero when empty).
+pub fn centroid_of(points: &[[f32; 3]]) -> [f32; 3] {
+    if points.is_empty() {
+        return [0.0; 3];
+    }
+    let mut s = [0f64; 3];
+    for p in points {
+        for k in 0..3 {
+            s[k] += p[k] as f64;
+        }
+    }
+    s.map(|v| (v / points.len() as f64) as f32)
+}
+
+fn cross2(o: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+}
+
+/// Convex hull of 2D points (Andrew's monotone chain), counter-clockwise, no repeated end.
+pub fn convex_hull_2d(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    let mut p: Vec<[f64; 2]> = points.to_vec();
+    p.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    p.dedup();
+    if p.len() < 3 {
+        return p;
+    }
+    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(2 * p.len());
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &[f64; 2]>> = if pass == 0 { Box::new(p.iter()) } else { Box::new(p.iter().rev()) };
+        for &q in iter {
+            while hull.len() >= start + 2 && cross2(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0 {
+                hull.pop();
+            }
+            hull.push(q);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+/// Gravity-aligned oriented box: yaw from the minimum-area rectangle of the xy footprint's convex
+/// hull (rotating calipers), z extent from the points. Yaw is in `[0, π/2)`.
+pub fn gravity_obb_of(points: &[[f32; 3]]) -> Obb3 {
+    if points.is_empty() {
+        return Obb3::default();
+    }
+    let aabb = aabb_of(points);
+    let xy: Vec<[f64; 2]> = points.iter().map(|p| [p[0] as f64, p[1] as f64]).collect();
+    let hull = convex_hull_2d(&xy);
+    let z_c = 0.5 * (aabb.min_m[2] + aabb.max_m[2]);
+    let z_h = 0.5 * (aabb.max_m[2] - aabb.min_m[2]);
+    // (area, yaw, centre x, centre y, half x, half y)
+    let mut best: Option<(f64, f64, f64, f64, f64, f64)> = None;
+    if hull.len() >= 3 {
+        for i in 0..hull.len() {
+            let a = hull[i];
+            let b = hull[(i + 1) % hull.len()];
+            let yaw = (b[1] - a[1]).atan2(b[0] - a[0]).rem_euclid(std::f64::consts::FRAC_PI_2);
+            let (s, c) = yaw.sin_cos();
+            let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+            for q in &hull {
+                let l = [c * q[0] + s * q[1], -s * q[0] + c * q[1]];
+                for k in 0..2 {
+                    lo[k] = lo[k].min(l[k]);
+                    hi[k] = hi[k].max(l[k]);
+                }
+            }
+            let area = (hi[0] - lo[0]) * (hi[1] - lo[1]);
+            if best.is_none_or(|b| area < b.0 - 1e-12) {
+                let (mx, my) = (0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]));
+                best = Some((area, yaw, c * mx - s * my, s * mx + c * my, 0.5 * (hi[0] - lo[0]), 0.5 * (hi[1] - lo[1])));
+            }
+        }
+    }
+    match best {
+        Some((_, yaw, cx, cy, hx, hy)) => Obb3 {
+            center_m: [cx as f32, cy as f32, z_c],
+            half_extents_m: [hx as f32, hy as f32, z_h],
+            yaw_rad: yaw as f32,
+        },
+        None => Obb3 { center_m: aabb.center_m(), half_extents_m: aabb.size_m().map(|s| 0.5 * s), yaw_rad: 0.0 },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion, Vector3};
+
+    fn intr() -> Intrinsics {
+        Intrinsics { width: 640, height: 480, fx: 500.0, fy: 500.0, cx: 320.0, cy: 240.0 }
+    }
+
+    #[test]
+    fn backprojects_known_pixel_to_known_world_point() {
+        let intr = intr();
+        let (w, h) = (640usize, 480usize);
+        let mut depth = vec![0.0f32; w * h];
+        let mut color = vec![0u8; w * h * 3];
+        // Pixel (420, 140) at 2 m: camera point ((420-320)*2/500, (140-240)*2/500, 2) = (0.4, -0.4, 2).
+        let idx = 140 * w + 420;
+        depth[idx] = 2.0;
+        color[3 * idx..3 * idx + 3].copy_from_slice(&[10, 20, 30]);
+        // Invalid neighbours: NaN, out of range, zero.
+        depth[idx + 1] = f32::NAN;
+        depth[idx + 2] = 9.0;
+        depth[idx + 3] = 0.05;
+        // Camera 1 m up, looking along world +x (optical z -> world x, optical x -> world -y, optical y -> world -z).
+        let rot = nalgebra::Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0);
+        let q = UnitQuaternion::from_matrix(&rot);
+        let world_from_camera = Isometry3::from_parts(Translation3::new(0.0, 0.0, 1.0), q);
+        let cloud = backproject_pixels([idx, idx + 1, idx + 2, idx + 3, idx + 4].into_iter(), &intr, &depth, &color, &world_from_camera, 0.1, 6.0);
+        assert_eq!(cloud.len(), 1);
+        let p = Vector3::from(cloud.points_m[0].map(|v| v as f64));
+        assert!((p - Vector3::new(2.0, -0.4, 1.4)).norm() < 1e-5, "{p}");
+        assert_eq!(cloud.colors_rgb8[0], [10, 20, 30]);
+        // Out-of-image indices are skipped, not a panic.
+        let none = backproject_pixels([w * h + 5].into_iter(), &intr, &depth, &color, &world_from_camera, 0.1, 6.0);
+        assert!(none.is_empty());
+    }
+
+    #[test]
+    fn voxel_downsample_averages_per_voxel() {
+        let cloud = ColoredCloud {
+            points_m: vec![[0.01, 0.01, 0.01], [0.02, 0.02, 0.02], [0.11, 0.0, 0.0], [-0.01, 0.0, 0.0]],
+            colors_rgb8: vec![[0, 0, 0], [100, 100, 100], [7, 7, 7], [1, 2, 3]],
+        };
+        let d = voxel_downsample(&cloud, 0.05);
+        assert_eq!(d.len(), 3);
+        let i = d.points_m.iter().position(|p| (p[0] - 0.015).abs() < 1e-6).unwrap();
+        assert_eq!(d.colors_rgb8[i], [50, 50, 50]);
+        // Downsampling twice is a no-op on counts.
+        assert_eq!(voxel_downsample(&d, 0.05).len(), 3);
+    }
+
+    fn grid(origin: [f32; 3], n: usize, step: f32) -> Vec<[f32; 3]> {
+        let mut v = Vec::new();
+        for i in 0..n {
+            for j in 0..n {
+                v.push([origin[0] + i as f32 * step, origin[1] + j as f32 * step, origin[2]]);
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn dbscan_keeps_largest_cluster_and_drops_noise() {
+        let mut pts = grid([0.0; 3], 10, 0.025); // 100 points
+        pts.extend(grid([1.0, 0.0, 0.0], 6, 0.025)); // 36 points, separate
+        pts.push([5.0, 5.0, 5.0]); // noise
+        let keep = dbscan_largest_cluster(&pts, 0.075, 10);
+        assert_eq!(keep.len(), 100);
+        assert!(keep.iter().all(|&i| i < 100));
+        assert!(dbscan_largest_cluster(&pts[100..101], 0.075, 10).is_empty());
+    }
+
+    #[test]
+    fn nnratio_counts_share_with_neighbour_both_backends() {
+        let a = grid([0.0; 3], 10, 0.025);
+        let mut b = grid([0.125, 0.0, 0.0], 10, 0.025); // overlaps a's columns 5..9 -> 50%
+        b.push([9.0, 9.0, 9.0]);
+        for backend in [NnBackend::KdTree, NnBackend::BruteForce] {
+            let ib = PointIndex::build(&b, backend);
+            let r = nnratio(&a, &ib, 0.01);
+            assert!((r - 0.5).abs() < 1e-6, "{backend:?} {r}");
+            let ia = PointIndex::build(&a, backend);
+            assert!((nnratio(&b, &ia, 0.01) - 50.0 / 101.0).abs() < 1e-6);
+        }
+        assert_eq!(nnratio(&a, &PointIndex::build(&[], NnBackend::KdTree), 1.0), 0.0);
+        // The voxel hash gives the same ratios (points are voxel centres of 2.5 cm voxels).
+        let cloud = |pts: &[[f32; 3]]| ColoredCloud { points_m: pts.to_vec(), colors_rgb8: vec![[0; 3]; pts.len()] };
+        let shift = |pts: &[[f32; 3]]| pts.iter().map(|p| [p[0] + 0.0125, p[1] + 0.0125, p[2] + 0.0125]).collect::<Vec<_>>();
+        let (a, b) = (shift(&a), shift(&b));
+        let gb = VoxelGrid::from_cloud(&cloud(&b), 0.025);
+        assert!((gb.nnratio_of(&a, 0.01) - 0.5).abs() < 1e-6);
+        assert!((gb.nnratio_of(&a, 0.02) - 0.5).abs() < 1e-6, "{}", gb.nnratio_of(&a, 0.02));
+        let ga = VoxelGrid::from_cloud(&cloud(&a), 0.025);
+        assert!((ga.nnratio_of(&b, 0.02) - 50.0 / 101.0).abs() < 1e-6);
+        // Radius larger than a voxel: neighbours two cells away are found.
+        assert!(ga.has_neighbour(&[a[0][0] - 0.045, a[0][1], a[0][2]], 0.05));
+        assert!(!ga.has_neighbour(&[a[0][0] - 0.06, a[0][1], a[0][2]], 0.05));
+    }
+
+    #[test]
+    fn gravity_obb_recovers_yawed_rectangle() {
+        let yaw = 0.4f32;
+        let (s, c) = yaw.sin_cos();
+        let mut pts = Vec::new();
+        for i in 0..=40 {
+            for j in 0..=20 {
+                for z in [0.0f32, 0.5] {
+                    let (lx, ly) = (i as f32 * 0.025 - 0.5, j as f32 * 0.025 - 0.25);
+                    pts.push([2.0 + c * lx - s * ly, 1.0 + s * lx + c * ly, z]);
+                }
+            }
+        }
+        let obb = gravity_obb_of(&pts);
+        assert!((obb.yaw_rad - yaw).abs() < 1e-3, "{obb:?}");
+        assert!((obb.half_extents_m[0] - 0.5).abs() < 1e-3 && (obb.half_extents_m[1] - 0.25).abs() < 1e-3);
+        assert!((obb.center_m[0] - 2.0).abs() < 1e-3 && (obb.center_m[2] - 0.25).abs() < 1e-6);
+        let aabb = aabb_of(&pts);
+        assert!(aabbs_overlap(&aabb, &Aabb3 { min_m: [2.0, 1.0, 0.0], max_m: [2.1, 1.1, 0.1] }, 0.0));
+        assert!(!aabbs_overlap(&aabb, &Aabb3 { min_m: [9.0; 3], max_m: [9.5; 3] }, 0.1));
+    }
+}

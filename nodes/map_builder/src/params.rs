@@ -1,0 +1,220 @@
+//! Fusion parameters, with the paper's defaults, loadable from the ROS 2 params file
+//! `params/map_builder.yaml` (`map_builder: ros__parameters: ...`).
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+/// How nearest-neighbour queries against instance clouds are answered.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum NnBackend {
+    /// The instance's own voxel hash: a few O(1) look-ups per point, nothing to rebuild.
+    #[default]
+    VoxelHash,
+    /// A kiddo kd-tree per instance, built once and cached until the instance changes.
+    KdTree,
+    /// Exhaustive search over all points, rebuilt every query (what the paper's Python code does
+    /// with `faiss.IndexFlatL2`); only for benchmarking against the reference.
+    BruteForce,
+}
+
+/// Every threshold of the 3D instance fusion; units are in the names.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct FusionParams {
+    /// Voxel size of the instance clouds, m.
+    pub voxel_size_m: f32,
+    /// Depth below this is ignored, m.
+    pub min_depth_m: f32,
+    /// Depth above this is ignored, m.
+    pub max_depth_m: f32,
+    /// Detections with a smaller mask are ignored, pixels.
+    pub min_mask_area_px: usize,
+    /// Detections with a lower score are ignored.
+    pub min_score: f32,
+    /// Labels that are scene structure, not objects; their detections are dropped (case-insensitive).
+    pub background_classes: Vec<String>,
+    /// DBSCAN neighbourhood radius, m.
+    pub dbscan_eps_m: f32,
+    /// DBSCAN minimum neighbours (self included) for a core point.
+    pub dbscan_min_points: usize,
+    /// Detections with fewer points after DBSCAN are ignored.
+    pub detection_min_points: usize,
+    /// Neighbour radius of the volumetric overlap nnratio, m (the paper: the voxel size).
+    pub delta_nn_m: f32,
+    /// A detection joins its best instance when semantic + volumetric similarity exceeds this (0..2).
+    pub match_threshold: f32,
+    /// Merge and filter instances every this many frames (0 = only at the end).
+    pub refine_every_frames: usize,
+    /// Refinement merges two instances whose nnratio (either way) reaches this (0..1).
+    pub merge_overlap_min: f32,
+    /// ... and whose semantic similarity (1 + cos) / 2 reaches this (0.9 = cosine 0.8).
+    pub merge_semantic_min: f32,
+    /// Instances with fewer points are dropped at refinement.
+    pub obj_min_points: usize,
+    /// Instances fused from fewer detections are dropped at refinement.
+    pub obj_min_detections: u32,
+    /// Periodic refinement spares instances seen within this many frames (the final one spares none).
+    pub filter_grace_frames: usize,
+    /// Voxel size of the scene cloud kept for the occupancy grid, m.
+    pub scene_voxel_size_m: f32,
+    /// Scene cloud samples every n-th pixel in each direction (1 = all pixels).
+    pub scene_pixel_stride: usize,
+    /// Nearest-neighbour backend of nnratio (`voxel_hash`, `kd_tree`; `brute_force` only for benchmarks).
+    pub nn_backend: NnBackend,
+}
+
+impl Default for FusionParams {
+    fn default() -> Self {
+        Self {
+            voxel_size_m: 0.025,
+            min_depth_m: 0.1,
+            max_depth_m: 6.0,
+            min_mask_area_px: 100,
+            min_score: 0.0,
+            background_classes: ["wall", "floor", "ceiling"].map(String::from).to_vec(),
+            dbscan_eps_m: 0.075,
+            dbscan_min_points: 10,
+            detection_min_points: 16,
+            delta_nn_m: 0.025,
+            match_threshold: 1.2,
+            refine_every_frames: 25,
+            merge_overlap_min: 0.7,
+            merge_semantic_min: 0.9,
+            obj_min_points: 50,
+            obj_min_detections: 2,
+            filter_grace_frames: 25,
+            scene_voxel_size_m: 0.05,
+            scene_pixel_stride: 4,
+            nn_backend: NnBackend::VoxelHash,
+        }
+    }
+}
+
+/// Errors of loading or validating parameters.
+#[derive(Debug, thiserror::Error)]
+pub enum ParamsError {
+    /// The params file could not be read.
+    #[error("{path}: cannot read params: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// Cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The YAML does not parse or has a wrongly typed value.
+    #[error("{path}: invalid params YAML: {reason}")]
+    Yaml {
+        /// The file (or `<string>`).
+        path: String,
+        /// Parser message.
+        reason: String,
+    },
+    /// A value is out of its valid range.
+    #[error("invalid parameter {name}: {reason}")]
+    Invalid {
+        /// Parameter name.
+        name: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+impl FusionParams {
+    /// Parses the `map_builder: ros__parameters:` block of a ROS 2 params YAML; missing keys keep
+    /// their defaults, unknown keys are logged and ignored (the file may hold other nodes' keys).
+    pub fn from_ros_yaml(text: &str, path_for_errors: &str) -> Result<Self, ParamsError> {
+        let yaml_err = |reason: String| ParamsError::Yaml { path: path_for_errors.to_string(), reason };
+        let root: serde_yaml::Value = serde_yaml::from_str(text).map_err(|e| yaml_err(e.to_string()))?;
+        let block = root
+            .get("map_builder")
+            .and_then(|n| n.get("ros__parameters"))
+            .cloned()
+            .unwrap_or(serde_yaml::Value::Mapping(Default::default()));
+        if let (serde_yaml::Value::Mapping(given), Ok(serde_yaml::Value::Mapping(known))) =
+            (&block, serde_yaml::to_value(Self::default()))
+        {
+            for key in given.keys() {
+                if !known.contains_key(key) {
+                    tracing::warn!(?key, file = path_for_errors, "unknown map_builder parameter ignored");
+                }
+            }
+        }
+        let params: Self = serde_yaml::from_value(block).map_err(|e| yaml_err(e.to_string()))?;
+        params.validate()?;
+        Ok(params)
+    }
+
+    /// Reads and parses a ROS 2 params YAML file (see [`Self::from_ros_yaml`]).
+    pub fn load(path: &Path) -> Result<Self, ParamsError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ParamsError::Io { path: path.display().to_string(), source })?;
+        Self::from_ros_yaml(&text, &path.display().to_string())
+    }
+
+    /// Checks value ranges (positive sizes, ordered depth range, thresholds in range).
+    pub fn validate(&self) -> Result<(), ParamsError> {
+        let bad = |name, reason: &str| Err(ParamsError::Invalid { name, reason: reason.to_string() });
+        let positive = |v: f32| v.is_finite() && v > 0.0;
+        if !positive(self.voxel_size_m) {
+            return bad("voxel_size_m", "must be > 0");
+        }
+        if !positive(self.scene_voxel_size_m) {
+            return bad("scene_voxel_size_m", "must be > 0");
+        }
+        if !positive(self.dbscan_eps_m) {
+            return bad("dbscan_eps_m", "must be > 0");
+        }
+        if !positive(self.delta_nn_m) {
+            return bad("delta_nn_m", "must be > 0");
+        }
+        if !(self.min_depth_m >= 0.0 && self.max_depth_m > self.min_depth_m) {
+            return bad("max_depth_m", "need 0 <= min_depth_m < max_depth_m");
+        }
+        if !(0.0..=2.0).contains(&self.match_threshold) {
+            return bad("match_threshold", "must be in 0..2 (semantic + volumetric)");
+        }
+        if !(0.0..=1.0).contains(&self.merge_overlap_min) {
+            return bad("merge_overlap_min", "must be in 0..1");
+        }
+        if !(0.0..=1.0).contains(&self.merge_semantic_min) {
+            return bad("merge_semantic_min", "must be in 0..1");
+        }
+        if self.scene_pixel_stride == 0 {
+            return bad("scene_pixel_stride", "must be >= 1");
+        }
+        if self.dbscan_min_points == 0 {
+            return bad("dbscan_min_points", "must be >= 1");
+        }
+        Ok(())
+    }
+
+    /// True when `label` is one of the background classes.
+    pub fn is_background(&self, label: &str) -> bool {
+        self.background_classes.iter().any(|b| b.eq_ignore_ascii_case(label.trim()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_params_file_matches_defaults() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../params/map_builder.yaml");
+        let loaded = FusionParams::load(&path).unwrap();
+        assert_eq!(loaded, FusionParams::default());
+    }
+
+    #[test]
+    fn partial_yaml_keeps_defaults_and_validates() {
+        let p = FusionParams::from_ros_yaml("map_builder:\n  ros__parameters:\n    voxel_size_m: 0.05\n", "x").unwrap();
+        assert_eq!(p.voxel_size_m, 0.05);
+        assert_eq!(p.dbscan_min_points, 10);
+        let err = FusionParams::from_ros_yaml("map_builder:\n  ros__parameters:\n    max_depth_m: 0.0\n", "x").unwrap_err();
+        assert!(matches!(err, ParamsError::Invalid { name: "max_depth_m", .. }));
+        assert!(FusionParams::from_ros_yaml("map_builder: [", "x").is_err());
+    }
+}

@@ -1,0 +1,150 @@
+//! Fusion behaviour on synthetic RGB-D scenes rendered by ray casting (no networks, no bags).
+
+use map_builder::synth::SynthScene;
+use map_builder::{build_map, Fusion, FusionParams};
+use o3dsim_msgs::frame::Intrinsics;
+use o3dsim_msgs::map::Map;
+use perception::types::{Detection, Mask};
+
+fn intr(w: u32, h: u32) -> Intrinsics {
+    Intrinsics { width: w, height: h, fx: 0.8 * w as f64, fy: 0.8 * w as f64, cx: w as f64 / 2.0, cy: h as f64 / 2.0 }
+}
+
+/// The detection of ground-truth box `id` in `frame`, split in a left and a right half.
+fn split_detection(det: &Detection) -> [Detection; 2] {
+    let w = det.mask.width as usize;
+    let mid = (0.5 * (det.bbox_px[0] + det.bbox_px[2])) as usize;
+    let half = |left: bool| {
+        let bits = det.mask.bits.iter().enumerate().map(|(i, &b)| b && ((i % w) < mid) == left).collect();
+        Detection { mask: Mask { bits, ..det.mask.clone() }, ..det.clone() }
+    };
+    [half(true), half(false)]
+}
+
+#[test]
+fn two_detections_of_one_frame_both_merge_into_the_same_instance() {
+    let scene = SynthScene::living_room(2); // sofa, table
+    let intr = intr(320, 240);
+    let pose = SynthScene::orbit_pose(0, 8);
+    let frame0 = scene.render(&intr, &pose, 0, 0.0);
+    let frame1 = scene.render(&intr, &pose, 1, 0.0);
+    let dets0: Vec<Detection> = scene.gt_detections(&frame0, 100).into_iter().filter(|d| d.label == "table").collect();
+    assert_eq!(dets0.len(), 1, "table must be visible from pose 0");
+    let mut fusion = Fusion::new(FusionParams::default()).unwrap();
+    fusion.add_frame(&frame0, &dets0).unwrap();
+    assert_eq!(fusion.instances().len(), 1);
+    let halves = split_detection(&scene.gt_detections(&frame1, 100).into_iter().find(|d| d.label == "table").unwrap());
+    let report = fusion.add_frame(&frame1, &halves).unwrap();
+    assert_eq!((report.merged, report.created), (2, 0), "{report:?}");
+    let inst = &fusion.instances()[0];
+    assert_eq!(inst.num_detections(), 3);
+    let got: Vec<(u32, u32)> = inst.sources.iter().map(|s| (s.frame_index, s.detection_index)).collect();
+    assert_eq!(got, vec![(0, 0), (1, 0), (1, 1)]);
+    assert_eq!(inst.label_histogram.get("table"), Some(&3));
+}
+
+#[test]
+fn refinement_merges_duplicates_but_not_different_classes() {
+    let scene = SynthScene::living_room(3); // sofa, table, chair
+    let intr = intr(320, 240);
+    // match_threshold 2.0 can never be passed: every detection starts its own instance.
+    let params = FusionParams { match_threshold: 2.0, refine_every_frames: 0, obj_min_detections: 1, obj_min_points: 1, ..Default::default() };
+    let mut fusion = Fusion::new(params).unwrap();
+    for i in 0..2 {
+        let frame = scene.render(&intr, &SynthScene::orbit_pose(0, 8), i, 0.0);
+        let dets = scene.gt_detections(&frame, 100);
+        fusion.add_frame(&frame, &dets).unwrap();
+    }
+    let before = fusion.instances().len();
+    let objects_seen = before / 2;
+    assert!(objects_seen >= 2, "{before}");
+    fusion.refine(true);
+    assert_eq!(fusion.instances().len(), objects_seen);
+    for inst in fusion.instances() {
+        assert_eq!(inst.num_detections(), 2);
+        assert_eq!(inst.label_histogram.len(), 1, "{:?}", inst.label_histogram);
+    }
+}
+
+#[test]
+fn filter_drops_weak_instances_at_the_end() {
+    let scene = SynthScene::living_room(2);
+    let intr = intr(320, 240);
+    let frame = scene.render(&intr, &SynthScene::orbit_pose(0, 8), 0, 0.0);
+    let dets = scene.gt_detections(&frame, 100);
+    let (map, stats) = build_map([frame.clone()], |_| dets.clone(), &FusionParams::default(), |_| {}).unwrap();
+    // Seen once: every instance has 1 detection < obj_min_detections = 2.
+    assert!(map.instances.is_empty());
+    assert!(stats.filtered >= 1 && stats.skipped_background >= 1, "{stats:?}");
+    assert!(!map.scene.points_m.is_empty());
+}
+
+/// Builds the map of the synthetic living room from `n_views` views and checks it against the truth.
+fn check_accuracy(n_objects: usize, n_views: usize, depth_noise_m: f64) -> Map {
+    let scene = SynthScene::living_room(n_objects);
+    let intr = intr(320, 240);
+    let mut frames = 0;
+    let (map, stats) = build_map(
+        scene.frames(n_views, intr, depth_noise_m),
+        |f| scene.gt_detections(f, 100),
+        &FusionParams::default(),
+        |_| frames += 1,
+    )
+    .unwrap();
+    assert_eq!(frames, n_views);
+    let truth: Vec<_> = scene.objects().collect();
+    let mut matched = Vec::new();
+    for inst in &map.instances {
+        let counts: Vec<usize> = truth.iter().map(|b| inst.points_m.iter().filter(|p| b.contains(p, 0.05)).count()).collect();
+        let (best, &n) = counts.iter().enumerate().max_by_key(|(_, n)| **n).unwrap();
+        let purity = n as f64 / inst.points_m.len() as f64;
+        assert!(purity >= 0.9, "instance {} ({}) is only {:.2} one object: {counts:?}", inst.id, inst.label, purity);
+        assert_eq!(inst.label, truth[best].label, "instance {}", inst.id);
+        matched.push(truth[best].id);
+    }
+    matched.sort();
+    let n_matched = matched.len();
+    matched.dedup();
+    assert_eq!(matched.len(), n_matched, "two instances for one object: {matched:?} stats {stats:?}");
+    assert_eq!(map.instances.len(), truth.len(), "instances {:?} vs truth {}; stats {stats:?}",
+        map.instances.iter().map(|i| (&i.label, i.points_m.len(), i.num_detections)).collect::<Vec<_>>(), truth.len());
+    map
+}
+
+#[test]
+fn synthetic_room_instance_count_and_purity() {
+    let map = check_accuracy(6, 24, 0.0);
+    // Boxes are sensible: the table's gravity-aligned box is about 1.2 x 0.8 m and 0.75 m tall.
+    let table = map.instances_with_label("table").next().unwrap();
+    let s = table.obb.size_m();
+    let (long, short) = (s[0].max(s[1]), s[0].min(s[1]));
+    assert!((long - 1.2).abs() < 0.15 && (short - 0.8).abs() < 0.15 && (s[2] - 0.75).abs() < 0.1, "{s:?}");
+    assert!(map.embeddings("text").len() == map.instances.len());
+}
+
+#[test]
+fn synthetic_room_with_depth_noise_and_all_objects() {
+    check_accuracy(10, 32, 0.005);
+}
+
+#[test]
+fn map_from_fusion_survives_a_file_round_trip_and_renders() {
+    let scene = SynthScene::living_room(4);
+    let (map, _) = build_map(scene.frames(12, intr(240, 180), 0.0), |f| scene.gt_detections(f, 60), &FusionParams::default(), |_| {}).unwrap();
+    assert!(!map.instances.is_empty());
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("room.o3dsim");
+    map.save_atomic(&path).unwrap();
+    let back = Map::load(&path).unwrap();
+    assert_eq!(back, map);
+    let img = map_builder::render::render_top_down(&back, &Default::default());
+    assert!(img.width() > 100 && img.height() > 100);
+    // Set O3DSIM_TEST_OUT=dir to keep the PNG for a look.
+    if let Some(out) = std::env::var_os("O3DSIM_TEST_OUT") {
+        img.save(std::path::Path::new(&out).join("synthetic_top.png")).unwrap();
+    }
+    let markers = map_builder::viz::instance_markers(&back, 0);
+    assert_eq!(markers.markers.len(), 1 + 3 * back.instances.len());
+    let cloud = map_builder::viz::scene_cloud(&back, 0);
+    assert_eq!(cloud.width as usize, back.scene.points_m.len());
+}

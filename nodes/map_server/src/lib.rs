@@ -1,0 +1,429 @@
+//! map_server: the messages a loaded `.o3dsim` map is served as, and a reload-safe map state.
+//!
+//! From a [`Map`]: the scene cloud as `sensor_msgs/PointCloud2` (xyz + packed rgb, frame `map`),
+//! a `visualization_msgs/MarkerArray` (a DELETEALL first, then per instance a box in a distinct
+//! colour and a "chair #3" text label), the `o3dsim_msgs/InstanceArray`, and the
+//! `nav_msgs/OccupancyGrid` built by goal_planner. [`MapState`] keeps serving the previous map
+//! when a reload finds a corrupt file. No ROS I/O here; the node publishes what this builds.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use goal_planner::{Grid, GridParams, OccupancyLayer, PlanError};
+use o3dsim_msgs::map::{Map, MapFileError, MapInstance};
+use o3dsim_msgs::{ColorRGBA, Header, InstanceArray, Marker, MarkerArray, OccupancyGrid, Point, PointCloud2, Pose, Quaternion, Vector3};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+use tracing::{info, warn};
+
+/// Why a map could not be (re)loaded; the previously served map stays in place.
+#[derive(Debug, Error)]
+pub enum MapServerError {
+    /// The file is missing, truncated, corrupt or of an unsupported version.
+    #[error(transparent)]
+    MapFile(#[from] MapFileError),
+    /// `reload` was called before any successful `load`.
+    #[error("no map file loaded yet")]
+    NoMapLoaded,
+}
+
+/// How markers look (part of `params/map_server.yaml`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct MarkerParams {
+    /// Draw boxes as CUBE markers (true) or LINE_LIST wireframes (false).
+    pub solid_boxes: bool,
+    /// Wireframe line width, m.
+    pub line_width_m: f64,
+    /// Height of the label text, m.
+    pub text_height_m: f64,
+    /// Label height above the box top, m.
+    pub text_offset_m: f64,
+    /// Box opacity, 0..1.
+    pub box_alpha: f32,
+}
+
+impl Default for MarkerParams {
+    fn default() -> Self {
+        Self { solid_boxes: false, line_width_m: 0.02, text_height_m: 0.15, text_offset_m: 0.10, box_alpha: 0.9 }
+    }
+}
+
+/// Everything the map server node is configured with (`params/map_server.yaml`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct MapServerParams {
+    /// Map file loaded at start (empty = none).
+    pub map_path: String,
+    /// Frame of every published message (REP 105 `map`, z up).
+    pub frame_id: String,
+    /// Publish the inflated grid (true) or the raw one Nav2 expects (false).
+    pub publish_inflated_grid: bool,
+    /// Marker appearance.
+    pub markers: MarkerParams,
+    /// Occupancy grid construction (shared with goal_planner).
+    pub grid: GridParams,
+}
+
+impl Default for MapServerParams {
+    fn default() -> Self {
+        Self { map_path: String::new(), frame_id: "map".into(), publish_inflated_grid: false, markers: MarkerParams::default(), grid: GridParams::default() }
+    }
+}
+
+impl MapServerParams {
+    /// Parses the `ros__parameters` of `node_name` from a ROS 2 params YAML (missing keys keep
+    /// their defaults).
+    pub fn from_ros_yaml(text: &str, node_name: &str) -> Result<Self, serde_yaml::Error> {
+        let doc: serde_yaml::Value = serde_yaml::from_str(text)?;
+        match doc.get(node_name).and_then(|n| n.get("ros__parameters")) {
+            Some(v) => serde_yaml::from_value(v.clone()),
+            None => Ok(Self::default()),
+        }
+    }
+}
+
+/// A distinct, stable colour per instance id (golden-ratio hue steps, full saturation).
+pub fn instance_color(id: u32, alpha: f32) -> ColorRGBA {
+    let h = (f64::from(id) * 0.618_033_988_749_895).fract() * 6.0;
+    let (s, v) = (0.85, 0.95);
+    let c = v * s;
+    let x = c * (1.0 - ((h % 2.0) - 1.0).abs());
+    let (r, g, b) = match h as u32 {
+        0 => (c, x, 0.0),
+        1 => (x, c, 0.0),
+        2 => (0.0, c, x),
+        3 => (0.0, x, c),
+        4 => (x, 0.0, c),
+        _ => (c, 0.0, x),
+    };
+    let m = v - c;
+    ColorRGBA { r: (r + m) as f32, g: (g + m) as f32, b: (b + m) as f32, a: alpha }
+}
+
+/// The scene cloud as an XYZRGB `PointCloud2` (non-finite points dropped, so `is_dense` holds).
+pub fn scene_cloud_msg(map: &Map, header: Header) -> PointCloud2 {
+    let s = &map.scene;
+    let (pts, cols): (Vec<[f32; 3]>, Vec<[u8; 3]>) = s
+        .points_m
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| p.iter().all(|v| v.is_finite()))
+        .map(|(i, p)| (*p, s.colors_rgb8.get(i).copied().unwrap_or([200, 200, 200])))
+        .unzip();
+    PointCloud2::xyz_rgb(header, &pts, &cols)
+}
+
+/// The eight corners of an instance's box: the OBB when it has an extent, else the AABB, m.
+fn box_corners(inst: &MapInstance) -> Option<[[f64; 3]; 8]> {
+    let o = &inst.obb;
+    let use_obb = o.half_extents_m.iter().any(|h| *h > 0.0);
+    let (fp, z0, z1) = if use_obb {
+        let f = o.footprint_m();
+        (f, o.center_m[2] - o.half_extents_m[2], o.center_m[2] + o.half_extents_m[2])
+    } else {
+        let (a, b) = (inst.aabb.min_m, inst.aabb.max_m);
+        ([[a[0], a[1]], [b[0], a[1]], [b[0], b[1]], [a[0], b[1]]], a[2], b[2])
+    };
+    let mut out = [[0.0f64; 3]; 8];
+    for (k, c) in fp.iter().enumerate() {
+        out[k] = [f64::from(c[0]), f64::from(c[1]), f64::from(z0)];
+        out[k + 4] = [f64::from(c[0]), f64::from(c[1]), f64::from(z1)];
+    }
+    out.iter().flatten().all(|v| v.is_finite()).then_some(out)
+}
+
+/// Instance markers: a DELETEALL marker first (clears stale ones from a previous map), then per
+/// instance a box (ns `instance_boxes`, id = instance id) and a TEXT_VIEW_FACING label
+/// "label #id" (ns `instance_labels`). `highlight` draws one instance thicker with a `>` mark.
+/// Instances with non-finite geometry are skipped (logged).
+pub fn instance_markers(instances: &[MapInstance], header: &Header, params: &MarkerParams, highlight: Option<u32>) -> MarkerArray {
+    let mut markers = vec![Marker { header: header.clone(), action: Marker::DELETEALL, ..Marker::default() }];
+    let mut skipped = 0usize;
+    for inst in instances {
+        let Some(corners) = box_corners(inst) else {
+            skipped += 1;
+            continue;
+        };
+        let hl = highlight == Some(inst.id);
+        let color = instance_color(inst.id, params.box_alpha);
+        let id = i32::try_from(inst.id).unwrap_or(i32::MAX);
+        let mut bx = Marker {
+            header: header.clone(),
+            ns: "instance_boxes".into(),
+            id,
+            action: Marker::ADD,
+            color,
+            ..Marker::default()
+        };
+        if params.solid_boxes {
+            let (c, s) = (&inst.obb.center_m, inst.obb.size_m());
+            let size = if s.iter().any(|v| *v > 0.0) { s } else { inst.aabb.size_m() };
+            let center = if s.iter().any(|v| *v > 0.0) { *c } else { inst.aabb.center_m() };
+            bx.marker_type = Marker::CUBE;
+            bx.pose = Pose {
+                position: Point { x: f64::from(center[0]), y: f64::from(center[1]), z: f64::from(center[2]) },
+                orientation: Quaternion::from_yaw(f64::from(inst.obb.yaw_rad)),
+            };
+            bx.scale = Vector3 { x: f64::from(size[0]).max(0.01), y: f64::from(size[1]).max(0.01), z: f64::from(size[2]).max(0.01) };
+        } else {
+            bx.marker_type = Marker::LINE_LIST;
+            bx.scale = Vector3 { x: params.line_width_m * if hl { 3.0 } else { 1.0 }, y: 0.0, z: 0.0 };
+            const EDGES: [(usize, usize); 12] =
+                [(0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4), (1, 5), (2, 6), (3, 7)];
+            bx.points = EDGES
+                .iter()
+                .flat_map(|(a, b)| [corners[*a], corners[*b]])
+                .map(|p| Point { x: p[0], y: p[1], z: p[2] })
+                .collect();
+        }
+        let top = corners.iter().map(|c| c[2]).fold(f64::NEG_INFINITY, f64::max);
+        let (cx, cy) = (corners[..4].iter().map(|c| c[0]).sum::<f64>() / 4.0, corners[..4].iter().map(|c| c[1]).sum::<f64>() / 4.0);
+        let label = Marker {
+            header: header.clone(),
+            ns: "instance_labels".into(),
+            id,
+            marker_type: Marker::TEXT_VIEW_FACING,
+            action: Marker::ADD,
+            pose: Pose { position: Point { x: cx, y: cy, z: top + params.text_offset_m }, orientation: Quaternion::default() },
+            scale: Vector3 { x: 0.0, y: 0.0, z: params.text_height_m },
+            color: ColorRGBA { a: 1.0, ..color },
+            text: format!("{}{} #{}", if hl { "> " } else { "" }, inst.label, inst.id),
+            ..Marker::default()
+        };
+        markers.push(bx);
+        markers.push(label);
+    }
+    if skipped > 0 {
+        warn!(skipped, "instances with non-finite boxes left out of the markers");
+    }
+    MarkerArray { markers }
+}
+
+/// The map's `InstanceArray` with `header`.
+pub fn instance_array(map: &Map, header: Header) -> InstanceArray {
+    InstanceArray { header, instances: map.instances.iter().map(MapInstance::to_ros).collect() }
+}
+
+/// Builds the occupancy grid from the map's scene cloud (see goal_planner's [`Grid::from_points`]).
+pub fn build_grid(map: &Map, params: &GridParams) -> Result<Grid, PlanError> {
+    Grid::from_points(&map.scene.points_m, params)
+}
+
+/// The messages of one loaded map, built once per load.
+#[derive(Debug, Clone)]
+pub struct MapMessages {
+    /// Scene cloud.
+    pub cloud: PointCloud2,
+    /// Instance boxes and labels (DELETEALL first).
+    pub markers: MarkerArray,
+    /// Instance summaries.
+    pub instances: InstanceArray,
+    /// Occupancy grid, when the scene cloud allowed building one.
+    pub grid: Option<OccupancyGrid>,
+}
+
+/// A successfully loaded map with its grid and messages.
+#[derive(Debug, Clone)]
+pub struct ServedMap {
+    /// The file it came from.
+    pub path: PathBuf,
+    /// The map.
+    pub map: Map,
+    /// The occupancy grid (None when the scene cloud is empty or all NaN; see `grid_error`).
+    pub grid: Option<Grid>,
+    /// Why no grid could be built.
+    pub grid_error: Option<String>,
+    /// The messages to publish.
+    pub messages: MapMessages,
+}
+
+impl ServedMap {
+    /// Builds the grid and messages for `map` stamped `stamp_ns`. A grid failure is not fatal:
+    /// the cloud, markers and instances are still served.
+    pub fn build(path: PathBuf, map: Map, params: &MapServerParams, stamp_ns: i64) -> Self {
+        let header = Header::new(stamp_ns, params.frame_id.clone());
+        let (grid, grid_error) = match build_grid(&map, &params.grid) {
+            Ok(g) => (Some(g), None),
+            Err(e) => {
+                warn!(path = %path.display(), error = %e, "no occupancy grid for this map");
+                (None, Some(e.to_string()))
+            }
+        };
+        let layer = if params.publish_inflated_grid { OccupancyLayer::Inflated } else { OccupancyLayer::Raw };
+        let messages = MapMessages {
+            cloud: scene_cloud_msg(&map, header.clone()),
+            markers: instance_markers(&map.instances, &header, &params.markers, None),
+            instances: instance_array(&map, header.clone()),
+            grid: grid.as_ref().map(|g| g.to_occupancy_grid(header.clone(), layer)),
+        };
+        Self { path, map, grid, grid_error, messages }
+    }
+}
+
+/// The map being served. `load`/`reload` replace it only on success, so a corrupt new file
+/// leaves the previous map in service (the error is returned for the node to log/report).
+#[derive(Debug, Clone, Default)]
+pub struct MapState {
+    params: MapServerParams,
+    path: Option<PathBuf>,
+    current: Option<Arc<ServedMap>>,
+}
+
+impl MapState {
+    /// An empty state with `params`.
+    pub fn new(params: MapServerParams) -> Self {
+        Self { params, path: None, current: None }
+    }
+    /// The parameters.
+    pub fn params(&self) -> &MapServerParams {
+        &self.params
+    }
+    /// The map in service, if any.
+    pub fn current(&self) -> Option<&Arc<ServedMap>> {
+        self.current.as_ref()
+    }
+    /// Loads `path` (remembered for `reload`). On error the previous map stays in service.
+    pub fn load(&mut self, path: &Path, stamp_ns: i64) -> Result<Arc<ServedMap>, MapServerError> {
+        self.path = Some(path.to_path_buf());
+        let map = match Map::load(path) {
+            Ok(m) => m,
+            Err(e) => {
+                if self.current.is_some() {
+                    warn!(path = %path.display(), error = %e, "map reload failed; keeping the previous map");
+                }
+                return Err(e.into());
+            }
+        };
+        let served = Arc::new(ServedMap::build(path.to_path_buf(), map, &self.params, stamp_ns));
+        info!(
+            path = %path.display(),
+            instances = served.map.instances.len(),
+            scene_points = served.map.scene.points_m.len(),
+            "map loaded"
+        );
+        self.current = Some(served.clone());
+        Ok(served)
+    }
+    /// Reloads the last path given to `load`.
+    pub fn reload(&mut self, stamp_ns: i64) -> Result<Arc<ServedMap>, MapServerError> {
+        let path = self.path.clone().ok_or(MapServerError::NoMapLoaded)?;
+        self.load(&path, stamp_ns)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use o3dsim_msgs::map::{Aabb3, Obb3, SceneCloud};
+
+    fn inst(id: u32, label: &str, c: [f32; 3]) -> MapInstance {
+        MapInstance {
+            id,
+            label: label.into(),
+            label_histogram: [(label.to_string(), 3)].into_iter().collect(),
+            num_detections: 3,
+            points_m: vec![c],
+            colors_rgb8: vec![[255, 0, 0]],
+            centroid_m: c,
+            aabb: Aabb3 { min_m: [c[0] - 0.2, c[1] - 0.2, 0.0], max_m: [c[0] + 0.2, c[1] + 0.2, 0.8] },
+            obb: Obb3 { center_m: [c[0], c[1], 0.4], half_extents_m: [0.2, 0.3, 0.4], yaw_rad: 0.3 },
+            embeddings: Default::default(),
+            sources: Vec::new(),
+        }
+    }
+
+    fn toy_map() -> Map {
+        let mut scene = SceneCloud { voxel_size_m: 0.05, ..SceneCloud::default() };
+        for i in 0..40 {
+            for j in 0..40 {
+                scene.points_m.push([i as f32 * 0.05, j as f32 * 0.05, 0.0]);
+                scene.colors_rgb8.push([100, 100, 100]);
+            }
+        }
+        scene.points_m.push([f32::NAN, 0.0, 0.0]);
+        scene.colors_rgb8.push([0, 0, 0]);
+        Map { instances: vec![inst(3, "chair", [1.0, 1.0, 0.4]), inst(5, "table", [0.5, 1.5, 0.4])], scene, ..Map::default() }
+    }
+
+    #[test]
+    fn markers_start_with_deleteall_then_box_and_label() {
+        let m = toy_map();
+        let h = Header::new(7, "map");
+        let a = instance_markers(&m.instances, &h, &MarkerParams::default(), Some(5));
+        assert_eq!(a.markers[0].action, Marker::DELETEALL);
+        assert_eq!(a.markers.len(), 1 + 2 * 2);
+        let bx = &a.markers[1];
+        assert_eq!((bx.marker_type, bx.ns.as_str(), bx.id), (Marker::LINE_LIST, "instance_boxes", 3));
+        assert_eq!(bx.points.len(), 24);
+        assert_eq!(bx.header.frame_id, "map");
+        let label = &a.markers[2];
+        assert_eq!(label.marker_type, Marker::TEXT_VIEW_FACING);
+        assert_eq!(label.text, "chair #3");
+        assert!((label.pose.position.z - 0.9).abs() < 1e-6);
+        assert_eq!(a.markers[4].text, "> table #5");
+        assert_ne!(a.markers[1].color, a.markers[3].color, "distinct colours");
+        let solid = instance_markers(&m.instances, &h, &MarkerParams { solid_boxes: true, ..MarkerParams::default() }, None);
+        assert_eq!(solid.markers[1].marker_type, Marker::CUBE);
+        assert!((solid.markers[1].scale.y - 0.6).abs() < 1e-6);
+    }
+
+    #[test]
+    fn served_messages() {
+        let s = ServedMap::build("x.o3dsim".into(), toy_map(), &MapServerParams::default(), 9);
+        assert_eq!(s.messages.cloud.width, 1600, "NaN point dropped");
+        assert_eq!(s.messages.cloud.header.frame_id, "map");
+        assert_eq!(s.messages.cloud.point_step, 16);
+        assert_eq!(s.messages.instances.instances.len(), 2);
+        assert_eq!(s.messages.instances.instances[0].label, "chair");
+        let g = s.messages.grid.as_ref().unwrap();
+        assert_eq!(g.data.len(), (g.info.width * g.info.height) as usize);
+        assert!(g.data.contains(&0) && g.data.contains(&-1));
+        let empty = ServedMap::build("e".into(), Map::default(), &MapServerParams::default(), 0);
+        assert!(empty.grid.is_none() && empty.grid_error.is_some());
+        assert_eq!(empty.messages.markers.markers.len(), 1);
+    }
+
+    #[test]
+    fn reload_keeps_previous_map_when_file_is_corrupt() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("room.o3dsim");
+        toy_map().save_atomic(&path).unwrap();
+        let mut state = MapState::new(MapServerParams::default());
+        assert!(matches!(state.reload(0), Err(MapServerError::NoMapLoaded)));
+        state.load(&path, 1).unwrap();
+        let mut bytes = std::fs::read(&path).unwrap();
+        let n = bytes.len();
+        bytes[n - 3] ^= 0xff;
+        std::fs::write(&path, &bytes).unwrap();
+        let err = state.reload(2).unwrap_err();
+        assert!(err.to_string().contains("checksum") || err.to_string().contains("corrupt"), "{err}");
+        let cur = state.current().unwrap();
+        assert_eq!(cur.map.instances.len(), 2, "previous map still served");
+        std::fs::write(&path, b"junk").unwrap();
+        assert!(state.reload(3).is_err());
+        assert_eq!(state.current().unwrap().map.instances.len(), 2);
+        let mut m = toy_map();
+        m.instances.pop();
+        m.save_atomic(&path).unwrap();
+        state.reload(4).unwrap();
+        assert_eq!(state.current().unwrap().map.instances.len(), 1);
+    }
+
+    #[test]
+    fn params_yaml_matches_defaults() {
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../params/map_server.yaml")).unwrap();
+        assert_eq!(MapServerParams::from_ros_yaml(&text, "map_server").unwrap(), MapServerParams::default());
+    }
+
+    #[test]
+    fn colours_are_distinct() {
+        let cs: Vec<ColorRGBA> = (0..8).map(|i| instance_color(i, 1.0)).collect();
+        for i in 0..8 {
+            for j in i + 1..8 {
+                let d = (cs[i].r - cs[j].r).abs() + (cs[i].g - cs[j].g).abs() + (cs[i].b - cs[j].b).abs();
+                assert!(d > 0.1, "{i} vs {j}");
+            }
+        }
+    }
+}

@@ -1,0 +1,289 @@
+//! `o3dsim goal <map> "<phrase>"`: offline language goal. Loads an `.o3dsim` map, ranks its
+//! instances against the phrase (clip_query), builds the occupancy grid and plans a reachable
+//! goal next to the best match (goal_planner), prints instance, score, goal pose and path
+//! length, and optionally draws the grid, path and goal (`--png`) or exports the grid as a Nav2
+//! map_server YAML+PGM pair (`--export-grid`). No ROS needed.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use clip_query::{ClipQueryNodeParams, EmbeddingSpace, QueryError, QueryOutcome, TextEmbedder};
+use goal_planner::{GoalPlan, GoalPlanner, GoalPlannerNodeParams, Grid, OccupancyLayer, Pose2D, RenderMark, Target, TargetKind, TargetObject};
+use o3dsim_msgs::map::Map;
+
+/// Arguments of `o3dsim goal`.
+#[derive(Debug, clap::Args)]
+pub struct GoalArgs {
+    /// The `.o3dsim` map file.
+    pub map: PathBuf,
+    /// What to go to, e.g. "the sofa".
+    pub phrase: String,
+    /// Primitive: go_to, go_near, go_between, left_of, right_of, in_front_of, behind, face.
+    #[arg(long, default_value = "go_to")]
+    pub kind: String,
+    /// Second object phrase (go_between only), e.g. --and "the tv".
+    #[arg(long = "and")]
+    pub and_phrase: Option<String>,
+    /// Robot start "x,y,yaw" in map (m, m, rad); default: start_pose of the goal_planner params.
+    #[arg(long, allow_hyphen_values = true)]
+    pub start: Option<String>,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Draw the top-down grid, path and goal into this PNG.
+    #[arg(long)]
+    pub png: Option<PathBuf>,
+    /// Pixels per grid cell in the PNG.
+    #[arg(long, default_value_t = 4)]
+    pub png_scale: u32,
+    /// Write the raw grid as a Nav2 map_server pair: this YAML plus a PGM next to it.
+    #[arg(long)]
+    pub export_grid: Option<PathBuf>,
+    /// Embedding space: auto, clip, text or lexical (overrides clip_query params).
+    #[arg(long)]
+    pub space: Option<String>,
+    /// CLIP text tower ONNX (overrides clip_query params' clip_text_model_path).
+    #[arg(long)]
+    pub clip_text_model: Option<PathBuf>,
+    /// MiniLM model folder (overrides clip_query params' minilm_model_dir).
+    #[arg(long)]
+    pub minilm_dir: Option<PathBuf>,
+    /// Absolute match threshold for the chosen space (overrides the params).
+    #[arg(long)]
+    pub threshold: Option<f32>,
+    /// goal_planner params YAML (default: params/goal_planner.yaml when present).
+    #[arg(long)]
+    pub planner_params: Option<PathBuf>,
+    /// clip_query params YAML (default: params/clip_query.yaml when present).
+    #[arg(long)]
+    pub query_params: Option<PathBuf>,
+}
+
+/// Reads a ROS params file given explicitly (must exist) or at its default path (optional).
+fn read_params(given: &Option<PathBuf>, default: &str) -> Result<Option<String>> {
+    match given {
+        Some(p) => Ok(Some(std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?)),
+        None if Path::new(default).is_file() => Ok(Some(std::fs::read_to_string(default).with_context(|| format!("reading {default}"))?)),
+        None => Ok(None),
+    }
+}
+
+fn parse_start(s: &str) -> Result<Pose2D> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f64>().with_context(|| format!("--start: '{t}' is not a number")))
+        .collect::<Result<_>>()?;
+    match v.as_slice() {
+        [x, y] => Ok(Pose2D::new(*x, *y, 0.0)),
+        [x, y, yaw] => Ok(Pose2D::new(*x, *y, *yaw)),
+        _ => bail!("--start wants x,y[,yaw], got '{s}'"),
+    }
+}
+
+/// A perception text encoder seen through clip_query's trait.
+struct Encoder(Box<dyn perception::TextEncoder>);
+
+impl TextEmbedder for Encoder {
+    fn embed_texts(&self, texts: &[&str]) -> Result<Vec<Vec<f32>>, QueryError> {
+        self.0.embed(texts).map_err(|e| QueryError::Encoder(e.to_string()))
+    }
+}
+
+fn open_clip(path: &Option<PathBuf>) -> Result<Encoder> {
+    let p = path.as_ref().context("no CLIP text tower configured (--clip-text-model or clip_text_model_path)")?;
+    let enc = perception::ClipTextEncoder::open(p, 77, 2).with_context(|| format!("opening CLIP text tower {}", p.display()))?;
+    Ok(Encoder(Box::new(enc)))
+}
+
+fn open_text(map: &Map, clip: &Option<PathBuf>, minilm: &Option<PathBuf>) -> Result<Encoder> {
+    let model = clip_query::map_model(map, EmbeddingSpace::Text).unwrap_or("").to_lowercase();
+    if model.contains("clip") || model.contains("vit") {
+        return open_clip(clip);
+    }
+    if !(model.is_empty() || model.contains("minilm")) {
+        bail!("the map's text embeddings come from '{model}', for which no encoder is available here");
+    }
+    let enc = match minilm {
+        Some(d) => perception::MiniLmEncoder::open(d),
+        None => perception::MiniLmEncoder::open_default(),
+    }
+    .context("opening MiniLM")?;
+    Ok(Encoder(Box::new(enc)))
+}
+
+/// Picks the space and encoder; in `auto`, falls back to the lexical label match with a warning.
+fn choose(map: &Map, requested: Option<EmbeddingSpace>, clip: &Option<PathBuf>, minilm: &Option<PathBuf>, warnings: &mut Vec<String>) -> Result<(EmbeddingSpace, Option<Encoder>)> {
+    let has_clip = clip_query::map_has_space(map, EmbeddingSpace::Clip);
+    let has_text = clip_query::map_has_space(map, EmbeddingSpace::Text);
+    match requested {
+        Some(EmbeddingSpace::Clip) => Ok((EmbeddingSpace::Clip, Some(open_clip(clip)?))),
+        Some(EmbeddingSpace::Text) => Ok((EmbeddingSpace::Text, Some(open_text(map, clip, minilm)?))),
+        Some(EmbeddingSpace::Lexical) => Ok((EmbeddingSpace::Lexical, None)),
+        None => {
+            if has_clip && clip.is_some() {
+                match open_clip(clip) {
+                    Ok(e) => return Ok((EmbeddingSpace::Clip, Some(e))),
+                    Err(e) => warnings.push(format!("clip space unavailable: {e:#}")),
+                }
+            }
+            if has_text {
+                match open_text(map, clip, minilm) {
+                    Ok(e) => return Ok((EmbeddingSpace::Text, Some(e))),
+                    Err(e) => warnings.push(format!("text space unavailable: {e:#}")),
+                }
+            }
+            warnings.push("no text encoder available: falling back to the lexical label match (no synonyms)".into());
+            Ok((EmbeddingSpace::Lexical, None))
+        }
+    }
+}
+
+fn run_query(phrase: &str, map: &Map, space: EmbeddingSpace, enc: &Option<Encoder>, params: &clip_query::QueryParams) -> Result<QueryOutcome> {
+    let cands = clip_query::candidates(map, space);
+    Ok(match enc {
+        Some(e) => clip_query::query(phrase, space, e, &cands, params)?,
+        None => clip_query::rank_lexical(phrase, &cands, params),
+    })
+}
+
+/// Runs `o3dsim goal`.
+pub fn run(args: GoalArgs) -> Result<()> {
+    let map = Map::load(&args.map).with_context(|| format!("loading map {}", args.map.display()))?;
+    let kind: TargetKind = args.kind.parse()?;
+    let gp = match read_params(&args.planner_params, "params/goal_planner.yaml")? {
+        Some(t) => GoalPlannerNodeParams::from_ros_yaml(&t, "goal_planner").context("goal_planner params")?,
+        None => GoalPlannerNodeParams::default(),
+    };
+    let mut qp = match read_params(&args.query_params, "params/clip_query.yaml")? {
+        Some(t) => ClipQueryNodeParams::from_ros_yaml(&t, "clip_query").context("clip_query params")?,
+        None => ClipQueryNodeParams::default(),
+    };
+    if let Some(s) = &args.space {
+        qp.embedding_space = s.clone();
+    }
+    let clip_path = args.clip_text_model.clone().or_else(|| (!qp.clip_text_model_path.is_empty()).then(|| PathBuf::from(&qp.clip_text_model_path)));
+    let minilm_dir = args.minilm_dir.clone().or_else(|| (!qp.minilm_model_dir.is_empty()).then(|| PathBuf::from(&qp.minilm_model_dir)));
+    let mut warnings = Vec::new();
+    let (space, encoder) = choose(&map, qp.space()?, &clip_path, &minilm_dir, &mut warnings)?;
+    if let Some(t) = args.threshold {
+        match space {
+            EmbeddingSpace::Clip => qp.query.clip_threshold = t,
+            EmbeddingSpace::Text => qp.query.text_threshold = t,
+            EmbeddingSpace::Lexical => qp.query.lexical_threshold = t,
+        }
+    }
+
+    let mut phrases = vec![args.phrase.as_str()];
+    if kind == TargetKind::GoBetween {
+        phrases.push(args.and_phrase.as_deref().context("go_between needs --and \"<second object>\"")?);
+    }
+    let outcomes: Vec<QueryOutcome> = phrases.iter().map(|p| run_query(p, &map, space, &encoder, &qp.query)).collect::<Result<_>>()?;
+
+    let grid = Grid::from_map(&map, &gp.grid).context("building the occupancy grid")?;
+    if let Some(y) = &args.export_grid {
+        let f = goal_planner::write_map_server_files(&grid, y, OccupancyLayer::Raw)?;
+        warnings.push(format!("grid exported to {} + {}", f.yaml_path.display(), f.pgm_path.display()));
+    }
+    let start = match &args.start {
+        Some(s) => parse_start(s)?,
+        None => Pose2D::new(gp.start_pose[0], gp.start_pose[1], gp.start_pose[2]),
+    };
+    let planner = GoalPlanner::new(grid, gp.planner.clone())?;
+
+    let chosen: Option<Vec<&o3dsim_msgs::map::MapInstance>> =
+        outcomes.iter().map(|o| o.best().and_then(|b| map.instance(b.id))).collect();
+    let plan: Option<Result<GoalPlan, goal_planner::PlanError>> = chosen.as_ref().map(|insts| {
+        let objs: Vec<TargetObject<'_>> = insts.iter().map(|i| TargetObject::from_instance(i)).collect();
+        Target::new(kind, &objs).and_then(|t| planner.plan(Some(start), &t))
+    });
+
+    if let Some(png) = &args.png {
+        let marks: Vec<RenderMark> = map
+            .instances
+            .iter()
+            .map(|i| {
+                let c = map_server::instance_color(i.id, 1.0);
+                RenderMark { xy_m: [f64::from(i.centroid_m[0]), f64::from(i.centroid_m[1])], rgb: [c.r, c.g, c.b].map(|v| (v * 255.0) as u8) }
+            })
+            .collect();
+        let ok_plan = plan.as_ref().and_then(|p| p.as_ref().ok());
+        goal_planner::render_top_down(planner.grid(), ok_plan, &marks, args.png_scale)
+            .save(png)
+            .with_context(|| format!("writing {}", png.display()))?;
+    }
+
+    let g = planner.grid();
+    if args.json {
+        let plan_json = match &plan {
+            Some(Ok(p)) => serde_json::to_value(p)?,
+            _ => serde_json::Value::Null,
+        };
+        let error = match &plan {
+            None => Some(outcomes.iter().find(|o| !o.matched).map(|o| o.message.clone()).unwrap_or_default()),
+            Some(Err(e)) => Some(e.to_string()),
+            Some(Ok(_)) => None,
+        };
+        let out = serde_json::json!({
+            "map": args.map.display().to_string(),
+            "start": start,
+            "space": space.name(),
+            "queries": outcomes,
+            "plan": plan_json,
+            "grid": { "width_cells": g.width_cells(), "height_cells": g.height_cells(), "resolution_m": g.resolution_m(),
+                      "origin_xy_m": g.origin_xy_m(), "floor_z_m": g.floor_z_m(), "stats": g.stats() },
+            "warnings": warnings,
+            "error": error,
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        println!(
+            "map: {} ({} instances, spaces: {:?}); grid {}x{} cells at {} m, floor z {:.2} m",
+            args.map.display(),
+            map.instances.len(),
+            map.embedding_spaces(),
+            g.width_cells(),
+            g.height_cells(),
+            g.resolution_m(),
+            g.floor_z_m()
+        );
+        for w in &warnings {
+            println!("warning: {w}");
+        }
+        for o in &outcomes {
+            println!("query: {}", o.message);
+            let top: Vec<String> = o.ranked.iter().take(5).map(|r| format!("{} #{} {:.3}", r.label, r.id, r.score)).collect();
+            println!("  ranked ({} space, threshold {:.3}): {}", o.space, o.threshold, top.join(", "));
+        }
+        println!("start: x={:.2} y={:.2} yaw={:.2} rad", start.x_m, start.y_m, start.yaw_rad);
+        if let Some(Ok(p)) = &plan {
+            let names: Vec<String> = p
+                .instance_ids
+                .iter()
+                .map(|id| map.instance(*id).map_or(format!("#{id}"), |i| format!("{} #{}", i.label, i.id)))
+                .collect();
+            let score = outcomes.first().and_then(|o| o.best()).map_or(0.0, |b| b.score);
+            println!("instance: {} (score {score:.3})", names.join(" and "));
+            println!(
+                "goal ({}): x={:.3} y={:.3} yaw={:.3} rad ({:.1} deg) in map; {:.2} m from the object",
+                p.kind,
+                p.goal.x_m,
+                p.goal.y_m,
+                p.goal.yaw_rad,
+                p.goal.yaw_rad.to_degrees(),
+                p.goal_to_footprint_m
+            );
+            println!("path: {:.2} m along {} cells (8-connected, sqrt(2) per diagonal step)", p.path_length_m, p.path_cells.len());
+            for w in &p.warnings {
+                println!("warning: {w}");
+            }
+        }
+        if let Some(png) = &args.png {
+            println!("png: {}", png.display());
+        }
+    }
+    match plan {
+        None => bail!("{}", outcomes.iter().find(|o| !o.matched).map(|o| o.message.clone()).unwrap_or_default()),
+        Some(Err(e)) => Err(e).context("no goal published"),
+        Some(Ok(_)) => Ok(()),
+    }
+}

@@ -1,0 +1,243 @@
+//! Parameters of the perception pipeline, read from `params/perception.yaml`
+//! (ROS 2 parameter-file form: `perception: ros__parameters: ...`).
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{PerceptionError, Result};
+
+/// Which detector produces the boxes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum DetectorKind {
+    /// Closed-set CenterNet (COCO-80), the one real detector available here.
+    #[default]
+    Centernet,
+    /// Text-prompted Grounding DINO, prompted with the tagger's tags.
+    GroundingDino,
+    /// No detector: detections come from a simulator's instance image (see `gt` module).
+    GroundTruth,
+}
+
+/// Tagger (RAM-style multi-label classifier) settings.
+#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[serde(default)]
+pub struct TaggerParams {
+    /// ONNX model path (image -> tag logits); empty = no tagger.
+    pub model_path: String,
+    /// Tag list, one tag per line, index = logit index.
+    pub tags_path: String,
+    /// Square input side in pixels.
+    pub input_size_px: u32,
+    /// Sigmoid probability above which a tag is kept.
+    pub threshold: f32,
+    /// Tags never used as prompts, on top of the built-in wall/floor/ceiling/office.
+    pub drop_tags: Vec<String>,
+    /// Classes always added to the prompt.
+    pub add_classes: Vec<String>,
+}
+
+/// Grounding DINO settings.
+#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[serde(default)]
+pub struct GroundingDinoParams {
+    /// ONNX model path.
+    pub model_path: String,
+    /// BERT tokenizer.json (bert-base-uncased vocabulary).
+    pub tokenizer_path: String,
+    /// Input height in pixels.
+    pub input_height_px: u32,
+    /// Input width in pixels.
+    pub input_width_px: u32,
+    /// Maximum prompt length in tokens (the export's text length).
+    pub max_text_len: usize,
+}
+
+/// CenterNet settings.
+#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[serde(default)]
+pub struct CenternetParams {
+    /// ONNX model path.
+    pub model_path: String,
+    /// Class names, one a line, index = class id.
+    pub labels_path: String,
+    /// Square input side in pixels.
+    pub input_size_px: u32,
+    /// Minimum score kept (CenterNet scores are low: 0.3..0.55 on true objects).
+    pub score_threshold: f32,
+}
+
+/// SAM settings (image encoder + prompt decoder).
+#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[serde(default)]
+pub struct SamParams {
+    /// Image encoder ONNX path; empty = no SAM (box mask refined by depth).
+    pub encoder_path: String,
+    /// Prompt decoder ONNX path (official SAM export).
+    pub decoder_path: String,
+    /// Long side of the encoder input in pixels.
+    pub input_size_px: u32,
+}
+
+/// Image-embedding model settings (CLIP image tower or DINOv2).
+#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[serde(default)]
+pub struct ImageEmbedderParams {
+    /// ONNX model path; empty = role off.
+    pub model_path: String,
+    /// Square crop side in pixels fed to the model.
+    pub input_size_px: u32,
+    /// Shortest side after resize, before the centre crop.
+    pub resize_px: u32,
+}
+
+/// CLIP text tower settings.
+#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[serde(default)]
+pub struct ClipTextParams {
+    /// ONNX model path; empty = use MiniLM for text.
+    pub model_path: String,
+    /// Context length in tokens.
+    pub context_length: usize,
+}
+
+/// MiniLM sentence-encoder settings.
+#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[serde(default)]
+pub struct MinilmParams {
+    /// Folder with config.json, model.safetensors, tokenizer.json; empty = `$O3DSIM_MINILM_DIR`
+    /// or `<cache>/minilm`.
+    pub model_dir: String,
+    /// Whether to compute label text embeddings at all.
+    pub enabled: bool,
+}
+
+/// All perception parameters.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PerceptionParams {
+    /// Which detector to run.
+    pub detector: DetectorKind,
+    /// Minimum box score kept (Grounding DINO box threshold; CenterNet score threshold).
+    pub box_threshold: f32,
+    /// Minimum token score for a token to join a Grounding DINO phrase.
+    pub text_threshold: f32,
+    /// IoU above which the lower-scored of two boxes of one label is dropped.
+    pub nms_iou_threshold: f32,
+    /// Whether NMS also suppresses across labels.
+    pub nms_class_agnostic: bool,
+    /// Most detections kept per frame.
+    pub max_detections: usize,
+    /// Detections whose mask has fewer pixels are dropped.
+    pub min_mask_px: usize,
+    /// Depth band (metres) around the box's median depth kept in the depth-refined mask.
+    pub depth_band_m: f32,
+    /// Whether crops are box crops (the paper's run script) or mask crops on black.
+    pub embed_mask_crops: bool,
+    /// ONNX Runtime intra-op threads per session; 0 = runtime default.
+    pub intra_threads: usize,
+    /// Only these labels are kept (empty = all); matched after lower-casing.
+    pub keep_labels: Vec<String>,
+    /// Tagger role.
+    pub tagger: TaggerParams,
+    /// Text-prompted detector role.
+    pub grounding_dino: GroundingDinoParams,
+    /// Closed-set detector role.
+    pub centernet: CenternetParams,
+    /// Segmenter role.
+    pub sam: SamParams,
+    /// CLIP image tower role.
+    pub clip_image: ImageEmbedderParams,
+    /// CLIP text tower role.
+    pub clip_text: ClipTextParams,
+    /// DINOv2 role.
+    pub dinov2: ImageEmbedderParams,
+    /// MiniLM text role (used when no CLIP text tower is configured).
+    pub minilm: MinilmParams,
+    /// Folder that relative paths are resolved against (set by the loader, not the file).
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+}
+
+impl Default for PerceptionParams {
+    fn default() -> Self {
+        Self {
+            detector: DetectorKind::Centernet,
+            box_threshold: 0.40,
+            text_threshold: 0.32,
+            nms_iou_threshold: 0.5,
+            nms_class_agnostic: false,
+            max_detections: 50,
+            min_mask_px: 50,
+            depth_band_m: 0.35,
+            embed_mask_crops: false,
+            intra_threads: 0,
+            keep_labels: Vec::new(),
+            tagger: TaggerParams { input_size_px: 384, threshold: 0.68, ..Default::default() },
+            grounding_dino: GroundingDinoParams {
+                input_height_px: 800,
+                input_width_px: 1200,
+                max_text_len: 256,
+                ..Default::default()
+            },
+            centernet: CenternetParams {
+                model_path: "../shared/models/centernet/centernet_mobilenetv3_coco80.onnx".into(),
+                labels_path: "../shared/models/centernet/labels.txt".into(),
+                input_size_px: 512,
+                score_threshold: 0.25,
+            },
+            sam: SamParams { input_size_px: 1024, ..Default::default() },
+            clip_image: ImageEmbedderParams { input_size_px: 224, resize_px: 224, ..Default::default() },
+            clip_text: ClipTextParams { context_length: 77, ..Default::default() },
+            dinov2: ImageEmbedderParams { input_size_px: 224, resize_px: 256, ..Default::default() },
+            minilm: MinilmParams { enabled: true, ..Default::default() },
+            base_dir: PathBuf::from("."),
+        }
+    }
+}
+
+#[derive(Deserialize)]
+struct RosFile {
+    perception: RosNode,
+}
+
+#[derive(Deserialize)]
+struct RosNode {
+    ros__parameters: PerceptionParams,
+}
+
+impl PerceptionParams {
+    /// Parses ROS 2 parameter-file YAML; relative paths resolve against `base_dir`.
+    pub fn from_yaml_str(text: &str, base_dir: &Path) -> std::result::Result<Self, serde_yaml::Error> {
+        let file: RosFile = serde_yaml::from_str(text)?;
+        let mut params = file.perception.ros__parameters;
+        params.base_dir = base_dir.to_path_buf();
+        Ok(params)
+    }
+
+    /// Reads a parameter file; relative paths resolve against the folder above the file's
+    /// folder (the repository root for `params/perception.yaml`).
+    pub fn from_yaml_file(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| PerceptionError::Io { path: path.to_path_buf(), source })?;
+        let base = path
+            .parent()
+            .and_then(Path::parent)
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| PathBuf::from("."));
+        let base = if base.as_os_str().is_empty() { PathBuf::from(".") } else { base };
+        Self::from_yaml_str(&text, &base)
+            .map_err(|e| PerceptionError::Params { path: path.to_path_buf(), message: e.to_string() })
+    }
+
+    /// Resolves a configured path: `None` for an empty string (role off), absolute paths as
+    /// they are, relative ones against `base_dir`.
+    pub fn resolve(&self, configured: &str) -> Option<PathBuf> {
+        if configured.trim().is_empty() {
+            return None;
+        }
+        let p = Path::new(configured);
+        Some(if p.is_absolute() { p.to_path_buf() } else { self.base_dir.join(p) })
+    }
+}

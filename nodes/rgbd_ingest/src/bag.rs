@@ -1,0 +1,95 @@
+//! Offline ingestion: posed frames straight from a rosbag2 MCAP file, no DDS involved.
+
+use o3dsim_kit::bag::{BagReader, RawMessage};
+use o3dsim_msgs::frame::PosedFrame;
+use o3dsim_msgs::{CameraInfo, CompressedImage, Image, RosMessage, TFMessage};
+
+use crate::sync::{IngestTopics, SyncConfig, SyncInput, SyncStats, Synchronizer, WarningKind};
+use crate::IngestError;
+
+/// Decodes one raw bag (or DDS) message into a synchroniser input, by topic and type name.
+/// `Ok(None)` for topics ingestion does not use.
+pub fn input_from_raw(topics: &IngestTopics, topic: &str, type_name: &str, cdr: &[u8]) -> Result<Option<SyncInput>, o3dsim_msgs::CdrError> {
+    let is = |t: &str| !t.is_empty() && t == topic;
+    Ok(Some(if is(&topics.color) || is(&topics.color_compressed) {
+        if type_name == CompressedImage::TYPE_NAME {
+            SyncInput::CompressedColor(o3dsim_msgs::decode(cdr)?)
+        } else {
+            SyncInput::Color(o3dsim_msgs::decode::<Image>(cdr)?)
+        }
+    } else if is(&topics.depth) {
+        SyncInput::Depth(o3dsim_msgs::decode(cdr)?)
+    } else if is(&topics.camera_info) {
+        SyncInput::CameraInfo(o3dsim_msgs::decode::<CameraInfo>(cdr)?)
+    } else if is(&topics.tf_static) {
+        SyncInput::TfStatic(o3dsim_msgs::decode::<TFMessage>(cdr)?)
+    } else if is(&topics.tf) {
+        SyncInput::Tf(o3dsim_msgs::decode::<TFMessage>(cdr)?)
+    } else if is(&topics.instance_ids) {
+        SyncInput::InstanceIds(o3dsim_msgs::decode(cdr)?)
+    } else {
+        return Ok(None);
+    }))
+}
+
+/// Streaming iterator of the posed frames of a bag; see [`frames_from_bag`].
+pub struct BagFrames<'a> {
+    messages: Box<dyn Iterator<Item = Result<RawMessage, o3dsim_kit::bag::BagError>> + 'a>,
+    sync: Synchronizer,
+    ready: std::collections::VecDeque<PosedFrame>,
+    done: bool,
+}
+
+impl BagFrames<'_> {
+    /// Synchroniser counters so far (complete once the iterator is exhausted).
+    pub fn stats(&self) -> &SyncStats {
+        self.sync.stats()
+    }
+}
+
+impl Iterator for BagFrames<'_> {
+    type Item = Result<PosedFrame, IngestError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        loop {
+            if let Some(f) = self.ready.pop_front() {
+                return Some(Ok(f));
+            }
+            if self.done {
+                return None;
+            }
+            match self.messages.next() {
+                None => {
+                    self.done = true;
+                    self.ready.extend(self.sync.finish());
+                }
+                Some(Err(e)) => {
+                    self.done = true;
+                    return Some(Err(IngestError::Bag(e)));
+                }
+                Some(Ok(m)) => match input_from_raw(&self.sync.config().topics, &m.topic, &m.type_name, &m.data) {
+                    Ok(Some(input)) => self.ready.extend(self.sync.push(input)),
+                    Ok(None) => {}
+                    Err(e) => self.sync.count_warning(WarningKind::BadMessage, &format_args!("{} ({}): {e}", m.topic, m.type_name)),
+                },
+            }
+        }
+    }
+}
+
+/// Posed frames of a bag in stamp order, streamed (one decoded frame in memory at a time plus
+/// the synchroniser's queues). Default topics are the Azure Kinect driver's; a broken bag ends
+/// the iteration with an [`IngestError::Bag`] item after every frame before the break.
+pub fn frames_from_bag<'a>(bag: &'a BagReader, cfg: &SyncConfig) -> BagFrames<'a> {
+    BagFrames { messages: Box::new(bag.messages()), sync: Synchronizer::new(cfg.clone()), ready: Default::default(), done: false }
+}
+
+/// Every posed frame of a bag, collected, with the synchroniser's counters.
+pub fn collect_frames(bag: &BagReader, cfg: &SyncConfig) -> Result<(Vec<PosedFrame>, SyncStats), IngestError> {
+    let mut it = frames_from_bag(bag, cfg);
+    let mut out = Vec::new();
+    for f in it.by_ref() {
+        out.push(f?);
+    }
+    Ok((out, it.stats().clone()))
+}

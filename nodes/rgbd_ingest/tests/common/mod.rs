@@ -1,0 +1,75 @@
+//! Shared helpers of the DDS integration tests (run them under `shared/tools/netns-lo`).
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use o3dsim_kit::frames::{FrameSubscriber, ReceivedFrame};
+
+/// Repository root.
+pub fn repo_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// A child process killed (SIGTERM, then SIGKILL) when dropped.
+pub struct ChildGuard(pub Child, pub &'static str);
+
+impl ChildGuard {
+    /// Sends SIGTERM and waits up to 5 s; returns whether it exited by itself.
+    pub fn terminate(&mut self) -> bool {
+        let _ = Command::new("kill").arg("-TERM").arg(self.0.id().to_string()).status();
+        let end = Instant::now() + Duration::from_secs(5);
+        while Instant::now() < end {
+            if let Ok(Some(_)) = self.0.try_wait() {
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        false
+    }
+}
+
+impl Drop for ChildGuard {
+    fn drop(&mut self) {
+        if let Ok(None) = self.0.try_wait() {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}
+
+/// Starts the built `rgbd_ingest` node on `domain`, publishing frames on `service`.
+pub fn spawn_ingest(domain: u16, service: &str, extra: &[&str]) -> ChildGuard {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_rgbd_ingest"));
+    cmd.env("ROS_DOMAIN_ID", domain.to_string())
+        .env("RUST_LOG", std::env::var("RUST_LOG").unwrap_or_else(|_| "info".into()))
+        .arg("--ros-args")
+        .arg("--params-file")
+        .arg(repo_root().join("params/rgbd_ingest.yaml"))
+        .arg("-p")
+        .arg(format!("iceoryx_service:={service}"))
+        .args(extra)
+        .stdout(Stdio::inherit())
+        .stderr(Stdio::inherit());
+    ChildGuard(cmd.spawn().expect("spawning rgbd_ingest"), "rgbd_ingest")
+}
+
+/// Receives frames until `n` arrived or `timeout` passed.
+pub fn collect(sub: &FrameSubscriber, n: usize, timeout: Duration) -> Vec<ReceivedFrame> {
+    let end = Instant::now() + timeout;
+    let mut out = Vec::new();
+    while out.len() < n && Instant::now() < end {
+        match sub.recv_timeout(Duration::from_millis(100)) {
+            Ok(Some(f)) => out.push(f),
+            Ok(None) => {}
+            Err(e) => panic!("frame channel: {e}"),
+        }
+    }
+    out
+}
+
+/// A unique iceoryx2 service name for one test.
+pub fn service_name(tag: &str) -> String {
+    format!("o3dsim/test_{tag}_{}", std::process::id())
+}

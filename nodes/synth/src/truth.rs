@@ -1,0 +1,150 @@
+//! The ground truth of a generated scene as stored in `scene.json`.
+//!
+//! The object list uses the field names of the ReferIt3D scene files (`id`, `label`, `center`,
+//! `aabb_min`, `aabb_max`, `front_point`, `yaw_rad`), so `llm_bridge::scene::load_scene` reads a
+//! `scene.json` as it is, and `start` has the fields of its `Viewer`.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+use crate::layout::{Doorway, Layout};
+use crate::SynthError;
+
+/// One furniture object of the truth (map frame, z up, metres).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TruthObject {
+    /// Instance id, as in the `/semantic/instance_ids` image and the label table.
+    pub id: u32,
+    /// Class label.
+    pub label: String,
+    /// Centre of the axis-aligned box, m.
+    pub center: [f64; 3],
+    /// Same as `center` (the objects are solid primitives), under the name the brief uses.
+    pub centroid: [f64; 3],
+    /// Lower corner of the axis-aligned box, m.
+    pub aabb_min: [f64; 3],
+    /// Upper corner of the axis-aligned box, m.
+    pub aabb_max: [f64; 3],
+    /// Heading of the intrinsic front, rad, for objects that have one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub yaw_rad: Option<f64>,
+    /// A point on the front face (box centre pushed to the box edge along the front), m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub front_point: Option<[f64; 3]>,
+}
+
+impl TruthObject {
+    /// Distance in the floor plane from `xy` to the object's 2D box, m (0 inside).
+    pub fn distance_to_box_xy_m(&self, xy: [f64; 2]) -> f64 {
+        let dx = (self.aabb_min[0] - xy[0]).max(xy[0] - self.aabb_max[0]).max(0.0);
+        let dy = (self.aabb_min[1] - xy[1]).max(xy[1] - self.aabb_max[1]).max(0.0);
+        dx.hypot(dy)
+    }
+
+    /// Whether `p` lies in the box grown by `margin_m` on every side.
+    pub fn contains_m(&self, p: [f64; 3], margin_m: f64) -> bool {
+        (0..3).all(|k| p[k] >= self.aabb_min[k] - margin_m && p[k] <= self.aabb_max[k] + margin_m)
+    }
+}
+
+/// The robot's start: where egocentric words ("from the left") are measured from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StartPose {
+    /// Position of the camera in the map frame (floor x, y and the camera height), m.
+    pub position: [f64; 3],
+    /// Heading about z; the robot looks along +x of its frame, its left is +y.
+    pub yaw_rad: f64,
+}
+
+/// Everything `scene.json` holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SceneTruth {
+    /// Scene name (`synth_seed<N>`), the `scan_id` of ReferIt3D-style loaders.
+    pub scan_id: String,
+    /// Generator seed.
+    pub seed: u64,
+    /// World frame of every coordinate (`map`).
+    pub frame_id: String,
+    /// Inner room bounds in the floor plane, m: `[[x_min, y_min], [x_max, y_max]]`.
+    pub room_xy_m: [[f64; 2]; 2],
+    /// Floor-to-ceiling height, m.
+    pub wall_height_m: f64,
+    /// Wall openings.
+    pub doorways: Vec<Doorway>,
+    /// Robot start.
+    pub start: StartPose,
+    /// Floor footprints of every obstacle (walls and furniture), for reachability checks.
+    pub obstacles_xy_m: Vec<[[f64; 2]; 2]>,
+    /// Furniture objects.
+    pub objects: Vec<TruthObject>,
+    /// Frames in the bag.
+    pub num_frames: u32,
+    /// Image size, pixels.
+    pub image_size: [u32; 2],
+}
+
+impl SceneTruth {
+    /// Derives the truth from a layout (boxes from the parts, fronts from the headings).
+    pub fn from_layout(layout: &Layout, camera_height_m: f64, num_frames: u32, image_size: [u32; 2]) -> Self {
+        let objects = layout
+            .objects
+            .iter()
+            .map(|o| {
+                let (lo, hi) = layout.object_aabb_m(o);
+                let c = [(lo[0] + hi[0]) * 0.5, (lo[1] + hi[1]) * 0.5, (lo[2] + hi[2]) * 0.5];
+                let front_point = o.front_yaw_rad.map(|yaw| {
+                    // Walk from the centre along the heading to the box boundary.
+                    let (s, co) = yaw.sin_cos();
+                    let hx = (hi[0] - lo[0]) * 0.5;
+                    let hy = (hi[1] - lo[1]) * 0.5;
+                    let tx = if co.abs() > 1e-9 { hx / co.abs() } else { f64::INFINITY };
+                    let ty = if s.abs() > 1e-9 { hy / s.abs() } else { f64::INFINITY };
+                    let t = tx.min(ty);
+                    [c[0] + co * t, c[1] + s * t, c[2]]
+                });
+                TruthObject {
+                    id: o.id,
+                    label: o.label.clone(),
+                    center: c,
+                    centroid: c,
+                    aabb_min: lo,
+                    aabb_max: hi,
+                    yaw_rad: o.front_yaw_rad,
+                    front_point,
+                }
+            })
+            .collect();
+        let [w, d] = layout.room_size_m;
+        let [sx, sy, syaw] = layout.start_xy_yaw;
+        Self {
+            scan_id: format!("synth_seed{}", layout.seed),
+            seed: layout.seed,
+            frame_id: "map".into(),
+            room_xy_m: [[0.0, 0.0], [w, d]],
+            wall_height_m: layout.wall_height_m,
+            doorways: layout.doorways.clone(),
+            start: StartPose { position: [sx, sy, camera_height_m], yaw_rad: syaw },
+            obstacles_xy_m: layout.obstacles_xy_m(),
+            objects,
+            num_frames,
+            image_size,
+        }
+    }
+
+    /// The object with instance id `id`.
+    pub fn object(&self, id: u32) -> Option<&TruthObject> {
+        self.objects.iter().find(|o| o.id == id)
+    }
+
+    /// Reads `scene.json`.
+    pub fn load(path: &Path) -> Result<Self, SynthError> {
+        let text = std::fs::read_to_string(path).map_err(SynthError::io(path))?;
+        serde_json::from_str(&text).map_err(SynthError::json(path))
+    }
+
+    /// Writes `scene.json` (pretty, stable field order).
+    pub fn save(&self, path: &Path) -> Result<(), SynthError> {
+        let text = serde_json::to_string_pretty(self).map_err(SynthError::json(path))?;
+        std::fs::write(path, text + "\n").map_err(SynthError::io(path))
+    }
+}

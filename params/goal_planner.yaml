@@ -1,0 +1,28 @@
+# goal_planner: occupancy grid from the map's scene cloud + reachable goal next to the target.
+# Frames: map (REP 105, z up). Defaults match goal_planner::{GridParams, PlannerParams}.
+goal_planner:
+  ros__parameters:
+    map_frame: map                 # [frame] frame of the grid and of the goals sent to Nav2
+    robot_frame: base_link         # [frame] robot pose is looked up as TF map -> robot_frame
+    use_tf_start: true             # [bool] take the start from TF; false = always use start_pose
+    start_pose: [0.0, 0.0, 0.0]    # [m, m, rad] x, y, yaw used when TF is unavailable or disabled
+    grid:
+      resolution_m: 0.05           # [m] cell size
+      estimate_floor: true         # [bool] floor height = floor_percentile of point z (false: floor_z_m)
+      floor_percentile: 2.0        # [%] percentile of z taken as the floor height
+      floor_z_m: 0.0               # [m] fixed floor height when estimate_floor is false
+      floor_tolerance_m: 0.05      # [m] points within this of the floor are floor (free)
+      obstacle_min_height_m: 0.10  # [m] lower edge of the obstacle band above the floor
+      obstacle_max_height_m: 1.8   # [m] upper edge of the obstacle band (ceiling above is ignored)
+      min_obstacle_points: 1       # [points] obstacle points a cell needs to be occupied
+      robot_radius_m: 0.25         # [m] inflation radius (cells this close to an obstacle are blocked)
+      padding_m: 0.5               # [m] unknown margin around the cloud's bounds
+      hole_fill_iterations: 1      # [passes] unknown cells surrounded by free cells become free
+      hole_fill_min_free_neighbors: 5  # [cells, of 8] free neighbours needed to fill a hole
+      max_cells: 50000000          # [cells] refuse larger grids (far outlier points)
+    planner:
+      standoff_m: 0.0              # [m] go_to: minimum goal distance from the object's footprint
+      near_standoff_m: 0.5         # [m] go_near: minimum goal distance from the object's footprint
+      side_offset_m: 0.5           # [m] left_of/right_of/in_front_of/behind: gap beyond the object's extent
+      max_goal_distance_m: 1.0     # [m] goal farther than this from the target region = unreachable
+      start_search_radius_m: 1.0   # [m] blocked start: search this far for the nearest free cell

@@ -1,0 +1,42 @@
+# llm_bridge: spoken-style commands -> typed programs -> Nav2 goals (issue 8).
+llm_bridge:
+  ros__parameters:
+    backend: rules                  # rules | llm | rules_then_llm; rules is offline and deterministic
+    max_input_chars: 1000           # longer commands are rejected before any backend sees them
+    limits:
+      max_steps: 8                  # most steps in one command ("..., then ...")
+      max_description_chars: 64     # longest noun phrase accepted as a description
+      max_relations: 3              # most spatial relations on one reference
+      max_depth: 3                  # deepest anchor nesting ("the chair by the table under the window" = 2)
+      max_ordinal: 20               # largest "n-th from the left"
+    llm:
+      base_url: "http://127.0.0.1:8080/v1"   # OpenAI-compatible endpoint; https needs the crate feature `tls`
+      model: "gpt-4o-mini"          # model name sent in the request
+      api_key_env: "OPENAI_API_KEY" # env var holding the key; "" sends none (local servers)
+      timeout_s: 10.0               # whole-request timeout per attempt, seconds
+      max_retries: 2                # extra attempts on timeout, HTTP 5xx/429, garbage replies
+      retry_backoff_ms: 200         # pause before retry n is n x this
+      temperature: 0.0              # 0 = most repeatable programs
+      json_mode: true               # send response_format json_object (supported by OpenAI, vLLM, llama.cpp)
+      max_reply_bytes: 1048576      # larger replies are cut and rejected
+      max_input_chars: 1000         # same cap as above, for the LLM path
+    resolver:
+      policy: ask                   # ask = name candidates on ties (robot); best_guess = always answer (ReferIt3D)
+      tie_margin_m: 0.15            # runner-up within this cost of the best -> ambiguous (ask policy)
+      support_gap_m: 0.25           # "on": target bottom within this of the anchor top
+      vertical_slack_m: 0.1         # "above"/"below": how far boxes may reach into each other vertically
+      between_off_segment_weight: 2.0   # "between": cost per metre beyond the segment's ends
+      side_convention: observer_facing_front  # left/right of objects with a front, as seen facing it (Sr3D: 98% vs 94%)
+      side_sector_half_angle_rad: 1.0472    # left/right/front/behind hold within 60 deg of the side direction
+      distance: box                 # closest/farthest by box gap (Sr3D 99-100%) or center
+      loose_vertical: true          # "the box under the table" holds though the table's box reaches the floor
+    matcher:
+      threshold: 0.5                # label score needed to match (1 same, 0.9 label ends phrase, 0.7 phrase ends label, 0.6 same head noun)
+      variant_penalty: 0.08         # the literal label beats its plural/synonym variants when both exist
+    planner:
+      standoff_m: 0.5               # go_to: gap between the object's box and the goal
+      near_m: 1.0                   # go_near: looser gap
+      side_offset_m: 0.5            # go_left_of / go_right_of / go_in_front_of: gap beside the box
+    exec:
+      step_timeout_s: 120.0         # longest one step may drive before it fails as timed out
+      update_viewer: true           # egocentric words ("leftmost") are measured from where the previous step ended

@@ -1,0 +1,27 @@
+# map_server: serves an .o3dsim map as PointCloud2, MarkerArray, InstanceArray and OccupancyGrid.
+# Defaults match map_server::MapServerParams (grid: same keys as goal_planner.yaml).
+map_server:
+  ros__parameters:
+    map_path: ""                   # [path] .o3dsim file to load at start (reloaded on request; a corrupt file keeps the old map)
+    frame_id: map                  # [frame] frame of every published message
+    publish_inflated_grid: false   # [bool] publish the robot-radius-inflated grid (false: raw grid for Nav2)
+    markers:
+      solid_boxes: false           # [bool] CUBE markers (true) or LINE_LIST wireframes (false)
+      line_width_m: 0.02           # [m] wireframe line width
+      text_height_m: 0.15          # [m] label text height
+      text_offset_m: 0.10          # [m] label height above the box top
+      box_alpha: 0.9               # [0..1] box opacity
+    grid:
+      resolution_m: 0.05           # [m] cell size
+      estimate_floor: true         # [bool] floor height = floor_percentile of point z (false: floor_z_m)
+      floor_percentile: 2.0        # [%] percentile of z taken as the floor height
+      floor_z_m: 0.0               # [m] fixed floor height when estimate_floor is false
+      floor_tolerance_m: 0.05      # [m] points within this of the floor are floor (free)
+      obstacle_min_height_m: 0.10  # [m] lower edge of the obstacle band above the floor
+      obstacle_max_height_m: 1.8   # [m] upper edge of the obstacle band
+      min_obstacle_points: 1       # [points] obstacle points a cell needs to be occupied
+      robot_radius_m: 0.25         # [m] inflation radius (only used when publish_inflated_grid)
+      padding_m: 0.5               # [m] unknown margin around the cloud's bounds
+      hole_fill_iterations: 1      # [passes] unknown cells surrounded by free cells become free
+      hole_fill_min_free_neighbors: 5  # [cells, of 8] free neighbours needed to fill a hole
+      max_cells: 50000000          # [cells] refuse larger grids

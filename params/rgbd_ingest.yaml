@@ -1,0 +1,16 @@
+# rgbd_ingest parameters (defaults). Topics are the Azure Kinect ROS driver's; change them
+# with remapping: --ros-args -r /rgb/image_raw:=/camera/color/image_raw
+rgbd_ingest:
+  ros__parameters:
+    world_frame: map            # poses are world_from_camera in this frame
+    max_stamp_diff_ms: 10.0     # colour/depth (and instance id) pairing tolerance
+    tf_tolerance_ms: 50.0       # a TF lookup may use the nearest sample this far outside the data
+    tf_cache_s: 10.0            # dynamic TF history kept
+    queue_size: 10              # unpaired images / pairs waiting for TF kept per queue
+    drop_empty_depth: true      # drop frames whose depth has no valid pixel
+    compressed_color: false     # subscribe to /rgb/image_raw/compressed (jpeg/png) instead of /rgb/image_raw
+    instance_ids: true          # also match /semantic/instance_ids (simulator ground truth) when published
+    reliable_images: false      # best effort matches reliable and best-effort publishers
+    iceoryx_service: o3dsim/rgbd_frames   # same-machine zero-copy output ("" = off)
+    publish_rgbd_frame: false   # also publish o3dsim_msgs/RgbdFrame on ~/frames (DDS, large)
+    stats_period_s: 10.0

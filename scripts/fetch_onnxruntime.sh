@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# Fetch the ONNX Runtime shared library that `ort` (load-dynamic) opens at run time.
+#
+# Downloads the `onnxruntime` wheel from PyPI (no other package is installed) and
+# unpacks `onnxruntime/capi/libonnxruntime.so.*` into the cache folder, with a stable
+# symlink `libonnxruntime.so`. The perception crate looks there when ORT_DYLIB_PATH is
+# unset. Idempotent: does nothing when the library is already in place.
+#
+# Cache folder: $O3DSIM_CACHE/onnxruntime if O3DSIM_CACHE is set, else <repo>/.cache/onnxruntime.
+# Version: $ORT_VERSION (default 1.32.0; `ort` 2.0.0-rc.15 with api-31 needs >= 1.31).
+set -euo pipefail
+
+repo_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cache_root="${O3DSIM_CACHE:-$repo_root/.cache}"
+dest="$cache_root/onnxruntime"
+version="${ORT_VERSION:-1.32.0}"
+stamp="$dest/.version"
+
+if [[ -e "$dest/libonnxruntime.so" && -f "$stamp" && "$(cat "$stamp")" == "$version" ]]; then
+    echo "onnxruntime $version already at $dest/libonnxruntime.so"
+    exit 0
+fi
+
+mkdir -p "$dest"
+tmp="$(mktemp -d)"
+trap 'rm -rf "$tmp"' EXIT
+
+python3 -m pip download --quiet --no-deps --only-binary=:all: \
+    "onnxruntime==$version" -d "$tmp"
+wheel="$(ls "$tmp"/onnxruntime-*.whl | head -n1)"
+python3 - "$wheel" "$dest" <<'PY'
+import sys, zipfile, os, shutil
+wheel, dest = sys.argv[1], sys.argv[2]
+with zipfile.ZipFile(wheel) as zf:
+    names = [n for n in zf.namelist()
+             if n.startswith("onnxruntime/capi/libonnxruntime.so")]
+    if not names:
+        sys.exit(f"no onnxruntime/capi/libonnxruntime.so.* in {wheel}")
+    for n in names:
+        target = os.path.join(dest, os.path.basename(n))
+        with zf.open(n) as src, open(target, "wb") as out:
+            shutil.copyfileobj(src, out)
+        print("unpacked", target)
+PY
+lib="$(ls "$dest"/libonnxruntime.so.* | sort | tail -n1)"
+ln -sfn "$(basename "$lib")" "$dest/libonnxruntime.so"
+echo "$version" > "$stamp"
+echo "onnxruntime $version ready: $dest/libonnxruntime.so -> $(basename "$lib")"
