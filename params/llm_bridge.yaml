@@ -27,7 +27,7 @@ llm_bridge:
       vertical_slack_m: 0.1         # "above"/"below": how far boxes may reach into each other vertically
       between_off_segment_weight: 2.0   # "between": cost per metre beyond the segment's ends
       side_convention: observer_facing_front  # left/right of objects with a front, as seen facing it (Sr3D: 98% vs 94%)
-      side_sector_half_angle_rad: 1.0472    # left/right/front/behind hold within 60 deg of the side direction
+      side_sector_half_angle_rad: 1.0471975511965979  # pi/3: left/right/front/behind hold within 60 deg of the side direction
       distance: box                 # closest/farthest by box gap (Sr3D 99-100%) or center
       loose_vertical: true          # "the box under the table" holds though the table's box reaches the floor
     matcher:

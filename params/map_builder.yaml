@@ -6,6 +6,7 @@ map_builder:
     min_depth_m: 0.1             # ignore depth closer than this, m
     max_depth_m: 6.0             # ignore depth farther than this, m
     min_mask_area_px: 100        # ignore detections with a smaller mask, pixels
+    mask_sample_spacing_frac: 0.5  # sample mask pixels no denser than half a voxel at the median depth (0 = every pixel, as the paper)
     min_score: 0.0               # ignore detections scoring lower (the detector already thresholds)
     background_classes: [wall, floor, ceiling]  # structure labels dropped before fusion (case-insensitive)
     dbscan_eps_m: 0.075          # DBSCAN radius, m (paper: 0.075)

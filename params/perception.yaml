@@ -12,7 +12,7 @@ perception:
     min_mask_px: 50              # detections (and ground-truth ids) with smaller masks are dropped
     depth_band_m: 0.35           # without SAM: keep box pixels within this depth of the box's median depth
     embed_mask_crops: false      # false: embed box crops (paper's run script); true: masked crops on black
-    intra_threads: 0             # ONNX Runtime threads per session; 0 = runtime default
+    intra_threads: 1             # ONNX Runtime threads per session (1: no spinning thread pool on a shared 2-core box); 0 = runtime default
     keep_labels: []              # only these labels are kept; empty = all
 
     tagger:                      # RAM-style multi-label tagger, prompts Grounding DINO

@@ -277,7 +277,21 @@ def export_sam():
     save_ref("tiny_sam_encoder", {"image": {"pattern": list(x.shape)}},
              {"image_embeddings": e.numpy()})
 
-    # Decoder exactly as segment-anything's scripts/export_onnx_model.py does it.
+    # Decoder exactly as segment-anything's scripts/export_onnx_model.py does it, with the
+    # upstream fix to mask_postprocessing: slicing by int64 tensors keeps the crop size
+    # dynamic (the PyPI 1.0 `int(...)` slices bake the dummy orig_im_size into the graph).
+    import torch.nn.functional as F
+
+    def mask_postprocessing(self, masks, orig_im_size):
+        masks = F.interpolate(masks, size=(self.img_size, self.img_size), mode="bilinear",
+                              align_corners=False)
+        prepadded_size = self.resize_longest_image_size(orig_im_size, self.img_size).to(torch.int64)
+        masks = masks[..., : prepadded_size[0], : prepadded_size[1]]
+        orig_im_size = orig_im_size.to(torch.int64)
+        h, w = orig_im_size[0], orig_im_size[1]
+        return F.interpolate(masks, size=(h, w), mode="bilinear", align_corners=False)
+
+    SamOnnxModel.mask_postprocessing = mask_postprocessing
     onnx_model = SamOnnxModel(sam, return_single_mask=True)
     mask_input_size = [4 * emb, 4 * emb]
     dummy = {

@@ -8,6 +8,7 @@ pub mod cdr;
 pub mod frame;
 pub mod map;
 pub mod ros;
+pub mod srv;
 
 pub use cdr::{decode, encode, CdrError};
 pub use ros::*;

@@ -13,6 +13,8 @@
 //! [`rank_lexical`] is a separate, explicitly named label-word fallback for when no encoder is
 //! available at all (space `lexical`); it is not used by [`query`].
 
+#![warn(missing_docs)]
+
 use std::fmt;
 use std::str::FromStr;
 

@@ -13,6 +13,19 @@ use o3dsim_msgs::map::{Aabb3, Embedding, Map, MapInstance, ModelInfo, Obb3, Scen
 
 const DIM: usize = 384;
 
+/// On-CPU time of this thread (ns, `CLOCK_THREAD_CPUTIME_ID`): separates our work from time
+/// spent waiting for a core on a loaded machine.
+fn cpu_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime only writes the timespec we pass.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc == 0 {
+        ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+    } else {
+        0
+    }
+}
+
 fn percentile(v: &mut [f64], p: f64) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
     v[((p / 100.0) * (v.len() - 1) as f64).round() as usize]
@@ -24,7 +37,7 @@ fn word_vector(word: &str, noise_seed: u64, noise: f32) -> Vec<f32> {
     for b in word.bytes() {
         h = (h ^ u64::from(b)).wrapping_mul(0x100000001b3);
     }
-    let mut next = |s: &mut u64| {
+    let next = |s: &mut u64| {
         *s = s.wrapping_add(0x9e3779b97f4a7c15);
         let mut z = *s;
         z = (z ^ (z >> 30)).wrapping_mul(0xbf58476d1ce4e5b9);
@@ -147,11 +160,13 @@ fn bench_flood_2000() {
     let mask_ms = t.elapsed().as_secs_f64() * 1e3;
     let start = Some(Pose2D::new(50.05, 50.05, 0.0));
     let mut times = Vec::new();
+    let mut cpu = Vec::new();
     let mut reached = 0;
     for _ in 0..10 {
-        let t = Instant::now();
+        let (t, c) = (Instant::now(), cpu_ns());
         let r = planner.flood(start).expect("flood");
         times.push(t.elapsed().as_secs_f64() * 1e3);
+        cpu.push((cpu_ns() - c) as f64 / 1e6);
         reached = r.reachable_cells();
     }
     let pts = [[95.0f32, 95.0, 0.5]];
@@ -161,9 +176,10 @@ fn bench_flood_2000() {
     let plan_ms = t.elapsed().as_secs_f64() * 1e3;
     println!("grid 2000x2000 (4.0 Mcells, 0.05 m): distance transform + inflation {edt_ms:.1} ms, traversable mask {mask_ms:.1} ms");
     println!(
-        "flood 8-connected Dijkstra (bucket queue) from centre: p50 {:.1} ms, min {:.1} ms over 10 runs; {} cells reached",
+        "flood 8-connected Dijkstra (bucket queue) from centre: wall p50 {:.1} ms (min {:.1}), on-CPU p50 {:.1} ms, 10 runs; {} cells reached",
         percentile(&mut times.clone(), 50.0),
         times.iter().cloned().fold(f64::INFINITY, f64::min),
+        percentile(&mut cpu.clone(), 50.0),
         reached
     );
     println!(
@@ -189,11 +205,12 @@ fn bench_query_to_goal(map: &Map) {
     let starts = [Pose2D::new(2.5, 2.5, 0.0), Pose2D::new(4.0, 6.0, 1.0), Pose2D::new(8.0, 3.5, 3.0), Pose2D::new(6.0, 7.0, -1.0)];
     let params = QueryParams { text_threshold: 0.5, ..QueryParams::default() };
     let mut times = Vec::new();
+    let mut cpu = Vec::new();
     let (mut ok, mut no_match, mut unreachable) = (0, 0, 0);
     for it in 0..400 {
         let phrase = phrases[it % phrases.len()];
         let start = starts[(it / phrases.len()) % starts.len()];
-        let t = Instant::now();
+        let (t, c) = (Instant::now(), cpu_ns());
         let cands: Vec<Candidate<'_>> = clip_query::candidates(map, EmbeddingSpace::Text);
         let outcome = clip_query::query(phrase, EmbeddingSpace::Text, &ToyEncoder, &cands, &params).expect("query");
         if let Some(best) = outcome.best() {
@@ -206,13 +223,16 @@ fn bench_query_to_goal(map: &Map) {
             no_match += 1;
         }
         times.push(t.elapsed().as_secs_f64() * 1e3);
+        cpu.push((cpu_ns() - c) as f64 / 1e6);
     }
     println!(
-        "query -> goal (rank {} instances + flood + goal), 400 runs: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms; {ok} goals, {no_match} no-match ('unicorn'), {unreachable} unreachable",
+        "query -> goal (rank {} instances + flood + goal), 400 runs: wall p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms; on-CPU p50 {:.2} ms, p99 {:.2} ms; {ok} goals, {no_match} no-match ('unicorn'), {unreachable} unreachable",
         map.instances.len(),
         percentile(&mut times.clone(), 50.0),
         percentile(&mut times.clone(), 99.0),
-        times.iter().cloned().fold(0.0, f64::max)
+        times.iter().cloned().fold(0.0, f64::max),
+        percentile(&mut cpu.clone(), 50.0),
+        percentile(&mut cpu.clone(), 99.0)
     );
 }
 
@@ -223,6 +243,16 @@ fn main() {
         if let Some(path) = args.get(i + 1) {
             map.save_atomic(path).expect("write map");
             println!("wrote synthetic map to {path}");
+        }
+    }
+    if let Some(i) = args.iter().position(|a| a == "--png") {
+        if let Some(path) = args.get(i + 1) {
+            let grid = Grid::from_map(&map, &GridParams::default()).expect("grid");
+            let planner = GoalPlanner::new(grid, PlannerParams::default()).expect("planner");
+            let sofa = map.instances.iter().find(|i| i.label == "sofa").expect("sofa");
+            let plan = planner.plan(Some(Pose2D::new(8.0, 3.5, 3.1)), &Target::go_to(TargetObject::from_instance(sofa))).expect("plan");
+            goal_planner::render_top_down(planner.grid(), Some(&plan), &[], 4).save(path).expect("png");
+            println!("drew go_to sofa from (8.0, 3.5) to {path}: goal {:?}, path {:.2} m", plan.goal, plan.path_length_m);
         }
     }
     bench_flood_2000();

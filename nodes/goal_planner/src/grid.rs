@@ -116,10 +116,10 @@ impl Grid {
         drop(zs);
 
         let res = params.resolution_m;
-        let origin_xy_m = [
-            ((min_xy[0] - params.padding_m) / res).floor() * res,
-            ((min_xy[1] - params.padding_m) / res).floor() * res,
-        ];
+        // Snapped to whole cells (grids of one map line up across reloads), rounded to 1 µm so
+        // the YAML origin reads -0.6 rather than -0.6000000000000001.
+        let snap = |v: f64| ((v / res).floor() * res * 1e6).round() / 1e6;
+        let origin_xy_m = [snap(min_xy[0] - params.padding_m), snap(min_xy[1] - params.padding_m)];
         let w = (((max_xy[0] + params.padding_m - origin_xy_m[0]) / res).floor() as u64 + 1).max(1);
         let h = (((max_xy[1] + params.padding_m - origin_xy_m[1]) / res).floor() as u64 + 1).max(1);
         if w.saturating_mul(h) > params.max_cells || w > u64::from(u32::MAX) || h > u64::from(u32::MAX) {

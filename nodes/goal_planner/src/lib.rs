@@ -7,6 +7,8 @@
 //! `nav_msgs/OccupancyGrid`, Nav2 map_server YAML+PGM export and a top-down PNG.
 //! No ROS I/O here; the node wires TF, parameters and topics.
 
+#![warn(missing_docs)]
+
 mod error;
 mod export;
 mod grid;

@@ -213,8 +213,12 @@ impl GoalPlan {
 pub struct Reachability {
     start_pose: Pose2D,
     start_cell: [u32; 2],
+    /// Costs (70 per straight, 99 per diagonal step) in padded indices, u32::MAX = unreachable.
     cost: Vec<u32>,
+    /// Move index that reached each padded cell.
     parent: Vec<u8>,
+    /// Grid width in cells (padded rows are this + 2).
+    width_cells: usize,
     reachable_cells: usize,
     warnings: Vec<String>,
 }
@@ -236,9 +240,11 @@ impl Reachability {
     pub fn warnings(&self) -> &[String] {
         &self.warnings
     }
-    /// Whether a row-major cell index is reachable.
+    /// Whether a row-major grid cell index is reachable.
     pub fn is_reachable(&self, index: usize) -> bool {
-        self.cost.get(index).is_some_and(|c| *c != u32::MAX)
+        let w = self.width_cells;
+        let p = (index / w + 1) * (w + 2) + index % w + 1;
+        self.cost.get(p).is_some_and(|c| *c != u32::MAX)
     }
 }
 
@@ -248,6 +254,9 @@ pub struct GoalPlanner {
     grid: Grid,
     params: PlannerParams,
     passable: Vec<bool>,
+    /// `passable` with a one-cell non-passable border, (w+2) x (h+2): the flood needs no bounds
+    /// checks or divisions.
+    padded: Vec<bool>,
 }
 
 /// Geometry of a target object on the grid.
@@ -324,7 +333,12 @@ impl GoalPlanner {
         if !passable.iter().any(|p| *p) {
             warn!("occupancy grid has no traversable cell");
         }
-        Ok(Self { grid, params, passable })
+        let (w, h) = (grid.width_cells() as usize, grid.height_cells() as usize);
+        let mut padded = vec![false; (w + 2) * (h + 2)];
+        for r in 0..h {
+            padded[(r + 1) * (w + 2) + 1..(r + 1) * (w + 2) + 1 + w].copy_from_slice(&passable[r * w..(r + 1) * w]);
+        }
+        Ok(Self { grid, params, passable, padded })
     }
     /// The grid.
     pub fn grid(&self) -> &Grid {
@@ -367,51 +381,58 @@ impl GoalPlanner {
             cell
         };
         let (cost, parent, reachable_cells) = self.dijkstra(g.index(start_cell));
-        Ok(Reachability { start_pose, start_cell, cost, parent, reachable_cells, warnings })
+        let width_cells = g.width_cells() as usize;
+        Ok(Reachability { start_pose, start_cell, cost, parent, width_cells, reachable_cells, warnings })
     }
 
+    /// Padded index of a grid index.
+    fn pad(&self, i: usize) -> usize {
+        let w = self.grid.width_cells() as usize;
+        (i / w + 1) * (w + 2) + i % w + 1
+    }
+    /// Grid index of a padded index (inside the border).
+    fn unpad(&self, p: usize) -> usize {
+        let pw = self.grid.width_cells() as usize + 2;
+        (p / pw - 1) * (pw - 2) + p % pw - 1
+    }
+
+    /// Bucket-queue Dijkstra over the padded mask from grid index `start`; costs and parents are
+    /// in padded indices.
     fn dijkstra(&self, start: usize) -> (Vec<u32>, Vec<u8>, usize) {
-        let g = &self.grid;
-        let (w, h) = (g.width_cells() as i64, g.height_cells() as i64);
-        let n = self.passable.len();
+        let pw = self.grid.width_cells() as isize + 2;
+        let pp = &self.padded;
+        let n = pp.len();
         let mut cost = vec![u32::MAX; n];
         let mut parent = vec![NO_PARENT; n];
         let mut buckets: Vec<Vec<u32>> = (0..BUCKETS).map(|_| Vec::new()).collect();
-        cost[start] = 0;
-        buckets[0].push(start as u32);
+        let s = self.pad(start);
+        cost[s] = 0;
+        buckets[0].push(s as u32);
         let mut pending = 1usize;
         let mut reached = 0usize;
         let mut d: u32 = 0;
-        let offsets: [i64; 8] = MOVES.map(|(dc, dr)| i64::from(dr) * w + i64::from(dc));
+        let offsets: [isize; 8] = MOVES.map(|(dc, dr)| dr as isize * pw + dc as isize);
         while pending > 0 {
             let b = d as usize % BUCKETS;
-            while let Some(iu) = buckets[b].pop() {
-                pending -= 1;
+            let mut bucket = std::mem::take(&mut buckets[b]);
+            // Steps cost 70 or 99 < BUCKETS, so nothing is pushed into bucket `b` while it drains.
+            for &iu in &bucket {
                 let i = iu as usize;
                 if cost[i] != d {
                     continue;
                 }
                 reached += 1;
-                let (col, row) = (i as i64 % w, i as i64 / w);
-                let interior = col > 0 && row > 0 && col < w - 1 && row < h - 1;
-                for (m, &(dc, dr)) in MOVES.iter().enumerate() {
-                    if !interior {
-                        let (c2, r2) = (col + i64::from(dc), row + i64::from(dr));
-                        if c2 < 0 || r2 < 0 || c2 >= w || r2 >= h {
-                            continue;
-                        }
-                    }
-                    let j = (i as i64 + offsets[m]) as usize;
-                    if !self.passable[j] {
+                for (m, &off) in offsets.iter().enumerate() {
+                    let j = i.wrapping_add(off as usize);
+                    if !pp[j] {
                         continue;
                     }
                     let step = if m < 4 {
                         COST_STRAIGHT
                     } else {
                         // No corner cutting: both straight neighbours must be passable.
-                        let a = (i as i64 + i64::from(dc)) as usize;
-                        let b2 = (i as i64 + i64::from(dr) * w) as usize;
-                        if !(self.passable[a] && self.passable[b2]) {
+                        let (dc, dr) = MOVES[m];
+                        if !(pp[i.wrapping_add(dc as usize)] && pp[i.wrapping_add((dr as isize * pw) as usize)]) {
                             continue;
                         }
                         COST_DIAGONAL
@@ -425,6 +446,9 @@ impl GoalPlanner {
                     }
                 }
             }
+            pending -= bucket.len();
+            bucket.clear();
+            buckets[b] = bucket;
             d += 1;
         }
         (cost, parent, reached)
@@ -555,7 +579,7 @@ impl GoalPlanner {
             TargetKind::Behind => (offset_point(view), 0.0, false),
             TargetKind::Face => unreachable!("handled above"),
         };
-        let reachable = |i: usize| reach.cost[i] != u32::MAX;
+        let reachable = |i: usize| reach.cost[self.pad(i)] != u32::MAX;
         let pick = |standoff: f64| {
             self.nearest_cell(target_xy, None, |i| {
                 reachable(i) && (standoff <= 0.0 || fp.distance_m(g.cell_center_m(g.cell_of_index(i))) >= standoff)
@@ -627,16 +651,16 @@ impl GoalPlanner {
 
     fn backtrack(&self, reach: &Reachability, goal: usize) -> Vec<[u32; 2]> {
         let g = &self.grid;
-        let w = i64::from(g.width_cells());
+        let pw = g.width_cells() as isize + 2;
         let mut out = vec![g.cell_of_index(goal)];
-        let mut i = goal as i64;
-        while let Some(&m) = reach.parent.get(i as usize) {
-            if m == NO_PARENT {
+        let mut p = self.pad(goal);
+        while let Some(&m) = reach.parent.get(p) {
+            if m == NO_PARENT || out.len() > reach.parent.len() {
                 break;
             }
             let (dc, dr) = MOVES[m as usize];
-            i -= i64::from(dr) * w + i64::from(dc);
-            out.push(g.cell_of_index(i as usize));
+            p = p.wrapping_sub((dr as isize * pw + dc as isize) as usize);
+            out.push(g.cell_of_index(self.unpad(p)));
         }
         out.reverse();
         out

@@ -310,6 +310,9 @@ fn language_primitives() {
     let chair_o = object(1, "chair", &chair);
     let sofa_o = object(2, "sofa", &sofa);
     let reach = planner.flood(Some(start)).unwrap();
+    assert!(reach.is_reachable(planner.grid().index(reach.start_cell())));
+    assert!(!reach.is_reachable(planner.grid().index(planner.grid().cell_of(3.0, 3.0).unwrap())));
+    assert!(reach.reachable_cells() > 100 * 100);
     let go = |kind: TargetKind, objs: &[TargetObject<'_>]| planner.plan_from(&reach, &Target::new(kind, objs).unwrap()).unwrap();
 
     let left = go(TargetKind::LeftOf, &[chair_o]);

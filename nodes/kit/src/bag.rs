@@ -169,19 +169,14 @@ impl BagReader {
     pub fn messages(&self) -> impl Iterator<Item = Result<RawMessage, BagError>> + '_ {
         let stream = mcap::MessageStream::new(&self.map);
         let path = self.path.clone();
-        let mut failed = false;
         let mut inner = match stream {
             Ok(s) => Some(s),
             Err(source) => {
-                failed = true;
                 return Box::new(std::iter::once(Err(BagError::Mcap { path, source })))
                     as Box<dyn Iterator<Item = Result<RawMessage, BagError>>>;
             }
         };
         Box::new(std::iter::from_fn(move || {
-            if failed {
-                return None;
-            }
             let next = inner.as_mut()?.next()?;
             Some(match next {
                 Ok(m) => Ok(RawMessage {
@@ -192,7 +187,6 @@ impl BagReader {
                     data: m.data.into_owned(),
                 }),
                 Err(source) => {
-                    failed = true;
                     inner = None;
                     Err(BagError::Mcap { path: path.clone(), source })
                 }

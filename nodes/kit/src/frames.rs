@@ -149,6 +149,34 @@ fn iceoryx_node() -> Result<Node<ipc::Service>, FrameChannelError> {
     NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().map_err(ice("node"))
 }
 
+/// Copies `src` into the start of `dst` (one memcpy).
+fn copy_bytes(dst: &mut [std::mem::MaybeUninit<u8>], src: &[u8]) {
+    let n = dst.len().min(src.len());
+    // SAFETY: both ranges are valid for n bytes, u8 has no invalid values, and a loaned
+    // shared-memory sample cannot overlap a heap buffer.
+    unsafe { std::ptr::copy_nonoverlapping(src.as_ptr(), dst.as_mut_ptr().cast::<u8>(), n) };
+}
+
+/// The little-endian bytes of f32 values, borrowed on little-endian machines.
+fn le_bytes_f32(v: &[f32]) -> std::borrow::Cow<'_, [u8]> {
+    if cfg!(target_endian = "little") {
+        // SAFETY: f32 has no padding; the slice covers exactly the values' bytes.
+        std::borrow::Cow::Borrowed(unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<u8>(), std::mem::size_of_val(v)) })
+    } else {
+        std::borrow::Cow::Owned(v.iter().flat_map(|x| x.to_le_bytes()).collect())
+    }
+}
+
+/// The little-endian bytes of u32 values, borrowed on little-endian machines.
+fn le_bytes_u32(v: &[u32]) -> std::borrow::Cow<'_, [u8]> {
+    if cfg!(target_endian = "little") {
+        // SAFETY: u32 has no padding; the slice covers exactly the values' bytes.
+        std::borrow::Cow::Borrowed(unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<u8>(), std::mem::size_of_val(v)) })
+    } else {
+        std::borrow::Cow::Owned(v.iter().flat_map(|x| x.to_le_bytes()).collect())
+    }
+}
+
 type FrameService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], FrameHeader>;
 
 fn open_service(node: &Node<ipc::Service>, service: &str) -> Result<FrameService, FrameChannelError> {
@@ -159,8 +187,9 @@ fn open_service(node: &Node<ipc::Service>, service: &str) -> Result<FrameService
         .enable_safe_overflow(true)
         .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
         .history_size(0)
-        .max_publishers(4)
-        .max_subscribers(16)
+        .subscriber_max_borrowed_samples(1)
+        .max_publishers(2)
+        .max_subscribers(4)
         .open_or_create()
         .map_err(ice("open service"))
 }
@@ -233,23 +262,13 @@ impl FramePublisher {
             };
         }
         let payload = sample.payload_mut();
-        let put = |dst: &mut [std::mem::MaybeUninit<u8>], src: &[u8]| {
-            for (d, s) in dst.iter_mut().zip(src) {
-                d.write(*s);
-            }
-        };
-        put(&mut payload[..color_len], &frame.color_rgb8);
+        copy_bytes(&mut payload[..color_len], &frame.color_rgb8);
         for b in &mut payload[color_len..depth_off] {
             b.write(0);
         }
-        // f32/u32 as little-endian bytes.
-        for (chunk, d) in payload[depth_off..depth_off + depth_len].chunks_exact_mut(4).zip(&frame.depth_m) {
-            put(chunk, &d.to_le_bytes());
-        }
+        copy_bytes(&mut payload[depth_off..depth_off + depth_len], le_bytes_f32(&frame.depth_m).as_ref());
         if let Some(ids) = ids {
-            for (chunk, v) in payload[ids_off..ids_off + ids_len].chunks_exact_mut(4).zip(ids) {
-                put(chunk, &v.to_le_bytes());
-            }
+            copy_bytes(&mut payload[ids_off..ids_off + ids_len], le_bytes_u32(ids).as_ref());
         }
         // SAFETY: every byte of the payload was written above.
         let mut sample = unsafe { sample.assume_init() };
@@ -270,7 +289,9 @@ pub struct ReceivedFrame {
     pub sent_wall_ns: i64,
 }
 
-/// Receives posed frames from an iceoryx2 service (the map builder's input).
+/// Receives posed frames from an iceoryx2 service (the map builder's input). At most 4
+/// subscribers per service (shared memory is sized for them); not `Send`: create it on the
+/// thread that reads.
 pub struct FrameSubscriber {
     _node: Node<ipc::Service>,
     _service: FrameService,

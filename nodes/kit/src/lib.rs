@@ -11,3 +11,4 @@ pub mod play;
 pub mod qos;
 pub mod raw;
 pub mod testing;
+pub mod launch;

@@ -34,6 +34,9 @@ pub fn from_offered_qos_yaml(yaml: &str) -> Option<QosProfile> {
         serde_yaml::Value::Sequence(s) => s.first()?.clone(),
         other => other.clone(),
     };
+    if !p.is_mapping() {
+        return None;
+    }
     let num = |k: &str| p.get(k).and_then(|x| x.as_i64().or_else(|| x.as_str().and_then(|s| name_to_num(k, s))));
     let depth = num("depth").filter(|d| *d > 0).unwrap_or(10) as usize;
     let mut q = reliable().history(History::KeepLast { depth });

@@ -5,7 +5,7 @@ use ros2_client::qos::QosProfile;
 use ros2_client::{Context, MessageTypeName};
 use rustdds::bytes::Bytes;
 use rustdds::no_key::{DataWriter, SerializerAdapter};
-use rustdds::{QosPolicies, RepresentationIdentifier};
+use rustdds::{DataWriterStatus, QosPolicies, RepresentationIdentifier, StatusEvented};
 
 use crate::node::NodeError;
 
@@ -39,6 +39,7 @@ impl SerializerAdapter<RawCdr> for RawCdrAdapter {
 /// A DDS writer of pre-encoded messages on one ROS topic.
 pub struct RawWriter {
     writer: DataWriter<RawCdr, RawCdrAdapter>,
+    matched: std::cell::Cell<i32>,
     /// Fully qualified ROS topic name.
     pub topic: String,
 }
@@ -66,7 +67,7 @@ impl RawWriter {
         let writer = publisher
             .create_datawriter_no_key::<RawCdr, RawCdrAdapter>(&t, Some(dds_qos))
             .map_err(|e| NodeError::Dds { what: "writer", message: format!("{e:?}") })?;
-        Ok(Self { writer, topic: topic.to_string() })
+        Ok(Self { writer, matched: std::cell::Cell::new(0), topic: topic.to_string() })
     }
 
     /// Publishes one message body.
@@ -76,6 +77,11 @@ impl RawWriter {
 
     /// Subscriptions matched so far.
     pub fn matched_subscriptions(&self) -> usize {
-        self.writer.get_matched_subscriptions().len()
+        while let Some(status) = self.writer.try_recv_status() {
+            if let DataWriterStatus::PublicationMatched { current, .. } = status {
+                self.matched.set(current.count());
+            }
+        }
+        self.matched.get().max(0) as usize
     }
 }

@@ -4,7 +4,9 @@
 
 use llm_bridge::referit::{evaluate, load_cases, SceneSource};
 use llm_bridge::resolve::DistanceMeasure;
-use llm_bridge::{AmbiguityPolicy, LabelMatcher, Resolver, ResolverConfig, RuleParser, SideConvention};
+use llm_bridge::{
+    AmbiguityPolicy, LabelMatcher, Resolver, ResolverConfig, RuleParser, SideConvention,
+};
 use std::path::PathBuf;
 
 fn main() {
@@ -13,13 +15,25 @@ fn main() {
         .iter()
         .find(|a| !a.starts_with("--") && *a != "ask" && *a != "best_guess")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/referit3d")));
-    let policy = if args.iter().any(|a| a == "ask") { AmbiguityPolicy::Ask } else { AmbiguityPolicy::BestGuess };
+        .unwrap_or_else(|| {
+            PathBuf::from(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../../../shared/data/referit3d"
+            ))
+        });
+    let policy = if args.iter().any(|a| a == "ask") {
+        AmbiguityPolicy::Ask
+    } else {
+        AmbiguityPolicy::BestGuess
+    };
     let show_failures = args.iter().any(|a| a == "--failures");
     let parser = RuleParser::default();
     // Tuning knobs (defaults = ResolverConfig::default()), for measuring alternatives.
     let env = |k: &str| std::env::var(k).ok();
-    let mut config = ResolverConfig { policy, ..ResolverConfig::default() };
+    let mut config = ResolverConfig {
+        policy,
+        ..ResolverConfig::default()
+    };
     if let Some(deg) = env("LLMB_SECTOR_DEG").and_then(|v| v.parse::<f64>().ok()) {
         config.side_sector_half_angle_rad = deg.to_radians();
     }
@@ -49,16 +63,35 @@ fn main() {
             }
         };
         let t0 = std::time::Instant::now();
-        let (results, summary) = evaluate(&cases, &SceneSource::Dir(dir.join("scenes")), &parser, &resolver);
+        let (results, summary) = evaluate(
+            &cases,
+            &SceneSource::Dir(dir.join("scenes")),
+            &parser,
+            &resolver,
+        );
         let dt = t0.elapsed();
-        println!("{name}: accuracy {:.3} ({}/{}) in {:.1} ms", summary.accuracy(), summary.overall.0, summary.overall.1, dt.as_secs_f64() * 1e3);
+        println!(
+            "{name}: accuracy {:.3} ({}/{}) in {:.1} ms",
+            summary.accuracy(),
+            summary.overall.0,
+            summary.overall.1,
+            dt.as_secs_f64() * 1e3
+        );
         for (g, (c, t)) in &summary.groups {
             println!("  {g:<14} {:.3} ({c}/{t})", *c as f64 / (*t).max(1) as f64);
         }
         if show_failures {
             for (case, r) in cases.iter().zip(&results) {
                 if r.correct == Some(false) {
-                    println!("  FAIL [{}] {} | target {:?} got {:?} {:?}: {}", case.groups.join(","), case.utterance, case.target_id, r.predicted_id, r.status, r.detail);
+                    println!(
+                        "  FAIL [{}] {} | target {:?} got {:?} {:?}: {}",
+                        case.groups.join(","),
+                        case.utterance,
+                        case.target_id,
+                        r.predicted_id,
+                        r.status,
+                        r.detail
+                    );
                 }
             }
         }

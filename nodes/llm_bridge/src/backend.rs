@@ -82,7 +82,11 @@ impl CommandParser for Backend {
             BackendKind::Llm => llm()?.parse_command(text),
             BackendKind::RulesThenLlm => match self.rules.parse(text) {
                 Ok(program) => Ok(program),
-                Err(e @ (ParseError::Unrecognized { .. } | ParseError::NotEnglish)) => {
+                Err(
+                    e @ (ParseError::Unrecognized { .. }
+                    | ParseError::DanglingPronoun { .. }
+                    | ParseError::NotEnglish),
+                ) => {
                     tracing::info!(error = %e, "rule parser gave up; asking the LLM");
                     llm()?.parse_command(text)
                 }

@@ -55,7 +55,7 @@ pub trait GoalPlanner {
 /// Geometry-only goals, ignoring obstacles: a standoff from the box towards the robot, the
 /// midpoint for `go_between`, an offset along the object's side or front.
 #[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct GeometricGoalPlanner {
     /// Gap between the object's box and the goal for `go_to`.
     pub standoff_m: f64,
@@ -93,7 +93,10 @@ impl GeometricGoalPlanner {
         let s = o.size_m();
         let extent = dir[0].abs() * s[0] / 2.0 + dir[1].abs() * s[1] / 2.0;
         let c = [o.center[0], o.center[1]];
-        let p = [c[0] + dir[0] * (extent + gap_m), c[1] + dir[1] * (extent + gap_m)];
+        let p = [
+            c[0] + dir[0] * (extent + gap_m),
+            c[1] + dir[1] * (extent + gap_m),
+        ];
         Pose2d {
             x_m: p[0],
             y_m: p[1],
@@ -236,7 +239,7 @@ pub trait Navigator {
 
 /// Execution settings; from `params/llm_bridge.yaml`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ExecConfig {
     /// Longest one step may drive, seconds.
     pub step_timeout_s: f64,
@@ -423,7 +426,10 @@ pub fn execute(
         for r in step.references() {
             references_deep(r, &mut refs);
         }
-        if let Some(missing) = refs.iter().find(|r| !resolver.has_match(&r.description, objects)) {
+        if let Some(missing) = refs
+            .iter()
+            .find(|r| !resolver.has_match(&r.description, objects))
+        {
             let e = ExecError::Resolve {
                 step: i + 1,
                 source: ResolveError::NoMatch {

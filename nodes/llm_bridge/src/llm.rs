@@ -9,7 +9,7 @@ use thiserror::Error;
 
 /// Endpoint and behaviour of the chat-completions client; from `params/llm_bridge.yaml`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct LlmConfig {
     /// Base URL up to and including the API version, e.g. `http://127.0.0.1:8080/v1`
     /// (`/chat/completions` is appended). `https://` needs the crate feature `tls`.
@@ -119,7 +119,10 @@ impl LlmError {
 /// Commands and the programs they mean; shown to the model in the system prompt and checked
 /// against the rule parser by the tests, so both backends agree on them.
 pub const EXAMPLES: &[(&str, &str)] = &[
-    ("go to the sofa", r#"[{"op":"go_to","target":{"description":"sofa"}}]"#),
+    (
+        "go to the sofa",
+        r#"[{"op":"go_to","target":{"description":"sofa"}}]"#,
+    ),
     (
         "go to the second chair from the left",
         r#"[{"op":"go_to","target":{"description":"chair","ordinal":{"index":2,"from":"left"}}}]"#,
@@ -225,11 +228,11 @@ impl LlmClient {
         let key = if self.config.api_key_env.is_empty() {
             None
         } else {
-            Some(std::env::var(&self.config.api_key_env).map_err(|_| {
-                LlmError::MissingApiKey {
+            Some(
+                std::env::var(&self.config.api_key_env).map_err(|_| LlmError::MissingApiKey {
                     env: self.config.api_key_env.clone(),
-                }
-            })?)
+                })?,
+            )
         };
         let attempts = self.config.max_retries + 1;
         let mut last = None;
@@ -303,11 +306,9 @@ impl LlmClient {
             ureq::Error::Timeout(_) => LlmError::Timeout {
                 timeout_s: self.config.timeout_s,
             },
-            ureq::Error::Io(io) if io.kind() == std::io::ErrorKind::TimedOut => {
-                LlmError::Timeout {
-                    timeout_s: self.config.timeout_s,
-                }
-            }
+            ureq::Error::Io(io) if io.kind() == std::io::ErrorKind::TimedOut => LlmError::Timeout {
+                timeout_s: self.config.timeout_s,
+            },
             other => LlmError::Transport(other.to_string()),
         }
     }

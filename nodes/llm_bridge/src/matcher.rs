@@ -22,7 +22,7 @@ pub trait Matcher: Send + Sync {
 
 /// Label matching with synonym and plural normalisation; deterministic and instant.
 #[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct LabelMatcher {
     /// Minimum score of a match (see [`LabelMatcher::score`] for the scale).
     pub threshold: f32,
@@ -96,7 +96,9 @@ impl Matcher for LabelMatcher {
 }
 
 /// Words dropped from a description before matching.
-const FILLER: &[&str] = &["the", "a", "an", "this", "that", "these", "those", "one", "some", "any"];
+const FILLER: &[&str] = &[
+    "the", "a", "an", "this", "that", "these", "those", "one", "some", "any",
+];
 
 /// Whole-phrase synonyms, after singularisation: (variant, canonical).
 const PHRASE_SYNONYMS: &[(&str, &str)] = &[

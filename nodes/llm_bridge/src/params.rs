@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 /// The `ros__parameters` of `params/llm_bridge.yaml`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct BridgeParams {
     /// Which backend parses commands.
     pub backend: BackendKind,

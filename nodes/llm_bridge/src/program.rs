@@ -303,7 +303,7 @@ impl Relation {
 
 /// Bounds every program must respect; from `params/llm_bridge.yaml`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ProgramLimits {
     /// Most steps in one command.
     pub max_steps: usize,
@@ -536,13 +536,13 @@ pub fn program_from_value(
     }
     let mut program = Vec::with_capacity(steps.len());
     for (i, step) in steps.into_iter().enumerate() {
-        let op = step
-            .get("op")
-            .and_then(|v| v.as_str())
-            .ok_or_else(|| ProgramError::BadArgument {
-                step: i + 1,
-                detail: "missing string field 'op'".into(),
-            })?;
+        let op =
+            step.get("op")
+                .and_then(|v| v.as_str())
+                .ok_or_else(|| ProgramError::BadArgument {
+                    step: i + 1,
+                    detail: "missing string field 'op'".into(),
+                })?;
         if !KNOWN_OPS.contains(&op) {
             return Err(ProgramError::UnknownFunction {
                 name: op.chars().take(40).collect(),
@@ -627,7 +627,10 @@ mod tests {
     fn rejects_bad_programs() {
         let limits = ProgramLimits::default();
         let e = program_from_json(r#"[{"op":"delete_map"}]"#, &limits).unwrap_err();
-        assert!(e.to_string().starts_with("unknown function 'delete_map'"), "{e}");
+        assert!(
+            e.to_string().starts_with("unknown function 'delete_map'"),
+            "{e}"
+        );
         let e = program_from_json(r#"[{"op":"go_to","target":{"description":"  "}}]"#, &limits)
             .unwrap_err();
         assert_eq!(e.to_string(), "step 1: empty description");
@@ -636,12 +639,21 @@ mod tests {
             &limits,
         )
         .unwrap_err();
-        assert!(matches!(e, ProgramError::BadOrdinal { index: 0, .. }), "{e}");
-        let e = program_from_json(r#"[{"op":"go_to","target":{"description":"chair"},"shell":"rm"}]"#, &limits)
-            .unwrap_err();
+        assert!(
+            matches!(e, ProgramError::BadOrdinal { index: 0, .. }),
+            "{e}"
+        );
+        let e = program_from_json(
+            r#"[{"op":"go_to","target":{"description":"chair"},"shell":"rm"}]"#,
+            &limits,
+        )
+        .unwrap_err();
         assert!(matches!(e, ProgramError::BadArgument { .. }), "{e}");
-        let e = program_from_json(r#"[{"op":"go_between","a":{"description":"chair"}}]"#, &limits)
-            .unwrap_err();
+        let e = program_from_json(
+            r#"[{"op":"go_between","a":{"description":"chair"}}]"#,
+            &limits,
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("missing field `b`"), "{e}");
         let many = [r#"{"op":"face","target":{"description":"tv"}}"#; 9].join(",");
         let e = program_from_json(&format!("[{many}]"), &limits).unwrap_err();
@@ -653,9 +665,15 @@ mod tests {
             &limits,
         )
         .unwrap_err();
-        assert!(e.to_string().starts_with("unknown relation 'inside'"), "{e}");
-        let e = program_from_json(r#"[{"op":"go_to","target":{"description":"chair; rm -rf /"}}]"#, &limits)
-            .unwrap_err();
+        assert!(
+            e.to_string().starts_with("unknown relation 'inside'"),
+            "{e}"
+        );
+        let e = program_from_json(
+            r#"[{"op":"go_to","target":{"description":"chair; rm -rf /"}}]"#,
+            &limits,
+        )
+        .unwrap_err();
         assert!(matches!(e, ProgramError::BadDescription { .. }), "{e}");
         let e = program_from_json("go to the chair", &limits).unwrap_err();
         assert!(matches!(e, ProgramError::NotAProgram { .. }), "{e}");
@@ -668,7 +686,9 @@ mod tests {
             &ProgramLimits::default(),
         )
         .expect("alias accepted");
-        let Step::GoTo { target } = &p[0] else { panic!("go_to expected") };
+        let Step::GoTo { target } = &p[0] else {
+            panic!("go_to expected")
+        };
         assert_eq!(target.relations[0].name(), "closest");
     }
 }

@@ -53,7 +53,15 @@ pub enum GroundError {
 
 /// Words that make a Nr3D utterance view-dependent (ReferIt3D's split).
 const VIEW_WORDS: &[&str] = &[
-    "facing", "looking", "front", "behind", "back", "right", "left", "leftmost", "rightmost",
+    "facing",
+    "looking",
+    "front",
+    "behind",
+    "back",
+    "right",
+    "left",
+    "leftmost",
+    "rightmost",
     "across",
 ];
 
@@ -156,7 +164,10 @@ pub struct GroundingResult {
 /// The earliest scene label mentioned in the utterance (longest first at a position): the
 /// target class when the parsed description names nothing in the scene.
 pub fn first_label_mention(utterance: &str, objects: &[SceneObject]) -> Option<String> {
-    label_mentions(utterance, objects).into_iter().next().map(|(_, l)| l)
+    label_mentions(utterance, objects)
+        .into_iter()
+        .next()
+        .map(|(_, l)| l)
 }
 
 /// Scene labels mentioned in the utterance, in order, with their token positions (in
@@ -171,7 +182,10 @@ pub fn label_mentions(utterance: &str, objects: &[SceneObject]) -> Vec<(usize, S
         .iter()
         .map(|o| {
             let n = normalize_phrase(&o.label);
-            (n.split(' ').map(str::to_owned).collect::<Vec<String>>(), o.label.clone())
+            (
+                n.split(' ').map(str::to_owned).collect::<Vec<String>>(),
+                o.label.clone(),
+            )
         })
         .filter(|(w, _)| !w.is_empty() && !w[0].is_empty())
         .collect();
@@ -252,7 +266,11 @@ pub fn ground_utterance(
         return match reference {
             None => match parser.parse(utterance) {
                 Err(e) => (None, GroundStatus::ParseError, e.to_string()),
-                Ok(_) => (None, GroundStatus::ParseError, "no reference in the command".into()),
+                Ok(_) => (
+                    None,
+                    GroundStatus::ParseError,
+                    "no reference in the command".into(),
+                ),
             },
             Some(r) => resolve_status(resolver.resolve(&r, objects, viewer)),
         };
@@ -284,9 +302,9 @@ pub fn ground_utterance(
     // than two instances, re-read the utterance from the first class mentioned that has several.
     if resolver.candidates(&reference.description, objects).len() < 2 {
         let tokens = crate::parser::tokenize(utterance);
-        let plural = label_mentions(utterance, objects).into_iter().find(|(_, label)| {
-            resolver.candidates(label, objects).len() >= 2
-        });
+        let plural = label_mentions(utterance, objects)
+            .into_iter()
+            .find(|(_, label)| resolver.candidates(label, objects).len() >= 2);
         if let Some((pos, label)) = plural {
             let tail = tokens[pos..].join(" ");
             reference = match parser.parse_reference_lenient(&tail) {
@@ -321,9 +339,8 @@ fn resolve_status(
             let status = match e {
                 ResolveError::NoMatch { .. } => GroundStatus::NoMatch,
                 ResolveError::Ambiguous { .. } => GroundStatus::Ambiguous,
-                ResolveError::RelationUnsatisfied { .. } | ResolveError::OrdinalOutOfRange { .. } => {
-                    GroundStatus::Unsatisfied
-                }
+                ResolveError::RelationUnsatisfied { .. }
+                | ResolveError::OrdinalOutOfRange { .. } => GroundStatus::Unsatisfied,
             };
             (None, status, e.to_string())
         }

@@ -85,7 +85,7 @@ pub enum SideConvention {
 
 /// Resolver tuning; from `params/llm_bridge.yaml`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ResolverConfig {
     /// Ask or guess on ties.
     pub policy: AmbiguityPolicy,
@@ -211,7 +211,11 @@ impl Resolver {
     ) -> Result<Vec<usize>, ResolveError> {
         if anchor.ordinal.is_some() || !anchor.relations.is_empty() {
             let r = self.resolve(anchor, objects, viewer)?;
-            return Ok(objects.iter().position(|o| o.id == r.id).into_iter().collect());
+            return Ok(objects
+                .iter()
+                .position(|o| o.id == r.id)
+                .into_iter()
+                .collect());
         }
         let set = self.candidates(&anchor.description, objects);
         if set.is_empty() {
@@ -309,7 +313,12 @@ impl Resolver {
                 let d = dist3(t.center, a.center);
                 let rel_n = rel[0].hypot(rel[1]);
                 let inside = rel_n > 1e-9
-                    && along / rel_n > cfg.side_sector_half_angle_rad.min(std::f64::consts::FRAC_PI_2).cos() - 1e-12;
+                    && along / rel_n
+                        > cfg
+                            .side_sector_half_angle_rad
+                            .min(std::f64::consts::FRAC_PI_2)
+                            .cos()
+                            - 1e-12;
                 // Sr3D picks the most squarely placed candidate: rank by angle, then distance.
                 let cos = if rel_n > 1e-9 { along / rel_n } else { 0.0 };
                 let cost = 2.0 * (1.0 - cos) + 0.1 * d;
@@ -333,11 +342,7 @@ impl Resolver {
         format!("{} at ({:.2}, {:.2})", o.label, o.center[0], o.center[1])
     }
 
-    fn ambiguous(
-        reference: &Reference,
-        objects: &[SceneObject],
-        set: &[usize],
-    ) -> ResolveError {
+    fn ambiguous(reference: &Reference, objects: &[SceneObject], set: &[usize]) -> ResolveError {
         ResolveError::Ambiguous {
             description: reference.description.clone(),
             candidates: set
@@ -381,7 +386,8 @@ impl InstanceResolver for Resolver {
             for &i in &cands {
                 let mut all_hold = true;
                 for (relation, sets) in reference.relations.iter().zip(&anchor_sets) {
-                    let (c, holds) = self.relation_cost(relation, &objects[i], sets, objects, viewer);
+                    let (c, holds) =
+                        self.relation_cost(relation, &objects[i], sets, objects, viewer);
                     costs[i] += c;
                     if !holds {
                         all_hold = false;
@@ -395,7 +401,8 @@ impl InstanceResolver for Resolver {
                 // Name the first relation no candidate satisfies.
                 for (relation, sets) in reference.relations.iter().zip(&anchor_sets) {
                     let any = cands.iter().any(|&i| {
-                        self.relation_cost(relation, &objects[i], sets, objects, viewer).1
+                        self.relation_cost(relation, &objects[i], sets, objects, viewer)
+                            .1
                     });
                     if !any {
                         first_failed = Some(relation);
@@ -490,7 +497,10 @@ impl InstanceResolver for Resolver {
         if pool.len() == 1 {
             let o = &objects[pool[0]];
             let why = if why_rel.is_empty() {
-                format!("{} #{}: the only match for '{}'", o.label, o.id, reference.description)
+                format!(
+                    "{} #{}: the only match for '{}'",
+                    o.label, o.id, reference.description
+                )
             } else {
                 format!("{} #{}: the only one {}", o.label, o.id, why_rel)
             };
@@ -514,7 +524,12 @@ impl InstanceResolver for Resolver {
                 let o = &objects[pick];
                 return Ok(Resolved {
                     id: o.id,
-                    why: format!("{} #{}: a guess among {} matches", o.label, o.id, pool.len()),
+                    why: format!(
+                        "{} #{}: a guess among {} matches",
+                        o.label,
+                        o.id,
+                        pool.len()
+                    ),
                 });
             }
             return Err(Self::ambiguous(reference, objects, &pool));
@@ -577,7 +592,11 @@ pub fn relation_words(relation: &Relation) -> &'static str {
 
 /// The anchor's (front, left) unit xy directions: from its front point when it has one, else
 /// egocentric (front = towards the viewer, left = the viewer's left).
-pub fn anchor_frame(a: &SceneObject, viewer: &Viewer, convention: SideConvention) -> ([f64; 2], [f64; 2]) {
+pub fn anchor_frame(
+    a: &SceneObject,
+    viewer: &Viewer,
+    convention: SideConvention,
+) -> ([f64; 2], [f64; 2]) {
     if let Some(d) = a.front_dir_xy() {
         let left = match convention {
             // Someone facing the front looks along -d; their left is -d turned +90°.
@@ -586,7 +605,10 @@ pub fn anchor_frame(a: &SceneObject, viewer: &Viewer, convention: SideConvention
         };
         return (d, left);
     }
-    let mut fwd = [a.center[0] - viewer.position[0], a.center[1] - viewer.position[1]];
+    let mut fwd = [
+        a.center[0] - viewer.position[0],
+        a.center[1] - viewer.position[1],
+    ];
     let n = fwd[0].hypot(fwd[1]);
     if n > 1e-6 {
         fwd = [fwd[0] / n, fwd[1] / n];
@@ -629,8 +651,12 @@ fn segment_distance_xy(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> (f64, f64) {
 
 /// Gap between the xy footprints of two boxes (0 when they overlap).
 fn xy_gap_m(a: &SceneObject, b: &SceneObject) -> f64 {
-    let gx = (a.aabb_min[0] - b.aabb_max[0]).max(b.aabb_min[0] - a.aabb_max[0]).max(0.0);
-    let gy = (a.aabb_min[1] - b.aabb_max[1]).max(b.aabb_min[1] - a.aabb_max[1]).max(0.0);
+    let gx = (a.aabb_min[0] - b.aabb_max[0])
+        .max(b.aabb_min[0] - a.aabb_max[0])
+        .max(0.0);
+    let gy = (a.aabb_min[1] - b.aabb_max[1])
+        .max(b.aabb_min[1] - a.aabb_max[1])
+        .max(0.0);
     gx.hypot(gy)
 }
 
@@ -667,7 +693,9 @@ fn volume_m3(o: &SceneObject) -> f64 {
 fn box_gap_m(a: &SceneObject, b: &SceneObject) -> f64 {
     let mut g2 = 0.0;
     for k in 0..3 {
-        let g = (a.aabb_min[k] - b.aabb_max[k]).max(b.aabb_min[k] - a.aabb_max[k]).max(0.0);
+        let g = (a.aabb_min[k] - b.aabb_max[k])
+            .max(b.aabb_min[k] - a.aabb_max[k])
+            .max(0.0);
         g2 += g * g;
     }
     g2.sqrt()

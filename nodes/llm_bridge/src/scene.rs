@@ -21,7 +21,11 @@ pub struct SceneObject {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub front_point: Option<[f64; 3]>,
     /// Heading of the oriented box about z, when known.
-    #[serde(default, skip_serializing_if = "Option::is_none", alias = "obb_yaw_rad")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        alias = "obb_yaw_rad"
+    )]
     pub yaw_rad: Option<f64>,
 }
 

@@ -10,7 +10,7 @@ use o3dsim_msgs::map::{Aabb3, CreationInfo, DetectionSource, Embedding, Map, Map
 use perception::types::Detection;
 
 use crate::geometry::{
-    aabb_of, aabbs_overlap, backproject_pixels, centroid_of, dbscan_largest_cluster, gravity_obb_of, nnratio, voxel_downsample,
+    aabb_of, aabbs_overlap, backproject_pixels, centroid_of, dbscan_largest_cluster_with, gravity_obb_of, nnratio, voxel_downsample,
     voxel_key, ColoredCloud, PointIndex, VoxelAccum, VoxelGrid, VoxelMap,
 };
 use crate::params::NnBackend;
@@ -254,6 +254,8 @@ pub struct FusionStats {
     pub lift_ms: f64,
     /// Part of `lift_ms` spent in DBSCAN, ms.
     pub dbscan_ms: f64,
+    /// Points given to DBSCAN (after voxel downsampling), summed over detections.
+    pub dbscan_points: usize,
     /// Time of association and merging, ms.
     pub associate_ms: f64,
     /// Time of refinement, ms.
@@ -279,6 +281,7 @@ pub struct Fusion {
     scene: VoxelMap<VoxelAccum>,
     stats: FusionStats,
     dbscan_ns: std::cell::Cell<u64>,
+    dbscan_points: std::cell::Cell<usize>,
 }
 
 fn ms_since(t: Instant) -> f64 {
@@ -297,6 +300,7 @@ impl Fusion {
             scene: VoxelMap::default(),
             stats: FusionStats::default(),
             dbscan_ns: std::cell::Cell::new(0),
+            dbscan_points: std::cell::Cell::new(0),
         })
     }
 
@@ -341,14 +345,18 @@ impl Fusion {
         if det.score < p.min_score || det.mask.count() < p.min_mask_area_px {
             return Err(SkipReason::Mask);
         }
-        let pixels = det.mask.bits.iter().enumerate().filter(|(_, b)| **b).map(|(i, _)| i);
+        let stride = self.mask_stride(frame, det);
+        let (w, h) = (intr.width as usize, intr.height as usize);
+        let bits = &det.mask.bits;
+        let pixels = (0..h).step_by(stride).flat_map(move |v| (0..w).step_by(stride).map(move |u| v * w + u)).filter(|&i| bits[i]);
         let raw = backproject_pixels(pixels, intr, &frame.depth_m, &frame.color_rgb8, &frame.world_from_camera, p.min_depth_m, p.max_depth_m);
         let down = voxel_downsample(&raw, p.voxel_size_m);
         if down.len() < p.detection_min_points {
             return Err(SkipReason::Points);
         }
+        self.dbscan_points.set(self.dbscan_points.get() + down.len());
         let t = Instant::now();
-        let keep = dbscan_largest_cluster(&down.points_m, p.dbscan_eps_m, p.dbscan_min_points);
+        let keep = dbscan_largest_cluster_with(&down.points_m, p.dbscan_eps_m, p.dbscan_min_points, p.nn_backend);
         self.dbscan_ns.set(self.dbscan_ns.get() + t.elapsed().as_nanos() as u64);
         if keep.len() < p.detection_min_points {
             return Err(SkipReason::Points);
@@ -366,6 +374,33 @@ impl Fusion {
                 score: det.score,
             },
         })
+    }
+
+    /// Pixel stride for back-projecting a mask: the largest that keeps the pixel spacing at the
+    /// mask's median depth within `mask_sample_spacing_frac` voxels (1 when that is 0). The
+    /// voxel grid averages the samples anyway, so sampling denser only costs time.
+    fn mask_stride(&self, frame: &PosedFrame, det: &Detection) -> usize {
+        let p = &self.params;
+        if p.mask_sample_spacing_frac <= 0.0 {
+            return 1;
+        }
+        let mut depths: Vec<f32> = det
+            .mask
+            .bits
+            .iter()
+            .zip(&frame.depth_m)
+            .step_by(7)
+            .filter(|(b, z)| **b && crate::geometry::depth_valid(**z, p.min_depth_m, p.max_depth_m))
+            .map(|(_, z)| *z)
+            .collect();
+        if depths.is_empty() {
+            return 1;
+        }
+        let mid = depths.len() / 2;
+        let (_, z_med, _) = depths.select_nth_unstable_by(mid, f32::total_cmp);
+        let f = frame.intrinsics.fx.min(frame.intrinsics.fy).max(1.0) as f32;
+        let pixel_m = *z_med / f;
+        ((p.mask_sample_spacing_frac * p.voxel_size_m / pixel_m).floor() as usize).clamp(1, 8)
     }
 
     /// Best instance for `obs`: (index, aggregate similarity) above the match threshold.
@@ -412,6 +447,7 @@ impl Fusion {
         report.observations = observations.len();
         self.stats.lift_ms += ms_since(t);
         self.stats.dbscan_ms = self.dbscan_ns.get() as f64 / 1e6;
+        self.stats.dbscan_points = self.dbscan_points.get();
 
         // Association against the map as it was before this frame (as the paper's code does),
         // then merging. Unlike the reference, several observations may join one instance: each
@@ -553,10 +589,20 @@ impl Fusion {
     /// creation info; the caller adds models and source) and the run's counters.
     pub fn finish(mut self) -> (Map, FusionStats) {
         self.refine(true);
-        let instances = self.instances.iter().map(|inst| to_map_instance(inst, &self.params)).collect();
+        let map = self.snapshot();
+        (map, self.stats)
+    }
+
+    /// The map as it stands now, without the final refinement (e.g. to publish while building).
+    pub fn snapshot(&self) -> Map {
+        let instances = self.instances.iter().map(to_map_instance).collect();
         let mut keys: Vec<_> = self.scene.keys().copied().collect();
         keys.sort_unstable();
-        let mut scene = SceneCloud { voxel_size_m: self.params.scene_voxel_size_m, points_m: Vec::with_capacity(keys.len()), colors_rgb8: Vec::with_capacity(keys.len()) };
+        let mut scene = SceneCloud {
+            voxel_size_m: self.params.scene_voxel_size_m,
+            points_m: Vec::with_capacity(keys.len()),
+            colors_rgb8: Vec::with_capacity(keys.len()),
+        };
         for k in keys {
             if let Some(acc) = self.scene.get(&k) {
                 let (pt, c) = acc.mean();
@@ -576,7 +622,7 @@ impl Fusion {
             params: serde_json::to_value(&self.params).unwrap_or(serde_json::Value::Null),
             ..Default::default()
         };
-        (Map { header, instances, scene }, self.stats)
+        Map { header, instances, scene }
     }
 }
 
@@ -592,8 +638,7 @@ pub enum SkipReason {
 }
 
 /// Converts a working instance into the map file's instance (boxes, centroid, embeddings).
-pub fn to_map_instance(inst: &FusedInstance, params: &FusionParams) -> MapInstance {
-    let _ = params;
+pub fn to_map_instance(inst: &FusedInstance) -> MapInstance {
     let mut embeddings = BTreeMap::new();
     for (name, space) in SPACES.iter().zip(&inst.embeddings.spaces) {
         if let Some((v, _)) = space {

@@ -348,9 +348,7 @@ impl PointIndex {
         out.clear();
         let r2 = radius_m * radius_m;
         match self {
-            Self::Tree(t) => out.extend(
-                t.query(q).within::<SquaredEuclidean<f32>>(r2).unsorted().execute().into_iter().map(|n| n.item as usize),
-            ),
+            Self::Tree(t) => t.query(q).within::<SquaredEuclidean<f32>>(r2).unsorted().visit(|n| out.push(n.item as usize)),
             Self::Brute(pts) => out.extend(pts.iter().enumerate().filter(|(_, p)| dist_sq(p, q) <= r2).map(|(i, _)| i)),
             Self::Empty => {}
         }
@@ -374,25 +372,151 @@ pub fn nnratio(points_i: &[[f32; 3]], index_j: &PointIndex, delta_nn_m: f32) -> 
     near as f32 / points_i.len() as f32
 }
 
-/// DBSCAN over `points` (neighbours from a kiddo kd-tree) returning the indices of the largest
-/// cluster (ties: the one found first), empty when no point is a core point.
+/// Fixed-radius neighbour search over a static cloud: points bucketed into a hash of cubic
+/// cells (one sort), each cell knowing the index ranges of its 27 neighbour cells, so a query
+/// from one of the cloud's own points needs no hashing at all. For radii up to the cell size
+/// this beats a kd-tree on dense voxelised clouds (no tree descent, cache-friendly scans).
+#[derive(Debug)]
+pub struct CellGrid {
+    inv: f32,
+    /// Points sorted by cell, with their original index.
+    sorted: Vec<([f32; 3], u32)>,
+    /// Cell of each original point (index into `neighbour_spans`).
+    cell_of: Vec<u32>,
+    /// Position of each original point in `sorted`.
+    slot_of: Vec<u32>,
+    /// Per cell: range into `spans` of the (start, len) runs of its neighbour cells.
+    neighbour_spans: Vec<(u32, u32)>,
+    spans: Vec<(u32, u32)>,
+    cells: VoxelMap<u32>,
+    runs: Vec<(u32, u32)>,
+}
+
+impl CellGrid {
+    /// Buckets `points` into cells of `cell_m`.
+    pub fn new(points: &[[f32; 3]], cell_m: f32) -> Self {
+        let inv = 1.0 / cell_m;
+        let mut keyed: Vec<(u64, u32)> = points.iter().enumerate().map(|(i, p)| (voxel_key(p, inv), i as u32)).collect();
+        keyed.sort_unstable();
+        let mut cells = VoxelMap::default();
+        let mut runs: Vec<(u32, u32)> = Vec::new();
+        let mut cell_coords: Vec<[i64; 3]> = Vec::new();
+        let mut cell_of = vec![0u32; points.len()];
+        let mut start = 0usize;
+        while start < keyed.len() {
+            let key = keyed[start].0;
+            let mut end = start;
+            while end < keyed.len() && keyed[end].0 == key {
+                cell_of[keyed[end].1 as usize] = runs.len() as u32;
+                end += 1;
+            }
+            cells.insert(key, runs.len() as u32);
+            runs.push((start as u32, (end - start) as u32));
+            cell_coords.push(voxel_coords(&points[keyed[start].1 as usize], inv));
+            start = end;
+        }
+        let mut neighbour_spans = Vec::with_capacity(runs.len());
+        let mut spans = Vec::with_capacity(runs.len() * 9);
+        for c in &cell_coords {
+            let first = spans.len() as u32;
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        if let Some(&k) = cells.get(&pack_voxel([c[0] + dx, c[1] + dy, c[2] + dz])) {
+                            spans.push(runs[k as usize]);
+                        }
+                    }
+                }
+            }
+            neighbour_spans.push((first, spans.len() as u32 - first));
+        }
+        let mut slot_of = vec![0u32; points.len()];
+        for (slot, &(_, i)) in keyed.iter().enumerate() {
+            slot_of[i as usize] = slot as u32;
+        }
+        let sorted = keyed.iter().map(|&(_, i)| (points[i as usize], i)).collect();
+        Self { inv, sorted, cell_of, slot_of, neighbour_spans, spans, cells, runs }
+    }
+
+    /// Indices of the points within `radius_m` (at most the cell size) of point `i` of the
+    /// cloud, itself included.
+    pub fn within_point(&self, i: usize, radius_m: f32, out: &mut Vec<usize>) {
+        out.clear();
+        let (Some(&cell), Some(&slot)) = (self.cell_of.get(i), self.slot_of.get(i)) else {
+            return;
+        };
+        let q = self.sorted[slot as usize].0;
+        let r2 = radius_m * radius_m;
+        let (first, n) = self.neighbour_spans[cell as usize];
+        for &(start, len) in &self.spans[first as usize..(first + n) as usize] {
+            for (p, j) in &self.sorted[start as usize..(start + len) as usize] {
+                if dist_sq(p, &q) <= r2 {
+                    out.push(*j as usize);
+                }
+            }
+        }
+    }
+
+    /// Indices of the points within `radius_m` of any query `q` (`radius_m` may exceed the cell).
+    pub fn within(&self, q: &[f32; 3], radius_m: f32, out: &mut Vec<usize>) {
+        out.clear();
+        let r2 = radius_m * radius_m;
+        let c = voxel_coords(q, self.inv);
+        let r = ((radius_m * self.inv) - 1e-4).ceil().max(1.0) as i64;
+        for dx in -r..=r {
+            for dy in -r..=r {
+                for dz in -r..=r {
+                    if let Some(&k) = self.cells.get(&pack_voxel([c[0] + dx, c[1] + dy, c[2] + dz])) {
+                        let (start, len) = self.runs[k as usize];
+                        for (p, j) in &self.sorted[start as usize..(start + len) as usize] {
+                            if dist_sq(p, q) <= r2 {
+                                out.push(*j as usize);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// DBSCAN over `points` returning the indices of the largest cluster (ties: the one found
+/// first), empty when no point is a core point. Neighbours come from a [`CellGrid`] for
+/// `NnBackend::VoxelHash` and from a kiddo kd-tree otherwise (the paper's Open3D DBSCAN uses
+/// a kd-tree too); both give the same clusters.
 pub fn dbscan_largest_cluster(points: &[[f32; 3]], eps_m: f32, min_points: usize) -> Vec<usize> {
+    dbscan_largest_cluster_with(points, eps_m, min_points, NnBackend::VoxelHash)
+}
+
+/// [`dbscan_largest_cluster`] with an explicit neighbour backend.
+pub fn dbscan_largest_cluster_with(points: &[[f32; 3]], eps_m: f32, min_points: usize, backend: NnBackend) -> Vec<usize> {
     const UNVISITED: u32 = u32::MAX;
     const NOISE: u32 = u32::MAX - 1;
     let n = points.len();
     if n == 0 {
         return Vec::new();
     }
-    let index = PointIndex::build(points, NnBackend::KdTree);
+    enum Neighbours {
+        Grid(CellGrid),
+        Tree(PointIndex),
+    }
+    let index = match backend {
+        NnBackend::VoxelHash => Neighbours::Grid(CellGrid::new(points, eps_m)),
+        _ => Neighbours::Tree(PointIndex::build(points, NnBackend::KdTree)),
+    };
+    let within = |i: usize, out: &mut Vec<usize>| match &index {
+        Neighbours::Grid(g) => g.within_point(i, eps_m, out),
+        Neighbours::Tree(t) => t.within(&points[i], eps_m, out),
+    };
     let mut label = vec![UNVISITED; n];
     let mut sizes: Vec<usize> = Vec::new();
     let mut neigh = Vec::new();
-    let mut stack = Vec::new();
+    let mut stack: Vec<usize> = Vec::new();
     for start in 0..n {
         if label[start] != UNVISITED {
             continue;
         }
-        index.within(&points[start], eps_m, &mut neigh);
+        within(start, &mut neigh);
         if neigh.len() < min_points {
             label[start] = NOISE;
             continue;
@@ -400,20 +524,24 @@ pub fn dbscan_largest_cluster(points: &[[f32; 3]], eps_m: f32, min_points: usize
         let cluster = sizes.len() as u32;
         sizes.push(0);
         label[start] = cluster;
-        stack.clear();
-        stack.extend(neigh.iter().copied());
+        // Every point is claimed when first reached, so it is queued at most once.
+        let claim = |neigh: &[usize], label: &mut [u32], stack: &mut Vec<usize>| {
+            for &r in neigh {
+                match label[r] {
+                    UNVISITED => {
+                        label[r] = cluster;
+                        stack.push(r);
+                    }
+                    NOISE => label[r] = cluster, // border point: joins, does not expand
+                    _ => {}
+                }
+            }
+        };
+        claim(&neigh, &mut label, &mut stack);
         while let Some(q) = stack.pop() {
-            if label[q] == NOISE {
-                label[q] = cluster; // border point
-                continue;
-            }
-            if label[q] != UNVISITED {
-                continue;
-            }
-            label[q] = cluster;
-            index.within(&points[q], eps_m, &mut neigh);
+            within(q, &mut neigh);
             if neigh.len() >= min_points {
-                stack.extend(neigh.iter().copied().filter(|&r| label[r] == UNVISITED || label[r] == NOISE));
+                claim(&neigh, &mut label, &mut stack);
             }
         }
     }
@@ -611,6 +739,19 @@ mod tests {
         pts.push([5.0, 5.0, 5.0]); // noise
         let keep = dbscan_largest_cluster(&pts, 0.075, 10);
         assert_eq!(keep.len(), 100);
+        assert_eq!(dbscan_largest_cluster_with(&pts, 0.075, 10, NnBackend::KdTree), keep);
+        // The cell grid answers radius queries exactly as the kd-tree does.
+        let (grid, tree) = (CellGrid::new(&pts, 0.075), PointIndex::build(&pts, NnBackend::KdTree));
+        let (mut a, mut b, mut c) = (Vec::new(), Vec::new(), Vec::new());
+        for i in (0..pts.len()).step_by(7) {
+            grid.within_point(i, 0.06, &mut a);
+            grid.within(&pts[i], 0.06, &mut b);
+            tree.within(&pts[i], 0.06, &mut c);
+            for v in [&mut a, &mut b, &mut c] {
+                v.sort_unstable();
+            }
+            assert_eq!((&a, &b), (&c, &c), "point {i}");
+        }
         assert!(keep.iter().all(|&i| i < 100));
         assert!(dbscan_largest_cluster(&pts[100..101], 0.075, 10).is_empty());
     }

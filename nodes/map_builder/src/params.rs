@@ -31,6 +31,9 @@ pub struct FusionParams {
     pub max_depth_m: f32,
     /// Detections with a smaller mask are ignored, pixels.
     pub min_mask_area_px: usize,
+    /// Mask pixels are sampled with the largest stride whose spacing at the mask's median depth
+    /// stays within this fraction of a voxel (0 = every pixel, as the paper).
+    pub mask_sample_spacing_frac: f32,
     /// Detections with a lower score are ignored.
     pub min_score: f32,
     /// Labels that are scene structure, not objects; their detections are dropped (case-insensitive).
@@ -72,6 +75,7 @@ impl Default for FusionParams {
             min_depth_m: 0.1,
             max_depth_m: 6.0,
             min_mask_area_px: 100,
+            mask_sample_spacing_frac: 0.5,
             min_score: 0.0,
             background_classes: ["wall", "floor", "ceiling"].map(String::from).to_vec(),
             dbscan_eps_m: 0.075,
@@ -181,6 +185,9 @@ impl FusionParams {
         }
         if !(0.0..=1.0).contains(&self.merge_semantic_min) {
             return bad("merge_semantic_min", "must be in 0..1");
+        }
+        if !(0.0..=1.0).contains(&self.mask_sample_spacing_frac) {
+            return bad("mask_sample_spacing_frac", "must be in 0..1");
         }
         if self.scene_pixel_stride == 0 {
             return bad("scene_pixel_stride", "must be >= 1");

@@ -125,7 +125,9 @@ pub fn render_top_down(map: &Map, opts: &RenderOptions) -> RgbImage {
         let (u, v) = fp.iter().map(|q| to_px(q[0], q[1])).fold((f32::INFINITY, f32::INFINITY), |a, b| (a.0.min(b.0), a.1.min(b.1)));
         let text = format!("{} {}", inst.id, inst.label);
         let y = (v as i32 - 8 * opts.text_scale as i32 - 4).max(2);
-        draw_label(&mut img, (u as i32).max(2), y, &text, Rgb(palette(k).map(|c| c / 2)), opts.text_scale);
+        let text_w = (text.chars().count() as u32 * 8 * opts.text_scale.max(1) + 4) as i32;
+        let x = (u as i32).min(img.width() as i32 - text_w).max(2);
+        draw_label(&mut img, x, y, &text, Rgb(palette(k).map(|c| c / 2)), opts.text_scale);
     }
     // 1 m scale bar, bottom left.
     let (x0, y0) = (lo[0] + 0.1, lo[1] + 0.1);

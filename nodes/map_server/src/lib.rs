@@ -6,6 +6,8 @@
 //! `nav_msgs/OccupancyGrid` built by goal_planner. [`MapState`] keeps serving the previous map
 //! when a reload finds a corrupt file. No ROS I/O here; the node publishes what this builds.
 
+#![warn(missing_docs)]
+
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 

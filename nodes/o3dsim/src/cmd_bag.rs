@@ -12,6 +12,8 @@ pub enum BagCmd {
     /// Converts a dataset folder (Redwood/Open3D, TUM RGB-D) or an Azure Kinect .mkv into a
     /// rosbag2 MCAP bag with the Azure Kinect ROS driver's topics.
     Import(ImportArgs),
+    /// Republishes a bag on DDS with its original types, stamps and QoS (like `ros2 bag play`).
+    Play(crate::cmd_play::PlayArgs),
     /// Topics, types, counts, rates and time span of a bag (like `ros2 bag info`).
     Info {
         /// The bag.
@@ -56,6 +58,7 @@ fn parse_intrinsics(s: &str) -> Result<[f64; 4], String> {
 pub fn run(cmd: BagCmd) -> anyhow::Result<()> {
     match cmd {
         BagCmd::Import(a) => run_import(a),
+        BagCmd::Play(a) => crate::cmd_play::run(a),
         BagCmd::Info { bag, json } => run_info(&bag, json),
     }
 }

@@ -62,7 +62,10 @@ pub fn run(args: GroundArgs) -> Result<()> {
     };
     let source = if scene_path.is_dir() {
         if args.csv.is_none() {
-            bail!("{} is a folder: a single --utterance needs one scene file", scene_path.display());
+            bail!(
+                "{} is a folder: a single --utterance needs one scene file",
+                scene_path.display()
+            );
         }
         SceneSource::Dir(scene_path.clone())
     } else {
@@ -105,7 +108,10 @@ pub fn run(args: GroundArgs) -> Result<()> {
                 .iter()
                 .map(|(g, (c, t))| {
                     let acc = *c as f64 / (*t).max(1) as f64;
-                    (g.clone(), serde_json::json!({"correct": c, "total": t, "accuracy": acc}))
+                    (
+                        g.clone(),
+                        serde_json::json!({"correct": c, "total": t, "accuracy": acc}),
+                    )
                 })
                 .collect();
             println!(

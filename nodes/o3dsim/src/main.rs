@@ -2,6 +2,14 @@
 //! stage can be run, tested and benchmarked without DDS.
 
 mod cmd_bag;
+mod cmd_build;
+mod cmd_goal;
+mod cmd_ground;
+mod cmd_launch;
+mod cmd_map;
+mod cmd_play;
+mod cmd_synth;
+mod pipeline;
 
 use clap::Parser;
 
@@ -15,9 +23,30 @@ struct Cli {
 
 #[derive(Debug, clap::Subcommand)]
 enum Cmd {
-    /// rosbag2 MCAP bags: import datasets and recordings, show what a bag holds.
+    /// rosbag2 MCAP bags: import datasets and recordings, show what a bag holds, replay on DDS.
     #[command(subcommand)]
     Bag(cmd_bag::BagCmd),
+    /// O3D-SIM maps: build, inspect, render, export.
+    #[command(subcommand)]
+    Map(MapTop),
+    /// Run the perception front end over a bag and print (or draw) what it finds per frame.
+    Perceive(cmd_build::PerceiveArgs),
+    /// Generate a synthetic furnished room with ground truth as a rosbag2 MCAP bag.
+    Synth(cmd_synth::SynthArgs),
+    /// Find the instance a phrase describes and plan a reachable goal next to it (offline).
+    Goal(cmd_goal::GoalArgs),
+    /// Resolve referring expressions against an object list (ReferIt3D scenes).
+    Ground(cmd_ground::GroundArgs),
+    /// Start the node suite as supervised processes (logs prefixed, crashed nodes restarted).
+    Launch(cmd_launch::LaunchArgs),
+}
+
+#[derive(Debug, clap::Subcommand)]
+enum MapTop {
+    /// Build a map from a bag (perception + O3D-SIM fusion), offline.
+    Build(cmd_build::BuildArgs),
+    #[command(flatten)]
+    Other(cmd_map::MapCmd),
 }
 
 fn main() -> std::process::ExitCode {
@@ -28,6 +57,13 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.cmd {
         Cmd::Bag(c) => cmd_bag::run(c),
+        Cmd::Map(MapTop::Build(a)) => cmd_build::run_build(a),
+        Cmd::Map(MapTop::Other(c)) => cmd_map::run(c),
+        Cmd::Perceive(a) => cmd_build::run_perceive(a),
+        Cmd::Synth(a) => cmd_synth::run(a),
+        Cmd::Goal(a) => cmd_goal::run(a),
+        Cmd::Ground(a) => cmd_ground::run(a),
+        Cmd::Launch(a) => cmd_launch::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -204,14 +204,15 @@ struct RosFile {
 
 #[derive(Deserialize)]
 struct RosNode {
-    ros__parameters: PerceptionParams,
+    #[serde(rename = "ros__parameters")]
+    ros_parameters: PerceptionParams,
 }
 
 impl PerceptionParams {
     /// Parses ROS 2 parameter-file YAML; relative paths resolve against `base_dir`.
     pub fn from_yaml_str(text: &str, base_dir: &Path) -> std::result::Result<Self, serde_yaml::Error> {
         let file: RosFile = serde_yaml::from_str(text)?;
-        let mut params = file.perception.ros__parameters;
+        let mut params = file.perception.ros_parameters;
         params.base_dir = base_dir.to_path_buf();
         Ok(params)
     }

@@ -128,7 +128,7 @@ impl Detector for CenterNet {
         let mut boxes = Vec::new();
         for i in 0..shape[1] {
             let score = det[[0, i, 4]];
-            if !(score >= self.score_threshold) {
+            if score.is_nan() || score < self.score_threshold {
                 continue;
             }
             let class = det[[0, i, 5]];

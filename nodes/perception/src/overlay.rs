@@ -39,8 +39,8 @@ pub fn draw_overlay(rgb: &[u8], w: u32, h: u32, dets: &[Detection]) -> RgbImage 
                 }
                 let (x, y) = ((i % w as usize) as u32, (i / w as usize) as u32);
                 let p = img.get_pixel_mut(x, y);
-                for c in 0..3 {
-                    p.0[c] = (f32::from(p.0[c]) * (1.0 - ALPHA) + f32::from(colour[c]) * ALPHA).round() as u8;
+                for (ch, col) in p.0.iter_mut().zip(colour) {
+                    *ch = (f32::from(*ch) * (1.0 - ALPHA) + f32::from(col) * ALPHA).round() as u8;
                 }
             }
         }

@@ -8,7 +8,8 @@ use crate::error::{PerceptionError, Result};
 
 /// CLIP's per-channel pixel mean (RGB, on 0..1 values).
 pub const CLIP_MEAN: [f32; 3] = [0.481_454_66, 0.457_827_5, 0.408_210_73];
-/// CLIP's per-channel pixel standard deviation (RGB, on 0..1 values).
+/// CLIP's per-channel pixel standard deviation (RGB, on 0..1 values), as published.
+#[allow(clippy::excessive_precision)]
 pub const CLIP_STD: [f32; 3] = [0.268_629_54, 0.261_302_58, 0.275_777_11];
 /// ImageNet mean used by DINOv2 and RAM (RGB, on 0..1 values).
 pub const IMAGENET_MEAN: [f32; 3] = [0.485, 0.456, 0.406];

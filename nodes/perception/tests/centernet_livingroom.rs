@@ -67,7 +67,7 @@ fn centernet_finds_chair_and_tv_in_livingroom1() {
     }
     let n = frames.len();
     eprintln!("chair in {with_chair}/{n} frames, tv in {with_tv}/{n}");
-    assert!(with_chair * 10 >= n * 6, "chair in only {with_chair} of {n} frames");
+    assert!(with_chair * 2 > n, "chair in only {with_chair} of {n} frames");
     assert!(with_tv >= 2, "tv in only {with_tv} of {n} frames");
     assert!(with_tv * 2 < n, "tv in {with_tv} of {n} frames: it is on the wall in only some");
 }

@@ -70,7 +70,6 @@ fn cpu_s(pid: u32) -> f64 {
 
 fn local(s: &Sizes, n: usize) {
     let service = format!("o3dsim/bench_local_{}", std::process::id());
-    let sub = FrameSubscriber::new(&service).expect("subscriber");
     let mut publ = FramePublisher::new(&service).expect("publisher");
     let mut sync = Synchronizer::new(SyncConfig::default());
     sync.push(SyncInput::CameraInfo(info(s)));
@@ -79,7 +78,11 @@ fn local(s: &Sizes, n: usize) {
     let inputs: Vec<(Image, Image, TFMessage)> =
         (0..n).map(|i| (color(s, T0 + i as i64 * PERIOD_NS, i), depth(s, T0 + i as i64 * PERIOD_NS, i), tf(T0 + i as i64 * PERIOD_NS, "map", "base_link", i as f64))).collect();
     let (tx, rx) = std::sync::mpsc::channel::<(i64, i64)>();
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<()>();
+    let svc = service.clone();
     let recv = std::thread::spawn(move || {
+        let sub = FrameSubscriber::new(&svc).expect("subscriber");
+        let _ = ready_tx.send(());
         let mut got = 0usize;
         let end = Instant::now() + Duration::from_secs(60);
         while got < n && Instant::now() < end {
@@ -89,6 +92,7 @@ fn local(s: &Sizes, n: usize) {
             }
         }
     });
+    let _ = ready_rx.recv();
     std::thread::sleep(Duration::from_millis(200));
     let cpu0 = cpu_s(std::process::id());
     let wall0 = Instant::now();
@@ -156,7 +160,6 @@ fn dds(s: &Sizes, n: usize) {
     let node_bin = exe.parent().and_then(|p| p.parent()).map(|p| p.join("rgbd_ingest")).expect("target dir");
     assert!(node_bin.exists(), "{} not built: cargo build --release -p rgbd_ingest first", node_bin.display());
     let service = format!("o3dsim/bench_dds_{}", std::process::id());
-    let sub = FrameSubscriber::new(&service).expect("subscriber");
     let reliable = std::env::var("BENCH_RELIABLE").is_ok_and(|v| v == "1");
     let mut child = Command::new(&node_bin)
         .env("ROS_DOMAIN_ID", domain.to_string())
@@ -168,7 +171,11 @@ fn dds(s: &Sizes, n: usize) {
         .expect("spawn rgbd_ingest");
     let pid = child.id();
     let (tx, rx) = std::sync::mpsc::channel::<(i64, i64)>();
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<()>();
+    let svc = service.clone();
     let recv = std::thread::spawn(move || {
+        let sub = FrameSubscriber::new(&svc).expect("subscriber");
+        let _ = ready_tx.send(());
         let end = Instant::now() + Duration::from_secs(30 + n as u64 / 10);
         let mut got = 0;
         while got < n && Instant::now() < end {
@@ -178,6 +185,7 @@ fn dds(s: &Sizes, n: usize) {
             }
         }
     });
+    let _ = ready_rx.recv();
     let mut ctx = o3dsim_kit::node::NodeCtx::new("bench_player", Default::default()).expect("player");
     let opts = o3dsim_kit::play::PlayOptions {
         wait_for_subscribers: Duration::from_secs(15),

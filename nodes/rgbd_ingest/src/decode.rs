@@ -83,17 +83,20 @@ pub fn color_to_rgb8(img: &Image) -> Result<Rgb8, DecodeError> {
     let (bpp, [r, g, b]) = color_layout(&img.encoding).ok_or_else(|| DecodeError::UnknownEncoding(img.encoding.clone()))?;
     let step = check_size(img, bpp)?;
     let (w, h) = (img.width as usize, img.height as usize);
-    let mut data = Vec::with_capacity(w * h * 3);
-    if bpp == 3 && r == 0 && step == w * 3 {
-        data.extend_from_slice(&img.data[..w * h * 3]);
+    let data = if bpp == 3 && r == 0 && step == w * 3 {
+        img.data[..w * h * 3].to_vec()
     } else {
-        for y in 0..h {
+        let mut data = vec![0u8; w * h * 3];
+        for (y, out_row) in data.chunks_exact_mut(w * 3).enumerate() {
             let row = &img.data[y * step..y * step + w * bpp];
-            for px in row.chunks_exact(bpp) {
-                data.extend_from_slice(&[px[r], px[g], px[b]]);
+            for (o, px) in out_row.chunks_exact_mut(3).zip(row.chunks_exact(bpp)) {
+                o[0] = px[r];
+                o[1] = px[g];
+                o[2] = px[b];
             }
         }
-    }
+        data
+    };
     Ok(Rgb8 { width: img.width, height: img.height, data })
 }
 

@@ -386,6 +386,9 @@ impl Synchronizer {
             Some(l) if stamp_ns < l => {
                 warn(&mut self.stats, WarningKind::StampBackwards, &format_args!("{stream:?} stamp went back from {l} to {stamp_ns} ns: synchroniser reset"));
                 self.reset_images();
+                // TF of the previous pass lies in the future of the new stamps: drop it (TF that
+                // already arrived for the new pass is kept).
+                self.tf.drop_dynamic_after(stamp_ns + self.cfg.tf_backwards_reset_ns);
                 match stream {
                     Stream::Color => self.last_color_ns = Some(stamp_ns),
                     Stream::Depth => self.last_depth_ns = Some(stamp_ns),
@@ -451,12 +454,6 @@ impl Synchronizer {
                 }
             }
         }
-        let cap = self.cfg.queue_size.max(1);
-        while self.pairs.len() > cap {
-            if let Some(p) = self.pairs.pop_front() {
-                self.drop_pair_reason(&p);
-            }
-        }
     }
 
     /// Counts why a pending pair could not be completed.
@@ -476,10 +473,13 @@ impl Synchronizer {
     /// `flush`, pairs that cannot complete are dropped instead of kept waiting.
     fn emit_ready(&mut self, flush: bool) -> Vec<PosedFrame> {
         let mut out = Vec::new();
+        let cap = self.cfg.queue_size.max(1);
         while let Some(p) = self.pairs.front() {
             let s = p.color.stamp_ns();
+            // Waiting is over at the end of input or when too many pairs wait.
+            let force = flush || self.pairs.len() > cap;
             if self.camera_info.is_none() {
-                if flush {
+                if force {
                     if let Some(p) = self.pairs.pop_front() {
                         self.drop_pair_reason(&p);
                     }
@@ -487,7 +487,10 @@ impl Synchronizer {
                 }
                 break;
             }
-            let pose = match self.tf.lookup(&self.cfg.world_frame, p.color.frame_id(), s) {
+            // Normally wait for TF at or after the stamp; when forced, accept the nearest sample
+            // within the tolerance.
+            let future_tol = if force { self.cfg.tf_tolerance_ns } else { 0 };
+            let pose = match self.tf.lookup_with(&self.cfg.world_frame, p.color.frame_id(), s, future_tol) {
                 Ok(pose) => pose,
                 Err(TfError::TooOld { .. }) => {
                     if let Some(p) = self.pairs.pop_front() {
@@ -495,7 +498,7 @@ impl Synchronizer {
                     }
                     continue;
                 }
-                Err(_) if !flush => break,
+                Err(_) if !force => break,
                 Err(_) => {
                     if let Some(p) = self.pairs.pop_front() {
                         self.drop_pair_reason(&p);
@@ -509,7 +512,7 @@ impl Synchronizer {
                 self.ids.pop_front();
             }
             let ids_img = self.ids.iter().position(|i| (i.header.stamp.as_nanos() - s).abs() <= tol);
-            if ids_img.is_none() && self.ids_seen && !flush && self.ids.is_empty() {
+            if ids_img.is_none() && self.ids_seen && !force && self.ids.is_empty() {
                 break;
             }
             let Some(p) = self.pairs.pop_front() else { break };

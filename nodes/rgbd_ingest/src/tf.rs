@@ -10,12 +10,12 @@ use o3dsim_msgs::{TFMessage, TransformStamped};
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TfError {
     /// No chain of transforms links the two frames (yet).
-    #[error("no TF chain from {target} to {source}")]
+    #[error("no TF chain from {target_frame} to {source_frame}")]
     Unconnected {
         /// Frame the result maps into.
-        target: String,
+        target_frame: String,
         /// Frame the result maps from.
-        source: String,
+        source_frame: String,
     },
     /// The stamp is newer than the latest sample of `child` by more than the tolerance: TF may
     /// still arrive.
@@ -133,6 +133,25 @@ impl TfBuffer {
         self.latest_dynamic_ns = None;
     }
 
+    /// Drops dynamic samples stamped after `stamp_ns` (the rest of a previous bag pass, when
+    /// the input jumped back in time).
+    pub fn drop_dynamic_after(&mut self, stamp_ns: i64) {
+        for e in self.edges.values_mut() {
+            if let Edge::Dynamic { samples, .. } = e {
+                samples.retain(|(s, _)| *s <= stamp_ns);
+            }
+        }
+        self.edges.retain(|_, e| !matches!(e, Edge::Dynamic { samples, .. } if samples.is_empty()));
+        self.latest_dynamic_ns = self
+            .edges
+            .values()
+            .filter_map(|e| match e {
+                Edge::Dynamic { samples, .. } => samples.last().map(|s| s.0),
+                Edge::Static { .. } => None,
+            })
+            .max();
+    }
+
     /// Number of edges (child frames) known.
     pub fn frame_count(&self) -> usize {
         self.edges.len()
@@ -199,16 +218,16 @@ impl TfBuffer {
         true
     }
 
-    fn edge_at(&self, child: &str, stamp_ns: i64) -> Result<Isometry3<f64>, TfError> {
+    fn edge_at(&self, child: &str, stamp_ns: i64, future_tolerance_ns: i64) -> Result<Isometry3<f64>, TfError> {
         match self.edges.get(child) {
-            None => Err(TfError::Unconnected { target: String::new(), source: child.into() }),
+            None => Err(TfError::Unconnected { target_frame: String::new(), source_frame: child.into() }),
             Some(Edge::Static { parent_from_child, .. }) => Ok(*parent_from_child),
             Some(Edge::Dynamic { samples, .. }) => {
                 let (Some(first), Some(last)) = (samples.first(), samples.last()) else {
-                    return Err(TfError::Unconnected { target: String::new(), source: child.into() });
+                    return Err(TfError::Unconnected { target_frame: String::new(), source_frame: child.into() });
                 };
                 if stamp_ns > last.0 {
-                    return if stamp_ns - last.0 <= self.tolerance_ns {
+                    return if stamp_ns - last.0 <= future_tolerance_ns {
                         Ok(last.1)
                     } else {
                         Err(TfError::NotYetAvailable { child: child.into(), stamp_ns, latest_ns: last.0 })
@@ -248,8 +267,15 @@ impl TfBuffer {
         path
     }
 
-    /// `target_from_source` at `stamp_ns`, through the frames' common ancestor.
+    /// `target_from_source` at `stamp_ns`, through the frames' common ancestor; a stamp up to
+    /// the tolerance outside an edge's samples uses the nearest sample.
     pub fn lookup(&self, target: &str, source: &str, stamp_ns: i64) -> Result<Isometry3<f64>, TfError> {
+        self.lookup_with(target, source, stamp_ns, self.tolerance_ns)
+    }
+
+    /// Like [`lookup`](Self::lookup) but with its own tolerance for stamps newer than the
+    /// latest sample (0: wait for TF rather than reuse an older pose).
+    pub fn lookup_with(&self, target: &str, source: &str, stamp_ns: i64, future_tolerance_ns: i64) -> Result<Isometry3<f64>, TfError> {
         let target = target.trim_start_matches('/');
         let source = source.trim_start_matches('/');
         if target == source {
@@ -258,16 +284,16 @@ impl TfBuffer {
         let up_s = self.path_to_root(source);
         let up_t = self.path_to_root(target);
         let Some((i_s, i_t)) = up_s.iter().enumerate().find_map(|(i, f)| up_t.iter().position(|g| g == f).map(|j| (i, j))) else {
-            return Err(TfError::Unconnected { target: target.into(), source: source.into() });
+            return Err(TfError::Unconnected { target_frame: target.into(), source_frame: source.into() });
         };
         // ancestor_from_source
         let mut anc_from_source = Isometry3::identity();
         for child in up_s.iter().take(i_s) {
-            anc_from_source = self.edge_at(child, stamp_ns)? * anc_from_source;
+            anc_from_source = self.edge_at(child, stamp_ns, future_tolerance_ns)? * anc_from_source;
         }
         let mut anc_from_target = Isometry3::identity();
         for child in up_t.iter().take(i_t) {
-            anc_from_target = self.edge_at(child, stamp_ns)? * anc_from_target;
+            anc_from_target = self.edge_at(child, stamp_ns, future_tolerance_ns)? * anc_from_target;
         }
         Ok(anc_from_target.inverse() * anc_from_source)
     }

@@ -8,7 +8,6 @@ use std::time::Duration;
 
 use common::*;
 use o3dsim_kit::bag::{BagWriter, RecordedQos};
-use o3dsim_kit::frames::FrameSubscriber;
 use o3dsim_kit::node::NodeCtx;
 use o3dsim_kit::params::RosArgs;
 use o3dsim_kit::play::{play, PlayOptions};
@@ -73,7 +72,7 @@ fn bag_play_to_ingest_to_iceoryx() {
     write_bag(&bag, frames as i64);
 
     let service = service_name("play");
-    let sub = FrameSubscriber::new(&service).expect("iceoryx2 subscriber");
+    let frames_rx = collector(&service, frames, Duration::from_secs(60));
     // The bag recorded the images as sensor data (best effort): the node subscribes best effort.
     let mut node = spawn_ingest(domain, &service, &["-p", "compressed_color:=true"]);
 
@@ -90,7 +89,7 @@ fn bag_play_to_ingest_to_iceoryx() {
     assert_eq!(stats.published as usize, 1 + frames * 4, "{stats:?}");
     assert!(stats.clock_messages > 0);
 
-    let got = collect(&sub, frames, Duration::from_secs(20));
+    let got = frames_rx.join().expect("collector");
     assert!(node.terminate(), "rgbd_ingest did not exit on SIGTERM");
     assert_eq!(got.len(), frames, "frames received: {:?}", got.iter().map(|r| r.frame.stamp_ns).collect::<Vec<_>>());
     for (i, r) in got.iter().enumerate() {

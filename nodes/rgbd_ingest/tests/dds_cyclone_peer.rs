@@ -8,14 +8,13 @@ use std::process::Command;
 use std::time::Duration;
 
 use common::*;
-use o3dsim_kit::frames::FrameSubscriber;
 
 #[test]
 fn cyclone_kinect_peer_to_iceoryx_frames() {
     o3dsim_kit::testing::require_netns();
     let domain = o3dsim_kit::testing::test_domain_id();
     let service = service_name("cyclone");
-    let sub = FrameSubscriber::new(&service).expect("iceoryx2 subscriber");
+    let frames_rx = collector(&service, 12, Duration::from_secs(60));
     let mut node = spawn_ingest(domain, &service, &["-p", "reliable_images:=true"]);
     let frames = 12usize;
     let (w, h) = (64u32, 48u32);
@@ -26,7 +25,7 @@ fn cyclone_kinect_peer_to_iceoryx_frames() {
         .spawn()
         .expect("python3 tests/dds/kinect_peer.py (pip install cyclonedds)");
     let mut peer = ChildGuard(peer, "kinect_peer");
-    let got = collect(&sub, frames, Duration::from_secs(40));
+    let got = frames_rx.join().expect("collector");
     let status = peer.0.wait().expect("peer exit status");
     assert!(status.success(), "kinect_peer.py failed: {status}");
     assert!(node.terminate(), "rgbd_ingest did not exit on SIGTERM");

@@ -149,7 +149,8 @@ fn stamps_going_backwards_reset() {
     n += s.finish().len();
     assert_eq!(n, 8, "{:?}", s.stats());
     assert!(s.stats().warning(WarningKind::StampBackwards) >= 1);
-    assert_eq!(s.stats().warning(WarningKind::TfReset), 1);
+    // The image jump already dropped the previous pass's TF, so /tf itself never looks backwards.
+    assert_eq!(s.stats().warning(WarningKind::TfMissing), 0, "{:?}", s.stats());
 }
 
 #[test]

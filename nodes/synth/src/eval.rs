@@ -175,7 +175,11 @@ pub fn match_instances(map: &MapSummary, truth: &SceneTruth, cfg: &EvalConfig) -
             (inst.aabb_min[1] + inst.aabb_max[1]) * 0.5,
             (inst.aabb_min[2] + inst.aabb_max[2]) * 0.5,
         ];
-        let mut best: Option<(u32, f64)> = None;
+        // Fraction of points in each object's box; objects of the same class come first (a
+        // bottle on a shelf lies inside the shelf's box too), then the larger fraction, then the
+        // smaller box.
+        let canon = canonical_label(&inst.label);
+        let mut best: Option<(bool, f64, f64, u32)> = None;
         for o in &truth.objects {
             let frac = if inst.points_m.is_empty() {
                 if o.contains_m(centre, cfg.box_margin_m) {
@@ -191,17 +195,23 @@ pub fn match_instances(map: &MapSummary, truth: &SceneTruth, cfg: &EvalConfig) -
                     .count();
                 inside as f64 / inst.points_m.len() as f64
             };
-            if frac > best.map_or(0.0, |b| b.1) {
-                best = Some((o.id, frac));
+            if frac <= 0.0 {
+                continue;
+            }
+            let agrees = canonical_label(&o.label) == canon && frac >= cfg.min_point_fraction;
+            let volume: f64 = (0..3).map(|k| (o.aabb_max[k] - o.aabb_min[k]).max(0.0)).product();
+            let better = match best {
+                None => true,
+                Some((ba, bf, bv, _)) => (agrees, frac, -volume) > (ba, bf, -bv),
+            };
+            if better {
+                best = Some((agrees, frac, volume, o.id));
             }
         }
-        let (best_truth_id, point_fraction) = match best {
-            Some((id, f)) => (Some(id), f),
-            None => (None, 0.0),
+        let (best_truth_id, point_fraction, labels_agree) = match best {
+            Some((agrees, f, _, id)) => (Some(id), f, agrees),
+            None => (None, 0.0, false),
         };
-        let labels_agree = best_truth_id
-            .and_then(|id| truth.object(id))
-            .is_some_and(|o| canonical_label(&o.label) == canonical_label(&inst.label));
         let matched = labels_agree && point_fraction >= cfg.min_point_fraction;
         instances.push(InstanceMatch { map_id: inst.id, label: inst.label.clone(), best_truth_id, point_fraction, matched });
     }
@@ -416,7 +426,7 @@ pub fn evaluate_scene<P: Pipeline>(pipeline: &P, dir: &Path, cfg: &EvalConfig) -
         let out = pipeline.command(&map, &q.text, &truth.start);
         let seconds = t.elapsed().as_secs_f64();
         let mut r = match &out {
-            Ok(o) => score_query(q, Ok(o), &instance_truth, &truth, &plan, cfg),
+            Ok(o) => score_query(q, Ok(o.as_slice()), &instance_truth, &truth, &plan, cfg),
             Err(e) => score_query(q, Err(&e.to_string()), &instance_truth, &truth, &plan, cfg),
         };
         r.seconds = seconds;
@@ -667,6 +677,20 @@ mod tests {
         assert!(r.instances[0].matched);
         let empty = match_instances(&MapSummary::default(), &t, &cfg);
         assert_eq!((empty.precision, empty.recall), (1.0, 0.0));
+    }
+
+    #[test]
+    fn nested_boxes_match_the_object_of_the_same_class() {
+        let mut t = truth();
+        t.objects = vec![obj(1, "shelf", [0.0, 0.0, 0.0], [1.0, 0.4, 1.8]), obj(2, "bottle", [0.4, 0.1, 0.9], [0.5, 0.2, 1.2])];
+        let pts: Vec<[f32; 3]> = (0..10).map(|i| [0.45, 0.15, 0.95 + 0.02 * i as f32]).collect();
+        let inst = |id, label: &str| MapInstance { id, label: label.into(), aabb_min: [0.0; 3], aabb_max: [0.0; 3], points_m: pts.clone() };
+        let map = MapSummary { instances: vec![inst(7, "bottle"), inst(8, "shelf"), inst(9, "plant")] };
+        let r = match_instances(&map, &t, &EvalConfig::default());
+        assert_eq!((r.instances[0].best_truth_id, r.instances[0].matched), (Some(2), true));
+        assert_eq!((r.instances[1].best_truth_id, r.instances[1].matched), (Some(1), true));
+        // No label agrees: the smaller box is reported, unmatched.
+        assert_eq!((r.instances[2].best_truth_id, r.instances[2].matched), (Some(2), false));
     }
 
     #[test]

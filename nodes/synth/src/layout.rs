@@ -409,7 +409,8 @@ pub fn generate_layout(seed: u64) -> Layout {
     plant(&mut b, w - 0.35, d - 0.35);
 
     // Near wall: second shelf.
-    shelf(&mut b, 2.4 + b.j(0.05), 0.18, FRAC_PI_2);
+    let shelf_x = 2.4 + b.j(0.05);
+    shelf(&mut b, shelf_x, 0.18, FRAC_PI_2);
 
     let [sx, sy] = b.map_xy(w * 0.5, 0.95);
     let start_xy_yaw = [sx, sy, FRAC_PI_2];

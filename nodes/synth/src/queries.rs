@@ -114,7 +114,6 @@ pub const SYNONYMS: &[(&str, &str)] = &[
     ("sofa", "couch"),
     ("tv", "television"),
     ("table", "dining table"),
-    ("bed", "bed"),
     ("shelf", "bookshelf"),
     ("plant", "potted plant"),
 ];
@@ -356,7 +355,10 @@ pub fn generate_queries(truth: &SceneTruth) -> QuerySet {
                 }
                 let i = pool[rng.random_range(0..pool.len())];
                 let last_target = pick.last().map(|&j: &usize| singles[j].target);
-                if !pick.contains(&i) && last_target != Some(singles[i].target) {
+                // Egocentric words after the first step would depend on where the robot stopped;
+                // the truth is measured from the start, so ordinals only lead.
+                let egocentric_later = !pick.is_empty() && singles[i].kind == QueryKind::Ordinal;
+                if !pick.contains(&i) && last_target != Some(singles[i].target) && !egocentric_later {
                     pick.push(i);
                 }
             }

@@ -2,7 +2,7 @@
 //! in the room and turn a full circle at each.
 
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
-use std::f64::consts::{PI, TAU};
+use std::f64::consts::TAU;
 
 use crate::layout::Layout;
 
@@ -35,7 +35,7 @@ pub fn keyframes(layout: &Layout) -> Vec<BasePose> {
         k(first.0, first.1, syaw + TAU),
         k(second.0, second.1, syaw + TAU),
         k(second.0, second.1, syaw + 2.0 * TAU),
-        k(sx, sy + 0.6, syaw + 2.0 * TAU + PI * 0.0),
+        k(sx, sy + 0.6, syaw + 2.0 * TAU),
     ]
 }
 

@@ -164,8 +164,17 @@ fn oracle_scores_perfectly_through_the_harness() {
     tiny(dir.path(), 7);
     let report = evaluate_scene(&OraclePipeline::default(), dir.path(), &EvalConfig::default()).unwrap();
     assert!(report.overall.n >= 15, "{}", report.overall.n);
-    let failed: Vec<_> = report.queries.iter().filter(|q| !q.success || !q.selection_correct).map(|q| (&q.text, &q.steps)).collect();
+    let failed: Vec<_> = report.queries.iter().filter(|q| !q.success).map(|q| (&q.text, &q.steps)).collect();
     assert!(failed.is_empty(), "{failed:#?}");
+    // Selection can only fail for targets the 10 tiny frames never saw.
+    let missed: Vec<u32> = report.mapping.missed.iter().filter_map(|m| m.split(':').next()?.parse().ok()).collect();
+    for q in &report.queries {
+        for s in &q.steps {
+            assert!(s.selection_correct || s.expected_ids.iter().all(|t| missed.contains(t)), "{}: {s:?}", q.text);
+        }
+    }
+    let unmatched: Vec<_> = report.mapping.instances.iter().filter(|m| !m.matched).collect();
+    assert!(unmatched.is_empty(), "{unmatched:?}");
     assert_eq!(report.mapping.precision, 1.0);
     assert!(report.mapping.recall >= 0.6, "{:?}", report.mapping.missed);
 }

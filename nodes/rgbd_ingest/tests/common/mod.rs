@@ -43,7 +43,7 @@ impl Drop for ChildGuard {
 pub fn spawn_ingest(domain: u16, service: &str, extra: &[&str]) -> ChildGuard {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_rgbd_ingest"));
     cmd.env("ROS_DOMAIN_ID", domain.to_string())
-        .env("RUST_LOG", std::env::var("RUST_LOG").unwrap_or_else(|_| "info".into()))
+        .env("RUST_LOG", std::env::var("RUST_LOG").unwrap_or_else(|_| "info,rustdds=warn,ros2_client=warn".into()))
         .arg("--ros-args")
         .arg("--params-file")
         .arg(repo_root().join("params/rgbd_ingest.yaml"))
@@ -55,18 +55,27 @@ pub fn spawn_ingest(domain: u16, service: &str, extra: &[&str]) -> ChildGuard {
     ChildGuard(cmd.spawn().expect("spawning rgbd_ingest"), "rgbd_ingest")
 }
 
-/// Receives frames until `n` arrived or `timeout` passed.
-pub fn collect(sub: &FrameSubscriber, n: usize, timeout: Duration) -> Vec<ReceivedFrame> {
-    let end = Instant::now() + timeout;
-    let mut out = Vec::new();
-    while out.len() < n && Instant::now() < end {
-        match sub.recv_timeout(Duration::from_millis(100)) {
-            Ok(Some(f)) => out.push(f),
-            Ok(None) => {}
-            Err(e) => panic!("frame channel: {e}"),
+/// Subscribes to `service` on a background thread (iceoryx2 ports are not `Send`) and collects
+/// frames until `n` arrived or `timeout` passed; returns once the subscriber exists.
+pub fn collector(service: &str, n: usize, timeout: Duration) -> std::thread::JoinHandle<Vec<ReceivedFrame>> {
+    let service = service.to_string();
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let h = std::thread::spawn(move || {
+        let sub = FrameSubscriber::new(&service).expect("iceoryx2 subscriber");
+        let _ = ready_tx.send(());
+        let end = Instant::now() + timeout;
+        let mut out = Vec::new();
+        while out.len() < n && Instant::now() < end {
+            match sub.recv_timeout(Duration::from_millis(100)) {
+                Ok(Some(f)) => out.push(f),
+                Ok(None) => {}
+                Err(e) => panic!("frame channel: {e}"),
+            }
         }
-    }
-    out
+        out
+    });
+    ready_rx.recv().expect("collector thread started");
+    h
 }
 
 /// A unique iceoryx2 service name for one test.

@@ -1,0 +1,195 @@
+//! `map_server` node: serves an `.o3dsim` map on latched (transient-local) topics and reloads it
+//! on request.
+//!
+//! | kind    | name                        | type                              |
+//! |---------|-----------------------------|-----------------------------------|
+//! | pub     | `/o3dsim/scene_cloud`       | `sensor_msgs/msg/PointCloud2`     |
+//! | pub     | `/o3dsim/instance_markers`  | `visualization_msgs/msg/MarkerArray` (DELETEALL first) |
+//! | pub     | `/o3dsim/instances`         | `o3dsim_msgs/msg/InstanceArray`   |
+//! | pub     | `/map`                      | `nav_msgs/msg/OccupancyGrid`      |
+//! | service | `~/load_map`                | `o3dsim_msgs/srv/LoadMap` (empty path = reload) |
+//!
+//! Parameters: `params/map_server.yaml` (`map_path`, `frame_id`, `publish_inflated_grid`,
+//! `markers.*`, `grid.*`) plus `service_mapping` (`enhanced` default, `cyclone`, `basic`).
+//! A map that fails to load (missing, truncated, corrupt) is rejected with the reason and the
+//! previous map keeps being served.
+//!
+//! `map_server --ros-args --params-file params/map_server.yaml -p map_path:=room.o3dsim`
+
+use std::path::Path;
+
+use anyhow::Context as _;
+use map_server::{MapServerParams, MapState, ServedMap};
+use o3dsim_kit::node::{NodeCtx, Publisher};
+use o3dsim_kit::params::Params;
+use o3dsim_kit::qos;
+use o3dsim_msgs::srv::{LoadMapRequest, LoadMapResponse};
+use o3dsim_msgs::{InstanceArray, MarkerArray, OccupancyGrid, PointCloud2};
+use ros2_client::{Name, ServiceMapping, ServiceTypeName};
+use tracing::{error, info, warn};
+
+/// ros2-client's `Message` for an o3dsim serde type (a local newtype, for the orphan rule).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+#[serde(transparent)]
+struct Ros<T>(T);
+impl<T: serde::Serialize + serde::de::DeserializeOwned> ros2_client::Message for Ros<T> {}
+
+/// The flat `a.b.c` parameters rebuilt into a nested YAML mapping, for the libraries' structs.
+fn nested_params(p: &Params) -> serde_yaml::Value {
+    fn insert(map: &mut serde_yaml::Mapping, parts: &[&str], value: serde_yaml::Value) {
+        let Some((first, rest)) = parts.split_first() else { return };
+        let key = serde_yaml::Value::String((*first).to_string());
+        if rest.is_empty() {
+            map.insert(key, value);
+            return;
+        }
+        let entry = map.entry(key).or_insert_with(|| serde_yaml::Value::Mapping(Default::default()));
+        if !entry.is_mapping() {
+            *entry = serde_yaml::Value::Mapping(Default::default());
+        }
+        if let serde_yaml::Value::Mapping(m) = entry {
+            insert(m, rest, value);
+        }
+    }
+    let mut root = serde_yaml::Mapping::new();
+    for (name, value) in p.iter() {
+        let parts: Vec<&str> = name.split('.').collect();
+        insert(&mut root, &parts, value.clone());
+    }
+    serde_yaml::Value::Mapping(root)
+}
+
+/// The service mapping named by a parameter value.
+fn service_mapping(name: &str) -> anyhow::Result<ServiceMapping> {
+    match name {
+        "enhanced" => Ok(ServiceMapping::Enhanced),
+        "cyclone" => Ok(ServiceMapping::Cyclone),
+        "basic" => Ok(ServiceMapping::Basic),
+        other => anyhow::bail!("service_mapping {other:?} is not enhanced, cyclone or basic"),
+    }
+}
+
+/// The four latched publishers of a served map.
+struct MapPublishers {
+    /// Scene cloud.
+    cloud: Publisher<PointCloud2>,
+    /// Instance boxes and labels.
+    markers: Publisher<MarkerArray>,
+    /// Instance summaries.
+    instances: Publisher<InstanceArray>,
+    /// Occupancy grid.
+    grid: Publisher<OccupancyGrid>,
+}
+
+impl MapPublishers {
+    /// Publishes every message of `served` (the grid only when one could be built).
+    fn publish(&self, served: &ServedMap) {
+        let m = &served.messages;
+        let report = |what: &str, r: Result<(), String>| {
+            if let Err(e) = r {
+                warn!(topic = what, error = %e, "publish failed");
+            }
+        };
+        report("scene_cloud", self.cloud.publish(m.cloud.clone()).map_err(|e| format!("{e:?}")));
+        report("instance_markers", self.markers.publish(m.markers.clone()).map_err(|e| format!("{e:?}")));
+        report("instances", self.instances.publish(m.instances.clone()).map_err(|e| format!("{e:?}")));
+        match &m.grid {
+            Some(g) => report("map", self.grid.publish(g.clone()).map_err(|e| format!("{e:?}"))),
+            None => warn!(reason = served.grid_error.as_deref().unwrap_or("?"), "no occupancy grid for this map; /map not updated"),
+        }
+        info!(
+            path = %served.path.display(),
+            instances = m.instances.instances.len(),
+            cloud_points = m.cloud.width,
+            markers = m.markers.markers.len(),
+            grid = ?m.grid.as_ref().map(|g| (g.info.width, g.info.height)),
+            "map published"
+        );
+    }
+}
+
+/// Loads (`path` non-empty) or reloads the map; publishes it on success.
+fn load(state: &mut MapState, pubs: &MapPublishers, path: &str) -> LoadMapResponse {
+    let stamp = o3dsim_kit::frames::wall_ns();
+    let result = if path.is_empty() { state.reload(stamp) } else { state.load(Path::new(path), stamp) };
+    match result {
+        Ok(served) => {
+            pubs.publish(&served);
+            LoadMapResponse {
+                success: true,
+                message: format!(
+                    "loaded {} ({} instances, {} scene points)",
+                    served.path.display(),
+                    served.map.instances.len(),
+                    served.map.scene.points_m.len()
+                ),
+            }
+        }
+        Err(e) => {
+            let kept = state.current().map(|c| format!("; still serving {}", c.path.display())).unwrap_or_default();
+            error!(error = %e, "map rejected{kept}");
+            LoadMapResponse { success: false, message: format!("{e}{kept}") }
+        }
+    }
+}
+
+fn main() -> anyhow::Result<()> {
+    o3dsim_kit::logging::init("info");
+    let (mut ctx, _rest) = NodeCtx::from_env("map_server")?;
+    let params: MapServerParams =
+        serde_yaml::from_value(nested_params(ctx.params())).context("map_server parameters (params/map_server.yaml)")?;
+    let mapping = service_mapping(&ctx.param("service_mapping", "enhanced".to_string())?)?;
+    let pubs = MapPublishers {
+        cloud: ctx.publisher("/o3dsim/scene_cloud", qos::latched())?,
+        markers: ctx.publisher("/o3dsim/instance_markers", qos::latched())?,
+        instances: ctx.publisher("/o3dsim/instances", qos::latched())?,
+        grid: ctx.publisher("/map", qos::latched())?,
+    };
+    let service_name = ctx.resolve_topic("~/load_map");
+    let name = Name::parse(&service_name).map_err(|e| anyhow::anyhow!("service name {service_name}: {e:?}"))?;
+    let service_qos = qos::reliable();
+    let server = ctx
+        .ros_node()
+        .create_server::<Ros<LoadMapRequest>, Ros<LoadMapResponse>>(
+            mapping,
+            &name,
+            &ServiceTypeName::new("o3dsim_msgs", "LoadMap"),
+            service_qos.clone(),
+            service_qos,
+        )
+        .map_err(|e| anyhow::anyhow!("creating service {service_name}: {e:?}"))?;
+    info!(service = %service_name, "load_map service ready");
+
+    let map_path = params.map_path.clone();
+    let mut state = MapState::new(params);
+    if map_path.is_empty() {
+        warn!("map_path is empty: nothing served until {service_name} is called with a path");
+    } else {
+        let r = load(&mut state, &pubs, &map_path);
+        if !r.success {
+            error!("initial map {map_path} not loaded: {}", r.message);
+        }
+    }
+
+    while !ctx.shutdown().requested() {
+        loop {
+            match server.receive_request() {
+                Ok(Some((id, Ros(req)))) => {
+                    info!(path = %req.path, "load_map request");
+                    let resp = load(&mut state, &pubs, req.path.trim());
+                    if let Err(e) = server.send_response(id, Ros(resp)) {
+                        warn!("load_map response not sent: {e:?}");
+                    }
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    warn!("load_map request unreadable: {e:?}");
+                    break;
+                }
+            }
+        }
+        ctx.shutdown().sleep(std::time::Duration::from_millis(10));
+    }
+    info!("shutting down");
+    Ok(())
+}

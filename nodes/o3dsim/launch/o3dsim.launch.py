@@ -1,0 +1,39 @@
+"""ROS 2 launch file for users with ROS installed: `ros2 launch nodes/o3dsim/launch/o3dsim.launch.py`.
+
+Starts the same node suite as `o3dsim launch params/robot.yaml`, from the cargo-built binaries
+(`target/release/` by default; set O3DSIM_BIN_DIR to change it), each with its params YAML.
+"""
+import os
+import pathlib
+
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+ROOT = pathlib.Path(__file__).resolve().parents[3]
+BIN = pathlib.Path(os.environ.get("O3DSIM_BIN_DIR", ROOT / "target" / "release"))
+PARAMS = ROOT / "params"
+
+
+def node(name, **overrides):
+    return Node(
+        executable=str(BIN / name),
+        name=name,
+        output="screen",
+        respawn=True,
+        respawn_delay=1.0,
+        parameters=[str(PARAMS / f"{name}.yaml"), overrides],
+    )
+
+
+def generate_launch_description():
+    map_path = LaunchConfiguration("map_path")
+    return LaunchDescription([
+        DeclareLaunchArgument("map_path", default_value=str(ROOT / "bags" / "demo" / "demo.o3dsim")),
+        node("rgbd_ingest"),
+        node("map_server", map_path=map_path),
+        node("clip_query", map_path=map_path),
+        node("goal_planner", map_path=map_path),
+        node("llm_bridge", map_path=map_path),
+    ])

@@ -1,0 +1,34 @@
+# The node suite for a robot laptop, started by `o3dsim launch params/robot.yaml`.
+# Each node runs as its own process with its own params file; a crashed node is restarted with
+# exponential backoff; Ctrl-C stops all. Paths are relative to this file.
+o3dsim_launch:
+  restart:
+    initial_backoff_s: 0.5    # first restart delay
+    max_backoff_s: 10.0       # largest restart delay
+    stable_after_s: 30.0      # a run this long resets the backoff
+    max_restarts: 0           # 0 = keep restarting
+    stop_timeout_s: 5.0       # SIGTERM grace period before SIGKILL on shutdown
+  nodes:
+    - name: rgbd_ingest
+      executable: rgbd_ingest
+      params_file: rgbd_ingest.yaml
+    - name: map_builder       # map building usually runs on a GPU server: enable it here to map on the robot
+      executable: map_builder
+      params_file: map_builder.yaml
+      enabled: false
+    - name: map_server
+      executable: map_server
+      params_file: map_server.yaml
+      parameters: {map_path: ../bags/demo/demo.o3dsim}
+    - name: clip_query
+      executable: clip_query
+      params_file: clip_query.yaml
+      parameters: {map_path: ../bags/demo/demo.o3dsim}
+    - name: goal_planner
+      executable: goal_planner
+      params_file: goal_planner.yaml
+      parameters: {map_path: ../bags/demo/demo.o3dsim}
+    - name: llm_bridge
+      executable: llm_bridge
+      params_file: llm_bridge.yaml
+      parameters: {map_path: ../bags/demo/demo.o3dsim}
