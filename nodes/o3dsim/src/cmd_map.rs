@@ -153,39 +153,6 @@ fn export(path: &Path, output: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Builds a map from any frame source (e.g. the bag synchroniser) and perception front end,
-/// names its models and source in the header, and saves it atomically: the glue for
-/// `o3dsim map build`. Logs progress every 25 frames.
-pub fn build_and_save<P>(
-    frames: impl IntoIterator<Item = anyhow::Result<PosedFrame>>,
-    perceive: P,
-    params: &FusionParams,
-    models: Vec<ModelInfo>,
-    source: &str,
-    output: &Path,
-) -> anyhow::Result<(Map, FusionStats)>
-where
-    P: FnMut(&PosedFrame) -> Vec<Detection>,
-{
-    let (mut map, stats) = map_builder::try_build_map(frames, perceive, params, |p| {
-        if p.report.frame_index % 25 == 0 {
-            tracing::info!(frame = p.report.frame_index, detections = p.stats.detections, instances = p.report.instances, "fusing");
-        }
-    })?;
-    map.header.created.source = source.to_string();
-    map.header.models = models;
-    map_builder::stamp_embedding_models(&mut map);
-    map.save_atomic(output)?;
-    tracing::info!(
-        output = %output.display(),
-        instances = map.instances.len(),
-        frames = stats.frames,
-        ms_per_frame = stats.total_ms() / stats.frames.max(1) as f64,
-        "map saved"
-    );
-    Ok((map, stats))
-}
-
 fn synth(output: &Path, frames: usize, objects: usize, width: u32, params: Option<&Path>) -> anyhow::Result<()> {
     let params = match params {
         Some(p) => FusionParams::load(p)?,

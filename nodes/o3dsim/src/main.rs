@@ -3,6 +3,7 @@
 
 mod cmd_bag;
 mod cmd_build;
+mod cmd_eval;
 mod cmd_goal;
 mod cmd_ground;
 mod cmd_launch;
@@ -37,6 +38,8 @@ enum Cmd {
     Goal(cmd_goal::GoalArgs),
     /// Resolve referring expressions against an object list (ReferIt3D scenes).
     Ground(cmd_ground::GroundArgs),
+    /// Success rate of language navigation on synthetic scenes (map build → command → goal).
+    Eval(cmd_eval::EvalArgs),
     /// Start the node suite as supervised processes (logs prefixed, crashed nodes restarted).
     Launch(cmd_launch::LaunchArgs),
 }
@@ -64,6 +67,7 @@ fn main() -> std::process::ExitCode {
         Cmd::Goal(a) => cmd_goal::run(a),
         Cmd::Ground(a) => cmd_ground::run(a),
         Cmd::Launch(a) => cmd_launch::run(a),
+        Cmd::Eval(a) => cmd_eval::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
