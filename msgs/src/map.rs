@@ -506,6 +506,9 @@ impl Map {
         let mut tmp = tempfile::Builder::new().prefix(".o3dsim-").suffix(".tmp").tempfile_in(&dir).map_err(io_err(path))?;
         tmp.write_all(&bytes).map_err(io_err(path))?;
         tmp.as_file().sync_all().map_err(io_err(path))?;
+        // tempfile creates 0600; a map is shared data: 0644.
+        let mode = <std::fs::Permissions as std::os::unix::fs::PermissionsExt>::from_mode(0o644);
+        std::fs::set_permissions(tmp.path(), mode).map_err(io_err(path))?;
         tmp.persist(path).map_err(|e| MapFileError::Io { path: path.to_path_buf(), source: e.error })?;
         // Make the rename durable; directories cannot be synced on every platform, so best effort.
         if let Ok(d) = std::fs::File::open(&dir) {

@@ -376,6 +376,9 @@ impl BagWriter {
             file.sync_all().map_err(|e| io(&self.final_path, e))?;
         }
         if let Some(tmp) = self.tmp.take() {
+            // tempfile creates 0600; a bag is data others read (ros2 bag, Foxglove): 0644.
+            let mode = <std::fs::Permissions as std::os::unix::fs::PermissionsExt>::from_mode(0o644);
+            std::fs::set_permissions(tmp.path(), mode).map_err(|e| io(&self.final_path, e))?;
             tmp.persist(&self.final_path).map_err(|e| io(&self.final_path, e.error))?;
         }
         Ok(self.final_path.clone())

@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use map_builder::synth::SynthScene;
-use map_builder::{Detection, FusionParams, FusionStats};
-use o3dsim_msgs::frame::{Intrinsics, PosedFrame};
+use map_builder::FusionParams;
+use o3dsim_msgs::frame::Intrinsics;
 use o3dsim_msgs::map::{Map, ModelInfo};
 
 /// Subcommands of `o3dsim map`.
