@@ -2,6 +2,9 @@
 # Defaults match clip_query::QueryParams. Thresholds are model dependent: calibrate per model.
 clip_query:
   ros__parameters:
+    map_path: ""                   # [path] .o3dsim map whose instances are ranked (read once at start)
+    frame_id: map                  # [frame] frame of the published QueryResult
+    service_mapping: enhanced      # [enhanced|cyclone|basic] request/reply wire mapping of /o3dsim/query
     embedding_space: auto          # [auto|clip|text|lexical] auto = clip if the map has CLIP image embeddings and a CLIP text tower is configured, else text
     clip_text_model_path: ""       # [path] CLIP text tower ONNX (empty = no clip space)
     minilm_model_dir: ""           # [path] MiniLM folder for the text space (empty = $O3DSIM_MINILM_DIR or <cache>/minilm)

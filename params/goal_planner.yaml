@@ -2,6 +2,12 @@
 # Frames: map (REP 105, z up). Defaults match goal_planner::{GridParams, PlannerParams}.
 goal_planner:
   ros__parameters:
+    map_path: ""                   # [path] .o3dsim map: its scene cloud gives the grid, its instances the targets
+    nav2_mode: topic               # [topic|action|both] /goal_pose, the navigate_to_pose action, or both
+    nav2_distro: jazzy             # [jazzy|humble] NavigateToPose result layout
+    nav2_action: navigate_to_pose  # [name] action name (relative names resolve in the node's namespace)
+    minilm_model_dir: ""           # [path] MiniLM folder for phrase ranking (empty = $O3DSIM_MINILM_DIR or <cache>/minilm)
+    service_mapping: enhanced      # [enhanced|cyclone|basic] request/reply wire mapping of the action's services
     map_frame: map                 # [frame] frame of the grid and of the goals sent to Nav2
     robot_frame: base_link         # [frame] robot pose is looked up as TF map -> robot_frame
     use_tf_start: true             # [bool] take the start from TF; false = always use start_pose

@@ -1,6 +1,17 @@
 # llm_bridge: spoken-style commands -> typed programs -> Nav2 goals (issue 8).
 llm_bridge:
   ros__parameters:
+    map_path: ""                    # [path] .o3dsim map whose instances commands refer to (loaded at start)
+    goal_source: grid               # grid = goal_planner's occupancy grid + BFS (goal_planner.yaml defaults); geometric = obstacle-blind
+    nav2_mode: action               # action = NavigateToPose and wait for its result; topic = /goal_pose only; both
+    nav2_distro: jazzy              # jazzy | humble: NavigateToPose result layout
+    nav2_action: navigate_to_pose   # action name (relative names resolve in the node's namespace)
+    nav2_server_timeout_s: 5.0      # [s] no goal response in this long = no Nav2 server, the step fails
+    service_mapping: enhanced       # enhanced (rmw_fastrtps/cyclonedds ROS 2) | cyclone | basic: request/reply wire mapping
+    map_frame: map                  # [frame] frame of the goals (REP 105)
+    robot_frame: base_link          # [frame] robot pose = TF map -> robot_frame, for egocentric words and the BFS start
+    start_pose: [0.0, 0.0, 0.0]     # [m, m, rad] robot pose when TF has none (or use_tf_start is false)
+    use_tf_start: true              # [bool] take the robot pose from TF
     backend: rules                  # rules | llm | rules_then_llm; rules is offline and deterministic
     max_input_chars: 1000           # longer commands are rejected before any backend sees them
     limits:

@@ -2,6 +2,7 @@
 # Defaults match map_server::MapServerParams (grid: same keys as goal_planner.yaml).
 map_server:
   ros__parameters:
+    service_mapping: enhanced      # [enhanced|cyclone|basic] request/reply wire mapping of ~/load_map (enhanced = rmw_fastrtps/rmw_cyclonedds)
     map_path: ""                   # [path] .o3dsim file to load at start (reloaded on request; a corrupt file keeps the old map)
     frame_id: map                  # [frame] frame of every published message
     publish_inflated_grid: false   # [bool] publish the robot-radius-inflated grid (false: raw grid for Nav2)

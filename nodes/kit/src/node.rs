@@ -51,6 +51,9 @@ pub enum NodeError {
     /// The type name is not `package/msg/Type`.
     #[error("type name {0:?} is not package/msg/Type")]
     TypeName(&'static str),
+    /// The `service_mapping` parameter names no mapping.
+    #[error("service_mapping {0:?} is not enhanced, cyclone or basic")]
+    ServiceMapping(String),
     /// DDS refused to create the participant, node, topic, publisher or subscription.
     #[error("DDS {what}: {message}")]
     Dds {
@@ -127,6 +130,24 @@ impl Shutdown {
         while !self.requested() {
             smol::Timer::after(Duration::from_millis(20)).await;
         }
+    }
+}
+
+/// ros2-client's `Message` for an o3dsim serde type (a newtype here, for the orphan rule):
+/// services and actions are typed by it.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+#[serde(transparent)]
+pub struct Ros<T>(pub T);
+impl<T: serde::Serialize + serde::de::DeserializeOwned> ros2_client::Message for Ros<T> {}
+
+/// The request/reply wire mapping a `service_mapping` parameter names: `enhanced` (what
+/// rmw_fastrtps and rmw_cyclonedds speak), `cyclone` or `basic`.
+pub fn service_mapping(name: &str) -> Result<ros2_client::ServiceMapping, NodeError> {
+    match name {
+        "enhanced" => Ok(ros2_client::ServiceMapping::Enhanced),
+        "cyclone" => Ok(ros2_client::ServiceMapping::Cyclone),
+        "basic" => Ok(ros2_client::ServiceMapping::Basic),
+        other => Err(NodeError::ServiceMapping(other.to_string())),
     }
 }
 

@@ -294,6 +294,32 @@ impl Params {
         self.values.iter().map(|(k, v)| (k.as_str(), v))
     }
 
+    /// The flat `a.b.c` parameters rebuilt into a nested YAML mapping, so a node library's serde
+    /// struct (`grid: {resolution_m: ..}`) can be read from them in one go.
+    pub fn nested(&self) -> Value {
+        fn insert(map: &mut serde_yaml::Mapping, parts: &[&str], value: Value) {
+            let Some((first, rest)) = parts.split_first() else { return };
+            let key = Value::String((*first).to_string());
+            if rest.is_empty() {
+                map.insert(key, value);
+                return;
+            }
+            let entry = map.entry(key).or_insert_with(|| Value::Mapping(Default::default()));
+            if !entry.is_mapping() {
+                *entry = Value::Mapping(Default::default());
+            }
+            if let Value::Mapping(m) = entry {
+                insert(m, rest, value);
+            }
+        }
+        let mut root = serde_yaml::Mapping::new();
+        for (name, value) in self.iter() {
+            let parts: Vec<&str> = name.split('.').collect();
+            insert(&mut root, &parts, value.clone());
+        }
+        Value::Mapping(root)
+    }
+
     /// A typed parameter, or `default` when unset; an error when set with a value that does not
     /// convert (an integer for an f64 is fine).
     pub fn get<T: serde::de::DeserializeOwned>(&self, name: &str, default: T) -> Result<T, ParamError> {

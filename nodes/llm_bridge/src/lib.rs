@@ -11,6 +11,7 @@
 pub mod backend;
 pub mod executor;
 pub mod llm;
+pub mod map_goals;
 pub mod matcher;
 pub mod params;
 pub mod parser;
@@ -26,8 +27,9 @@ pub use executor::{
     StepContext, Target,
 };
 pub use llm::{LlmClient, LlmConfig, LlmError};
+pub use map_goals::{scene_object, scene_objects, GridGoals};
 pub use matcher::{normalize_phrase, LabelMatcher, Matcher};
-pub use params::BridgeParams;
+pub use params::{BridgeParams, NODE_PARAMETERS};
 pub use parser::{ParseError, RuleParser};
 pub use program::{
     program_from_json, validate, Ordinal, OrdinalFrom, PrimitiveKind, Program, ProgramError,

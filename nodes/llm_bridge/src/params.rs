@@ -47,7 +47,34 @@ impl Default for BridgeParams {
     }
 }
 
+/// Parameters of `params/llm_bridge.yaml` that the node reads itself (map, Nav2 and TF
+/// wiring); they are not part of [`BridgeParams`] and are set aside before it is parsed.
+pub const NODE_PARAMETERS: &[&str] = &[
+    "map_path",
+    "goal_source",
+    "nav2_mode",
+    "nav2_distro",
+    "nav2_action",
+    "nav2_server_timeout_s",
+    "service_mapping",
+    "map_frame",
+    "robot_frame",
+    "start_pose",
+    "use_tf_start",
+];
+
 impl BridgeParams {
+    /// Parses the node's `ros__parameters` mapping, leaving out [`NODE_PARAMETERS`]; any other
+    /// unknown key is an error (a misspelt parameter must not pass silently).
+    pub fn from_ros_parameters(mut params: serde_yaml::Value) -> Result<BridgeParams, serde_yaml::Error> {
+        if let serde_yaml::Value::Mapping(m) = &mut params {
+            for key in NODE_PARAMETERS {
+                m.remove(*key);
+            }
+        }
+        serde_yaml::from_value(params)
+    }
+
     /// The backend these parameters describe (the LLM client is built only when used).
     pub fn backend(&self) -> Backend {
         let rules = RuleParser {

@@ -12,7 +12,10 @@ fn params_yaml_is_the_defaults() {
         .and_then(|n| n.get("ros__parameters"))
         .cloned()
         .expect("llm_bridge: ros__parameters:");
-    let parsed: BridgeParams = serde_yaml::from_value(params).expect("fields match BridgeParams");
+    for key in llm_bridge::NODE_PARAMETERS {
+        assert!(params.get(*key).is_some(), "params/llm_bridge.yaml lacks the node parameter {key}");
+    }
+    let parsed = BridgeParams::from_ros_parameters(params.clone()).expect("fields match BridgeParams");
     assert_eq!(
         serde_json::to_value(&parsed).expect("json"),
         serde_json::to_value(BridgeParams::default()).expect("json"),
@@ -21,4 +24,10 @@ fn params_yaml_is_the_defaults() {
     // The backend and resolver build from them.
     let _ = parsed.backend();
     let _ = parsed.resolver();
+    // A misspelt key is refused, not ignored.
+    let mut bad = params;
+    if let serde_yaml::Value::Mapping(m) = &mut bad {
+        m.insert("nav2_mod".into(), "topic".into());
+    }
+    assert!(BridgeParams::from_ros_parameters(bad).is_err(), "unknown key accepted");
 }

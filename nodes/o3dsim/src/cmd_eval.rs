@@ -12,9 +12,9 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use goal_planner::{GoalPlannerNodeParams, Grid, Pose2D, TargetKind, TargetObject};
+use goal_planner::{GoalPlannerNodeParams, Grid};
 use llm_bridge::{
-    AmbiguityPolicy, CancelToken, ExecConfig, GoalError, NavError, NavGoal, NavOutcome, Navigator, Pose2d, PrimitiveKind, Resolver,
+    AmbiguityPolicy, CancelToken, ExecConfig, NavError, NavGoal, NavOutcome, Navigator, Resolver,
     RuleParser, SceneObject, StatusEvent, StepContext, Viewer,
 };
 use map_builder::{Detection, FusionParams};
@@ -163,23 +163,7 @@ impl Pipeline for FullPipeline {
                 None
             }
         };
-        let objects = map
-            .instances
-            .iter()
-            .map(|i| {
-                let lo = i.aabb.min_m.map(f64::from);
-                let hi = i.aabb.max_m.map(f64::from);
-                SceneObject {
-                    id: i.id,
-                    label: i.label.clone(),
-                    center: [(lo[0] + hi[0]) * 0.5, (lo[1] + hi[1]) * 0.5, (lo[2] + hi[2]) * 0.5],
-                    aabb_min: lo,
-                    aabb_max: hi,
-                    front_point: None,
-                    yaw_rad: None,
-                }
-            })
-            .collect();
+        let (objects, _) = llm_bridge::scene_objects(&map);
         Ok(FullMap { map, planner, objects })
     }
 
@@ -204,7 +188,7 @@ impl Pipeline for FullPipeline {
         let viewer = Viewer { position: start.position, yaw_rad: start.yaw_rad };
         let parser = RuleParser::default();
         let resolver = Resolver::with_policy(self.policy);
-        let goals = GridGoals { planner: map.planner.as_ref(), map: &map.map, geometric: llm_bridge::GeometricGoalPlanner::default() };
+        let goals = llm_bridge::GridGoals { planner: map.planner.as_ref(), map: &map.map, geometric: llm_bridge::GeometricGoalPlanner::default() };
         let mut nav = ArriveAtOnce;
         let mut outcomes: Vec<GoalOutcome> = Vec::new();
         let mut notes: Vec<String> = Vec::new();
@@ -233,42 +217,6 @@ impl Pipeline for FullPipeline {
                 Ok(outcomes)
             }
         }
-    }
-}
-
-/// Goals from `goal_planner` on the map's occupancy grid (geometry only when there is none).
-struct GridGoals<'a> {
-    planner: Option<&'a goal_planner::GoalPlanner>,
-    map: &'a Map,
-    geometric: llm_bridge::GeometricGoalPlanner,
-}
-
-impl llm_bridge::GoalPlanner for GridGoals<'_> {
-    fn goal_for(&self, target: &llm_bridge::Target) -> Result<Pose2d, GoalError> {
-        let Some(planner) = self.planner else {
-            return llm_bridge::GoalPlanner::goal_for(&self.geometric, target);
-        };
-        let kind = match target.primitive {
-            PrimitiveKind::GoTo => TargetKind::GoTo,
-            PrimitiveKind::GoNear => TargetKind::GoNear,
-            PrimitiveKind::GoBetween => TargetKind::GoBetween,
-            PrimitiveKind::GoLeftOf => TargetKind::LeftOf,
-            PrimitiveKind::GoRightOf => TargetKind::RightOf,
-            PrimitiveKind::GoInFrontOf => TargetKind::InFrontOf,
-            PrimitiveKind::Face => TargetKind::Face,
-        };
-        let instances: Vec<&o3dsim_msgs::map::MapInstance> = target
-            .objects
-            .iter()
-            .map(|o| self.map.instance(o.id).ok_or_else(|| GoalError::BadTarget(format!("instance {} not in the map", o.id))))
-            .collect::<Result<_, _>>()?;
-        let objs: Vec<TargetObject<'_>> = instances.iter().map(|i| TargetObject::from_instance(i)).collect();
-        let t = goal_planner::Target::new(kind, &objs).map_err(|e| GoalError::BadTarget(e.to_string()))?;
-        let v = target.viewer;
-        let plan = planner
-            .plan(Some(Pose2D::new(v.position[0], v.position[1], v.yaw_rad)), &t)
-            .map_err(|e| GoalError::Unreachable(e.to_string()))?;
-        Ok(Pose2d { x_m: plan.goal.x_m, y_m: plan.goal.y_m, yaw_rad: plan.goal.yaw_rad })
     }
 }
 

@@ -1,0 +1,403 @@
+//! `goal_planner` node: a goal request (instance phrase or id) → a reachable Nav2 goal.
+//!
+//! | kind   | name                   | type                                    |
+//! |--------|------------------------|-----------------------------------------|
+//! | sub    | `/o3dsim/goal_request` | `std_msgs/msg/String`: a phrase ("the sofa"), or JSON `{"instance_id": 3, "kind": "go_near"}` (`kind` optional, default `go_to`; `go_to`, `go_near`, `left_of`, `right_of`, `in_front_of`, `behind`, `face`) |
+//! | sub    | `/tf`, `/tf_static`    | `tf2_msgs/msg/TFMessage` (robot pose `map_frame` → `robot_frame`) |
+//! | pub    | `/goal_pose`           | `geometry_msgs/msg/PoseStamped` (`nav2_mode` topic/both) |
+//! | action | `navigate_to_pose`     | `nav2_msgs/action/NavigateToPose` client (`nav2_mode` action/both) |
+//!
+//! Parameters: `params/goal_planner.yaml` (`map_frame`, `robot_frame`, `use_tf_start`,
+//! `start_pose`, `grid.*`, `planner.*`) plus `map_path` (the `.o3dsim` map), `nav2_mode`
+//! (`topic` default | `action` | `both`), `nav2_distro` (`jazzy` default | `humble`: the result
+//! layout), `nav2_action` (`navigate_to_pose`), `service_mapping` (`enhanced`), `minilm_model_dir`.
+//! A phrase is ranked by clip_query in the map's `text` space with MiniLM when available,
+//! else by label words. An unreachable target is logged and nothing is published.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::Context as _;
+use clip_query::{EmbeddingSpace, QueryError, QueryParams, TextEmbedder};
+use goal_planner::{GoalPlanner, GoalPlannerNodeParams, Grid, Pose2D, Target, TargetKind, TargetObject};
+use o3dsim_kit::node::Ros;
+use o3dsim_kit::node::NodeCtx;
+use o3dsim_kit::qos;
+use o3dsim_msgs::map::Map;
+use o3dsim_msgs::{NavigateToPoseFeedback, NavigateToPoseGoal, NavigateToPoseResult, NavigateToPoseResultHumble, PoseStamped, StringMsg, TFMessage};
+use perception::text::TextEncoder;
+use rgbd_ingest::tf::TfBuffer;
+use ros2_client::action::{ActionClient, ActionClientQosPolicies, GoalId, GoalStatusEnum};
+use ros2_client::{ActionTypeName, Name, RmwRequestId};
+use tracing::{debug, error, info, warn};
+
+
+
+/// The robot pose from TF, with the start-pose parameter as fallback.
+struct RobotPose {
+    /// Static and dynamic transforms.
+    tf: TfBuffer,
+    /// Newest dynamic stamp seen, ns (lookups are made there).
+    latest_ns: Option<i64>,
+    /// `map_frame`.
+    map_frame: String,
+    /// `robot_frame`.
+    robot_frame: String,
+    /// Use TF at all.
+    use_tf: bool,
+    /// Fallback pose.
+    fallback: Pose2D,
+}
+
+impl RobotPose {
+    /// Adds one TF message.
+    fn insert(&mut self, msg: &TFMessage, is_static: bool) {
+        self.tf.insert(msg, is_static);
+        if !is_static {
+            let newest = msg.transforms.iter().map(|t| t.header.stamp.as_nanos()).max();
+            self.latest_ns = self.latest_ns.max(newest);
+        }
+    }
+
+    /// The robot pose now: TF when available, else the fallback (logged).
+    fn get(&self) -> Pose2D {
+        if self.use_tf {
+            match self.tf.lookup(&self.map_frame, &self.robot_frame, self.latest_ns.unwrap_or(0)) {
+                Ok(iso) => {
+                    let t = iso.translation.vector;
+                    let (_, _, yaw) = iso.rotation.euler_angles();
+                    return Pose2D::new(t.x, t.y, yaw);
+                }
+                Err(e) => debug!(error = %e, "no TF robot pose; using start_pose"),
+            }
+        }
+        self.fallback
+    }
+}
+
+/// A perception text encoder as the query library's embedder.
+struct Encoder(Box<dyn TextEncoder>);
+
+impl TextEmbedder for Encoder {
+    fn embed_texts(&self, texts: &[&str]) -> Result<Vec<Vec<f32>>, QueryError> {
+        self.0.embed(texts).map_err(|e| QueryError::Encoder(e.to_string()))
+    }
+}
+
+/// What a goal request asks for.
+#[derive(Debug, serde::Deserialize)]
+struct JsonRequest {
+    /// The instance.
+    instance_id: u32,
+    /// The primitive (`go_to` when absent).
+    #[serde(default)]
+    kind: Option<String>,
+}
+
+/// The loaded map with its planner and phrase ranking.
+struct Planning {
+    /// The map.
+    map: Map,
+    /// Grid + planner.
+    planner: GoalPlanner,
+    /// MiniLM for phrases (None: label words).
+    encoder: Option<Encoder>,
+    /// Query scoring.
+    query_params: QueryParams,
+}
+
+impl Planning {
+    /// The instance id and primitive a request names.
+    fn resolve(&self, request: &str) -> Result<(u32, TargetKind), String> {
+        let request = request.trim();
+        if request.starts_with('{') {
+            let r: JsonRequest = serde_json::from_str(request).map_err(|e| format!("bad JSON goal request: {e}"))?;
+            let kind = match r.kind.as_deref() {
+                None => TargetKind::GoTo,
+                Some(k) => k.parse::<TargetKind>().map_err(|e| e.to_string())?,
+            };
+            return Ok((r.instance_id, kind));
+        }
+        let space = if self.encoder.is_some() { EmbeddingSpace::Text } else { EmbeddingSpace::Lexical };
+        let cands = clip_query::candidates(&self.map, space);
+        let outcome = match &self.encoder {
+            Some(e) => clip_query::query(request, space, e, &cands, &self.query_params).map_err(|e| e.to_string())?,
+            None => clip_query::rank_lexical(request, &cands, &self.query_params),
+        };
+        info!(query = request, "{}", outcome.message);
+        outcome.best().map(|b| (b.id, TargetKind::GoTo)).ok_or(outcome.message)
+    }
+
+    /// Plans a goal for `request` from `start`.
+    fn plan(&self, request: &str, start: Pose2D) -> Result<goal_planner::GoalPlan, String> {
+        let (id, kind) = self.resolve(request)?;
+        let inst = self.map.instance(id).ok_or_else(|| format!("the map has no instance #{id}"))?;
+        if kind == TargetKind::GoBetween {
+            return Err("go_between needs two instances; use the llm_bridge node".into());
+        }
+        let target = Target::new(kind, &[TargetObject::from_instance(inst)]).map_err(|e| e.to_string())?;
+        self.planner.plan(Some(start), &target).map_err(|e| format!("{} #{}: {e}", inst.label, inst.id))
+    }
+}
+
+/// A NavigateToPose client in the configured distro's result layout.
+enum Nav2Client {
+    /// Jazzy and later: result with error code and message.
+    Jazzy(ActionClient<Ros<NavigateToPoseGoal>, Ros<NavigateToPoseResult>, Ros<NavigateToPoseFeedback>>),
+    /// Humble: empty result.
+    Humble(ActionClient<Ros<NavigateToPoseGoal>, Ros<NavigateToPoseResultHumble>, Ros<NavigateToPoseFeedback>>),
+}
+
+impl Nav2Client {
+    /// Sends a goal (request id, goal id).
+    fn send_goal(&self, goal: NavigateToPoseGoal) -> Result<(RmwRequestId, GoalId), String> {
+        let r = match self {
+            Self::Jazzy(c) => c.send_goal(Ros(goal)),
+            Self::Humble(c) => c.send_goal(Ros(goal)),
+        };
+        r.map_err(|e| format!("{e:?}"))
+    }
+    /// The goal response, when it arrived: accepted or not.
+    fn goal_response(&self, req: RmwRequestId) -> Option<bool> {
+        let r = match self {
+            Self::Jazzy(c) => c.receive_goal_response(req),
+            Self::Humble(c) => c.receive_goal_response(req),
+        };
+        r.ok().flatten().map(|r| r.accepted)
+    }
+    /// Asks for the result of `goal`.
+    fn request_result(&self, goal: GoalId) -> Result<RmwRequestId, String> {
+        let r = match self {
+            Self::Jazzy(c) => c.request_result(goal),
+            Self::Humble(c) => c.request_result(goal),
+        };
+        r.map_err(|e| format!("{e:?}"))
+    }
+    /// The result, when it arrived: final status and error text.
+    fn result(&self, req: RmwRequestId) -> Option<(GoalStatusEnum, String)> {
+        match self {
+            Self::Jazzy(c) => c.receive_result(req).ok().flatten().map(|(s, Ros(r))| {
+                (s, if r.error_code == 0 { r.error_msg } else { format!("error {}: {}", r.error_code, r.error_msg) })
+            }),
+            Self::Humble(c) => c.receive_result(req).ok().flatten().map(|(s, _)| (s, String::new())),
+        }
+    }
+    /// The newest feedback of `goal`, if any arrived.
+    fn feedback(&self, goal: GoalId) -> Option<NavigateToPoseFeedback> {
+        let mut last = None;
+        for _ in 0..100 {
+            let r = match self {
+                Self::Jazzy(c) => c.receive_feedback(goal),
+                Self::Humble(c) => c.receive_feedback(goal),
+            };
+            match r {
+                Ok(Some(Ros(f))) => last = Some(f),
+                _ => break,
+            }
+        }
+        last
+    }
+}
+
+/// A goal sent to Nav2 that has not ended yet.
+struct ActiveGoal {
+    /// Goal id.
+    goal_id: GoalId,
+    /// Goal request id, until the response arrives.
+    goal_req: Option<RmwRequestId>,
+    /// Result request id, once accepted.
+    result_req: Option<RmwRequestId>,
+    /// When the goal (or result request) was sent.
+    sent: Instant,
+    /// Last feedback log.
+    last_feedback_log: Instant,
+    /// What it was for.
+    what: String,
+}
+
+fn main() -> anyhow::Result<()> {
+    o3dsim_kit::logging::init("info");
+    let (mut ctx, _rest) = NodeCtx::from_env("goal_planner")?;
+    let params: GoalPlannerNodeParams =
+        serde_yaml::from_value(ctx.params().nested()).context("goal_planner parameters (params/goal_planner.yaml)")?;
+    let map_path: String = ctx.param("map_path", String::new())?;
+    let nav2_mode: String = ctx.param("nav2_mode", "topic".to_string())?;
+    let nav2_distro: String = ctx.param("nav2_distro", "jazzy".to_string())?;
+    let nav2_action: String = ctx.param("nav2_action", "navigate_to_pose".to_string())?;
+    let minilm_dir: String = ctx.param("minilm_model_dir", String::new())?;
+    let mapping = o3dsim_kit::node::service_mapping(&ctx.param("service_mapping", "enhanced".to_string())?)?;
+    let (use_topic, use_action) = match nav2_mode.as_str() {
+        "topic" => (true, false),
+        "action" => (false, true),
+        "both" => (true, true),
+        other => anyhow::bail!("nav2_mode {other:?} is not topic, action or both"),
+    };
+    anyhow::ensure!(!map_path.is_empty(), "parameter map_path is empty: give the .o3dsim map (-p map_path:=...)");
+
+    let map = Map::load(&map_path).with_context(|| format!("loading map {map_path}"))?;
+    let grid = Grid::from_map(&map, &params.grid).with_context(|| format!("occupancy grid of {map_path}"))?;
+    info!(map = %map_path, instances = map.instances.len(), cells = ?(grid.width_cells(), grid.height_cells()), "grid built");
+    let planner = GoalPlanner::new(grid, params.planner.clone()).context("planner parameters")?;
+    let encoder = if clip_query::map_has_space(&map, EmbeddingSpace::Text) {
+        let dir = if minilm_dir.is_empty() { perception::text::default_minilm_dir() } else { PathBuf::from(&minilm_dir) };
+        match perception::text::MiniLmEncoder::open(Path::new(&dir)) {
+            Ok(e) => Some(Encoder(Box::new(e))),
+            Err(e) => {
+                warn!(error = %e, "MiniLM not available: phrases are matched by label words");
+                None
+            }
+        }
+    } else {
+        info!("the map has no text embeddings: phrases are matched by label words");
+        None
+    };
+    let planning = Planning { map, planner, encoder, query_params: QueryParams::default() };
+
+    let mut robot = RobotPose {
+        tf: TfBuffer::new(10_000_000_000, 1_000_000_000, 1_000_000_000),
+        latest_ns: None,
+        map_frame: params.map_frame.clone(),
+        robot_frame: params.robot_frame.clone(),
+        use_tf: params.use_tf_start,
+        fallback: Pose2D::new(params.start_pose[0], params.start_pose[1], params.start_pose[2]),
+    };
+    let requests = ctx.subscription::<StringMsg>("/o3dsim/goal_request", qos::reliable())?;
+    let tf_sub = ctx.subscription::<TFMessage>("/tf", qos::reliable_depth(100))?;
+    let tf_static_sub = ctx.subscription::<TFMessage>("/tf_static", qos::latched().history(ros2_client::qos::History::KeepLast { depth: 100 }))?;
+    let goal_pub = if use_topic { Some(ctx.publisher::<PoseStamped>("/goal_pose", qos::reliable())?) } else { None };
+    let nav2 = if use_action {
+        let action_name = ctx.resolve_topic(&nav2_action);
+        let name = Name::parse(&action_name).map_err(|e| anyhow::anyhow!("action name {action_name}: {e:?}"))?;
+        let service_qos = qos::reliable().history(ros2_client::qos::History::KeepLast { depth: 1 });
+        let qos_p = ActionClientQosPolicies {
+            goal_service: service_qos.clone(),
+            result_service: service_qos.clone(),
+            cancel_service: service_qos.clone(),
+            feedback_subscription: service_qos.clone(),
+            status_subscription: qos::latched(),
+        };
+        let ty = ActionTypeName::new("nav2_msgs", "NavigateToPose");
+        let node = ctx.ros_node();
+        let client = match nav2_distro.as_str() {
+            "jazzy" => Nav2Client::Jazzy(node.create_action_client(mapping, &name, &ty, qos_p).map_err(|e| anyhow::anyhow!("{e:?}"))?),
+            "humble" => Nav2Client::Humble(node.create_action_client(mapping, &name, &ty, qos_p).map_err(|e| anyhow::anyhow!("{e:?}"))?),
+            other => anyhow::bail!("nav2_distro {other:?} is not jazzy or humble"),
+        };
+        info!(action = %action_name, distro = %nav2_distro, "NavigateToPose client ready");
+        Some(client)
+    } else {
+        None
+    };
+    info!(mode = %nav2_mode, "goal_planner ready on /o3dsim/goal_request");
+
+    let mut active: Option<ActiveGoal> = None;
+    while !ctx.shutdown().requested() {
+        let mut idle = true;
+        while let Ok(Some((m, _))) = tf_static_sub.take() {
+            robot.insert(&m, true);
+        }
+        while let Ok(Some((m, _))) = tf_sub.take() {
+            robot.insert(&m, false);
+        }
+        match requests.take() {
+            Ok(Some((msg, _))) => {
+                idle = false;
+                let start = robot.get();
+                match planning.plan(&msg.data, start) {
+                    Err(why) => warn!(request = %msg.data, "no goal published: {why}"),
+                    Ok(plan) => {
+                        let pose = plan.goal.to_pose_stamped(o3dsim_kit::frames::wall_ns(), &params.map_frame);
+                        info!(
+                            request = %msg.data,
+                            instance = ?plan.instance_ids,
+                            kind = %plan.kind,
+                            x = plan.goal.x_m,
+                            y = plan.goal.y_m,
+                            yaw = plan.goal.yaw_rad,
+                            path_m = plan.path_length_m,
+                            "goal planned"
+                        );
+                        for w in &plan.warnings {
+                            warn!("{w}");
+                        }
+                        if let Some(p) = &goal_pub {
+                            if let Err(e) = p.publish(pose.clone()) {
+                                error!("/goal_pose not published: {e:?}");
+                            }
+                        }
+                        if let Some(c) = &nav2 {
+                            match c.send_goal(NavigateToPoseGoal { pose, behavior_tree: String::new() }) {
+                                Ok((req, goal_id)) => {
+                                    active = Some(ActiveGoal {
+                                        goal_id,
+                                        goal_req: Some(req),
+                                        result_req: None,
+                                        sent: Instant::now(),
+                                        last_feedback_log: Instant::now(),
+                                        what: msg.data.clone(),
+                                    })
+                                }
+                                Err(e) => error!("NavigateToPose goal not sent: {e}"),
+                            }
+                        }
+                    }
+                }
+            }
+            Ok(None) => {}
+            Err(e) => warn!("goal request unreadable: {e:?}"),
+        }
+        if let (Some(c), Some(a)) = (&nav2, active.as_mut()) {
+            let mut done = false;
+            if let Some(req) = a.goal_req {
+                match c.goal_response(req) {
+                    Some(true) => {
+                        info!(goal = %a.what, "Nav2 accepted the goal");
+                        a.goal_req = None;
+                        a.result_req = c.request_result(a.goal_id).map_err(|e| warn!("result request: {e}")).ok();
+                        a.sent = Instant::now();
+                    }
+                    Some(false) => {
+                        warn!(goal = %a.what, "Nav2 rejected the goal");
+                        done = true;
+                    }
+                    None if a.sent.elapsed() > Duration::from_secs(10) => {
+                        warn!(goal = %a.what, "no answer from the NavigateToPose server in 10 s");
+                        done = true;
+                    }
+                    None => {}
+                }
+            } else {
+                if let Some(f) = c.feedback(a.goal_id) {
+                    if a.last_feedback_log.elapsed() > Duration::from_secs(1) {
+                        info!(distance_remaining_m = f.distance_remaining, recoveries = f.number_of_recoveries, "Nav2 feedback");
+                        a.last_feedback_log = Instant::now();
+                    }
+                }
+                match a.result_req.and_then(|r| c.result(r)) {
+                    Some((GoalStatusEnum::Succeeded, _)) => {
+                        info!(goal = %a.what, "Nav2 reached the goal");
+                        done = true;
+                    }
+                    Some((status, why)) => {
+                        warn!(goal = %a.what, ?status, "Nav2 did not reach the goal: {why}");
+                        done = true;
+                    }
+                    None if a.sent.elapsed() > Duration::from_secs(2) => {
+                        // The result request may have been sent before the server's reader matched.
+                        a.result_req = c.request_result(a.goal_id).ok();
+                        a.sent = Instant::now();
+                    }
+                    None => {}
+                }
+            }
+            if done {
+                active = None;
+            }
+        }
+        if idle {
+            ctx.shutdown().sleep(Duration::from_millis(2));
+        }
+    }
+    info!("shutting down");
+    Ok(())
+}

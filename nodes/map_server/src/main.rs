@@ -1,0 +1,156 @@
+//! `map_server` node: serves an `.o3dsim` map on latched (transient-local) topics and reloads it
+//! on request.
+//!
+//! | kind    | name                        | type                              |
+//! |---------|-----------------------------|-----------------------------------|
+//! | pub     | `/o3dsim/scene_cloud`       | `sensor_msgs/msg/PointCloud2`     |
+//! | pub     | `/o3dsim/instance_markers`  | `visualization_msgs/msg/MarkerArray` (DELETEALL first) |
+//! | pub     | `/o3dsim/instances`         | `o3dsim_msgs/msg/InstanceArray`   |
+//! | pub     | `/map`                      | `nav_msgs/msg/OccupancyGrid`      |
+//! | service | `~/load_map`                | `o3dsim_msgs/srv/LoadMap` (empty path = reload) |
+//!
+//! Parameters: `params/map_server.yaml` (`map_path`, `frame_id`, `publish_inflated_grid`,
+//! `markers.*`, `grid.*`) plus `service_mapping` (`enhanced` default, `cyclone`, `basic`).
+//! A map that fails to load (missing, truncated, corrupt) is rejected with the reason and the
+//! previous map keeps being served.
+//!
+//! `map_server --ros-args --params-file params/map_server.yaml -p map_path:=room.o3dsim`
+
+use std::path::Path;
+
+use anyhow::Context as _;
+use map_server::{MapServerParams, MapState, ServedMap};
+use o3dsim_kit::node::Ros;
+use o3dsim_kit::node::{NodeCtx, Publisher};
+use o3dsim_kit::qos;
+use o3dsim_msgs::srv::{LoadMapRequest, LoadMapResponse};
+use o3dsim_msgs::{InstanceArray, MarkerArray, OccupancyGrid, PointCloud2};
+use ros2_client::{Name, ServiceTypeName};
+use tracing::{error, info, warn};
+
+
+
+/// The four latched publishers of a served map.
+struct MapPublishers {
+    /// Scene cloud.
+    cloud: Publisher<PointCloud2>,
+    /// Instance boxes and labels.
+    markers: Publisher<MarkerArray>,
+    /// Instance summaries.
+    instances: Publisher<InstanceArray>,
+    /// Occupancy grid.
+    grid: Publisher<OccupancyGrid>,
+}
+
+impl MapPublishers {
+    /// Publishes every message of `served` (the grid only when one could be built).
+    fn publish(&self, served: &ServedMap) {
+        let m = &served.messages;
+        let report = |what: &str, r: Result<(), String>| {
+            if let Err(e) = r {
+                warn!(topic = what, error = %e, "publish failed");
+            }
+        };
+        report("scene_cloud", self.cloud.publish(m.cloud.clone()).map_err(|e| format!("{e:?}")));
+        report("instance_markers", self.markers.publish(m.markers.clone()).map_err(|e| format!("{e:?}")));
+        report("instances", self.instances.publish(m.instances.clone()).map_err(|e| format!("{e:?}")));
+        match &m.grid {
+            Some(g) => report("map", self.grid.publish(g.clone()).map_err(|e| format!("{e:?}"))),
+            None => warn!(reason = served.grid_error.as_deref().unwrap_or("?"), "no occupancy grid for this map; /map not updated"),
+        }
+        info!(
+            path = %served.path.display(),
+            instances = m.instances.instances.len(),
+            cloud_points = m.cloud.width,
+            markers = m.markers.markers.len(),
+            grid = ?m.grid.as_ref().map(|g| (g.info.width, g.info.height)),
+            "map published"
+        );
+    }
+}
+
+/// Loads (`path` non-empty) or reloads the map; publishes it on success.
+fn load(state: &mut MapState, pubs: &MapPublishers, path: &str) -> LoadMapResponse {
+    let stamp = o3dsim_kit::frames::wall_ns();
+    let result = if path.is_empty() { state.reload(stamp) } else { state.load(Path::new(path), stamp) };
+    match result {
+        Ok(served) => {
+            pubs.publish(&served);
+            LoadMapResponse {
+                success: true,
+                message: format!(
+                    "loaded {} ({} instances, {} scene points)",
+                    served.path.display(),
+                    served.map.instances.len(),
+                    served.map.scene.points_m.len()
+                ),
+            }
+        }
+        Err(e) => {
+            let kept = state.current().map(|c| format!("; still serving {}", c.path.display())).unwrap_or_default();
+            error!(error = %e, "map rejected{kept}");
+            LoadMapResponse { success: false, message: format!("{e}{kept}") }
+        }
+    }
+}
+
+fn main() -> anyhow::Result<()> {
+    o3dsim_kit::logging::init("info");
+    let (mut ctx, _rest) = NodeCtx::from_env("map_server")?;
+    let params: MapServerParams =
+        serde_yaml::from_value(ctx.params().nested()).context("map_server parameters (params/map_server.yaml)")?;
+    let mapping = o3dsim_kit::node::service_mapping(&ctx.param("service_mapping", "enhanced".to_string())?)?;
+    let pubs = MapPublishers {
+        cloud: ctx.publisher("/o3dsim/scene_cloud", qos::latched())?,
+        markers: ctx.publisher("/o3dsim/instance_markers", qos::latched())?,
+        instances: ctx.publisher("/o3dsim/instances", qos::latched())?,
+        grid: ctx.publisher("/map", qos::latched())?,
+    };
+    let service_name = ctx.resolve_topic("~/load_map");
+    let name = Name::parse(&service_name).map_err(|e| anyhow::anyhow!("service name {service_name}: {e:?}"))?;
+    let service_qos = qos::reliable();
+    let server = ctx
+        .ros_node()
+        .create_server::<Ros<LoadMapRequest>, Ros<LoadMapResponse>>(
+            mapping,
+            &name,
+            &ServiceTypeName::new("o3dsim_msgs", "LoadMap"),
+            service_qos.clone(),
+            service_qos,
+        )
+        .map_err(|e| anyhow::anyhow!("creating service {service_name}: {e:?}"))?;
+    info!(service = %service_name, "load_map service ready");
+
+    let map_path = params.map_path.clone();
+    let mut state = MapState::new(params);
+    if map_path.is_empty() {
+        warn!("map_path is empty: nothing served until {service_name} is called with a path");
+    } else {
+        let r = load(&mut state, &pubs, &map_path);
+        if !r.success {
+            error!("initial map {map_path} not loaded: {}", r.message);
+        }
+    }
+
+    while !ctx.shutdown().requested() {
+        loop {
+            match server.receive_request() {
+                Ok(Some((id, Ros(req)))) => {
+                    info!(path = %req.path, "load_map request");
+                    let resp = load(&mut state, &pubs, req.path.trim());
+                    if let Err(e) = server.send_response(id, Ros(resp)) {
+                        warn!("load_map response not sent: {e:?}");
+                    }
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    warn!("load_map request unreadable: {e:?}");
+                    break;
+                }
+            }
+        }
+        ctx.shutdown().sleep(std::time::Duration::from_millis(10));
+    }
+    info!("shutting down");
+    Ok(())
+}

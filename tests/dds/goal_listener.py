@@ -1,0 +1,110 @@
+#!/usr/bin/env python3
+"""Independent DDS peer: a Nav2-like `/goal_pose` listener on Cyclone DDS (PyPI `cyclonedds`).
+
+Subscribes `/goal_pose` (DDS topic `rt/goal_pose`, type `geometry_msgs::msg::dds_::PoseStamped_`,
+reliable, volatile, as RViz's "2D Goal Pose" and Nav2's bt_navigator use it). Prints one line
+`MATCHED` on stdout once a writer is matched, then one JSON line per goal received:
+  {"frame_id": "map", "stamp_ns": ..., "x": ..., "y": ..., "z": ..., "qx": ..., "qy": ..., "qz": ..., "qw": ...}
+and exits 0 after `--count` goals (1), or 1 on timeout.
+
+Run inside `shared/tools/netns-lo` only. Usage: goal_listener.py [--domain N] [--timeout-s 20] [--count 1]
+"""
+import argparse
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass
+
+if os.environ.get("O3DSIM_IN_NETNS") != "1":
+    sys.exit("goal_listener.py opens DDS: run it inside shared/tools/netns-lo")
+os.environ.setdefault(
+    "CYCLONEDDS_URI",
+    "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\" multicast=\"true\"/>"
+    "</Interfaces></General></Domain></CycloneDDS>",
+)
+
+from cyclonedds.core import Policy, Qos  # noqa: E402
+from cyclonedds.domain import DomainParticipant  # noqa: E402
+from cyclonedds.idl import IdlStruct  # noqa: E402
+from cyclonedds.idl.types import float64, int32, uint32  # noqa: E402
+from cyclonedds.sub import DataReader  # noqa: E402
+from cyclonedds.topic import Topic  # noqa: E402
+from cyclonedds.util import duration  # noqa: E402
+
+
+@dataclass
+class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
+    sec: int32
+    nanosec: uint32
+
+
+@dataclass
+class Header(IdlStruct, typename="std_msgs::msg::dds_::Header_"):
+    stamp: Time
+    frame_id: str
+
+
+@dataclass
+class Point(IdlStruct, typename="geometry_msgs::msg::dds_::Point_"):
+    x: float64
+    y: float64
+    z: float64
+
+
+@dataclass
+class Quaternion(IdlStruct, typename="geometry_msgs::msg::dds_::Quaternion_"):
+    x: float64
+    y: float64
+    z: float64
+    w: float64
+
+
+@dataclass
+class Pose(IdlStruct, typename="geometry_msgs::msg::dds_::Pose_"):
+    position: Point
+    orientation: Quaternion
+
+
+@dataclass
+class PoseStamped(IdlStruct, typename="geometry_msgs::msg::dds_::PoseStamped_"):
+    header: Header
+    pose: Pose
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    ap.add_argument("--topic", default="/goal_pose")
+    ap.add_argument("--timeout-s", type=float, default=20.0)
+    ap.add_argument("--count", type=int, default=1)
+    a = ap.parse_args()
+
+    dp = DomainParticipant(a.domain)
+    qos = Qos(Policy.Reliability.Reliable(max_blocking_time=duration(seconds=1)), Policy.History.KeepLast(10))
+    reader = DataReader(dp, Topic(dp, "rt" + a.topic, PoseStamped), qos=qos)
+    deadline = time.time() + a.timeout_s
+    matched = False
+    got = 0
+    while time.time() < deadline and got < a.count:
+        if not matched and len(reader.get_matched_publications()) > 0:
+            matched = True
+            print("MATCHED", flush=True)
+        for m in reader.take(N=10):
+            if not isinstance(m, PoseStamped):
+                continue
+            p, q = m.pose.position, m.pose.orientation
+            print(json.dumps({
+                "frame_id": m.header.frame_id,
+                "stamp_ns": m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec,
+                "x": p.x, "y": p.y, "z": p.z, "qx": q.x, "qy": q.y, "qz": q.z, "qw": q.w,
+            }), flush=True)
+            got += 1
+        time.sleep(0.005)
+    if got < a.count:
+        print(f"goal_listener: {got} of {a.count} goals before the timeout", file=sys.stderr)
+        sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()
