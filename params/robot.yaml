@@ -18,21 +18,17 @@ o3dsim_launch:
       enabled: false
     - name: map_server
       executable: map_server
-      enabled: false          # node binary not landed yet (issues 7/8): the CLI's `o3dsim goal` does this offline
       params_file: map_server.yaml
       parameters: {map_path: ../bags/demo/demo.o3dsim}
     - name: clip_query
       executable: clip_query
-      enabled: false          # node binary not landed yet (issues 7/8): the CLI's `o3dsim goal` does this offline
       params_file: clip_query.yaml
       parameters: {map_path: ../bags/demo/demo.o3dsim}
-    - name: goal_planner
+    - name: goal_planner      # phrase or instance id on /o3dsim/goal_request -> Nav2 goal (the bridge plans in-process; this serves other clients)
       executable: goal_planner
-      enabled: false          # node binary not landed yet (issues 7/8): the CLI's `o3dsim goal` does this offline
       params_file: goal_planner.yaml
       parameters: {map_path: ../bags/demo/demo.o3dsim}
     - name: llm_bridge
       executable: llm_bridge
-      enabled: false          # node binary not landed yet (issues 7/8): the CLI's `o3dsim goal` does this offline
       params_file: llm_bridge.yaml
       parameters: {map_path: ../bags/demo/demo.o3dsim}

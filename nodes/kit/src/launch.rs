@@ -117,6 +117,14 @@ impl LaunchFile {
                     n.params_file = Some(base.join(p));
                 }
             }
+            // `*_path` / `*_dir` parameters given here are relative to this file too.
+            for (k, v) in n.parameters.iter_mut() {
+                if let serde_yaml::Value::String(s) = v {
+                    if (k.ends_with("_path") || k.ends_with("_dir")) && !s.is_empty() && Path::new(s.as_str()).is_relative() {
+                        *v = serde_yaml::Value::String(base.join(s.as_str()).display().to_string());
+                    }
+                }
+            }
         }
         Ok(lf)
     }
@@ -143,7 +151,8 @@ pub fn command_for(spec: &NodeSpec, exe: &Path) -> Command {
     for (k, v) in &spec.parameters {
         let v = match v {
             serde_yaml::Value::String(s) => s.clone(),
-            other => serde_yaml::to_string(other).unwrap_or_default().trim().to_string(),
+            // JSON is YAML flow style: one line that `-p name:=value` parses back.
+            other => serde_json::to_string(other).unwrap_or_default(),
         };
         cmd.arg("-p").arg(format!("{k}:={v}"));
     }
@@ -319,12 +328,19 @@ mod tests {
     fn launch_file_parses_and_resolves_params_files() {
         let dir = tempfile::tempdir().unwrap();
         let f = dir.path().join("robot.yaml");
-        std::fs::write(&f, "o3dsim_launch:\n  nodes:\n    - name: map_server\n      executable: map_server\n      params_file: map_server.yaml\n      parameters: {map_path: /tmp/m.o3dsim, top_k: 3}\n      remappings: {/map: /o3dsim/map}\n").unwrap();
+        std::fs::write(&f, "o3dsim_launch:\n  nodes:\n    - name: map_server\n      executable: map_server\n      params_file: map_server.yaml\n      parameters: {map_path: /tmp/m.o3dsim, top_k: 3}\n      remappings: {/map: /o3dsim/map}\n    - name: llm_bridge\n      executable: llm_bridge\n      parameters: {map_path: ../bags/m.o3dsim, start_pose: [1.5, 2.0, 0.5]}\n").unwrap();
         let lf = LaunchFile::load(&f).unwrap();
         assert_eq!(lf.nodes[0].params_file.as_deref(), Some(dir.path().join("map_server.yaml").as_path()));
         let cmd = command_for(&lf.nodes[0], Path::new("/bin/true"));
         let args: Vec<String> = cmd.get_args().map(|a| a.to_string_lossy().into_owned()).collect();
         assert!(args.contains(&"map_path:=/tmp/m.o3dsim".to_string()) && args.contains(&"top_k:=3".to_string()) && args.contains(&"/map:=/o3dsim/map".to_string()), "{args:?}");
+        // Relative *_path parameters resolve against the launch file; lists stay one flow value.
+        let args: Vec<String> = command_for(&lf.nodes[1], Path::new("/bin/true")).get_args().map(|a| a.to_string_lossy().into_owned()).collect();
+        let rel = format!("map_path:={}", dir.path().join("../bags/m.o3dsim").display());
+        assert!(args.contains(&rel) && args.contains(&"start_pose:=[1.5,2.0,0.5]".to_string()), "{args:?}");
+        let (ros, _) = crate::params::RosArgs::parse(std::iter::once("llm_bridge".to_string()).chain(args.iter().cloned())).unwrap();
+        let p = crate::params::Params::load(&ros, "/", "llm_bridge").unwrap();
+        assert_eq!(p.get::<[f64; 3]>("start_pose", [0.0; 3]).unwrap(), [1.5, 2.0, 0.5]);
         assert!(LaunchFile::load(&dir.path().join("none.yaml")).is_err());
         assert!(find_executable("definitely-not-a-binary-o3dsim", None).is_none());
     }

@@ -261,6 +261,17 @@ const VERBS: &[(&[&str], Verb)] = &[
     (&["move", "between"], Verb::GoBetween),
     (&["stand", "between"], Verb::GoBetween),
     (&["drive", "between"], Verb::GoBetween),
+    (&["stop", "between"], Verb::GoBetween),
+    (&["wait", "between"], Verb::GoBetween),
+    (&["park", "between"], Verb::GoBetween),
+    (&["stop", "at"], Verb::GoTo),
+    (&["stop", "by"], Verb::GoNear),
+    (&["stop", "near"], Verb::GoNear),
+    (&["stop", "next", "to"], Verb::GoNear),
+    (&["park", "next", "to"], Verb::GoNear),
+    (&["wait", "by"], Verb::GoNear),
+    (&["wait", "near"], Verb::GoNear),
+    (&["wait", "next", "to"], Verb::GoNear),
     (&["go", "left", "of"], Verb::GoLeft),
     (&["go", "right", "of"], Verb::GoRight),
     (&["go", "in", "front", "of"], Verb::GoFront),
@@ -282,7 +293,7 @@ const VERBS: &[(&[&str], Verb)] = &[
 const VERB_STARTS: &[&str] = &[
     "go", "move", "navigate", "drive", "head", "walk", "take", "bring", "get", "proceed", "travel",
     "come", "return", "visit", "reach", "find", "select", "choose", "pick", "locate", "approach",
-    "stand", "stop", "face", "look", "turn", "point",
+    "stand", "stop", "wait", "park", "face", "look", "turn", "point",
 ];
 
 /// Where the goal of `go to the ...` is a side of the object rather than the object.
@@ -979,6 +990,10 @@ mod tests {
             Step::GoInFrontOf { .. }
         ));
         assert!(matches!(p("approach the couch")[0], Step::GoNear { .. }));
+        // The brief's own example, and its kin.
+        assert!(matches!(p("stop between the sofa and the TV")[0], Step::GoBetween { .. }));
+        assert!(matches!(p("wait next to the fridge")[0], Step::GoNear { .. }));
+        assert!(matches!(p("stop at the door")[0], Step::GoTo { .. }));
         let prog = p("go to the sofa and then face it");
         assert_eq!(target(&prog[1]).description, "sofa");
     }

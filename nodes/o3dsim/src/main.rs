@@ -1,8 +1,9 @@
-//! `o3dsim`: the offline CLI. Runs the same libraries as the ROS 2 nodes in one process, so every
+//! `o3dsim`: the CLI. Runs the same libraries as the ROS 2 nodes in one process, so every
 //! stage can be run, tested and benchmarked without DDS.
 
 mod cmd_bag;
 mod cmd_build;
+mod cmd_command;
 mod cmd_eval;
 mod cmd_goal;
 mod cmd_ground;
@@ -42,6 +43,8 @@ enum Cmd {
     Eval(cmd_eval::EvalArgs),
     /// Start the node suite as supervised processes (logs prefixed, crashed nodes restarted).
     Launch(cmd_launch::LaunchArgs),
+    /// Send language commands to the running llm_bridge node over DDS and report each outcome.
+    Command(cmd_command::CommandArgs),
 }
 
 #[derive(Debug, clap::Subcommand)]
@@ -54,7 +57,7 @@ enum MapTop {
 
 fn main() -> std::process::ExitCode {
     tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,rustdds=error,ros2_client=warn".into()))
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
@@ -67,6 +70,7 @@ fn main() -> std::process::ExitCode {
         Cmd::Goal(a) => cmd_goal::run(a),
         Cmd::Ground(a) => cmd_ground::run(a),
         Cmd::Launch(a) => cmd_launch::run(a),
+        Cmd::Command(a) => cmd_command::run(a),
         Cmd::Eval(a) => cmd_eval::run(a),
     };
     match result {

@@ -16,9 +16,10 @@ pub fn shared_data(rel: &str) -> PathBuf {
     p
 }
 
-/// Runs the `o3dsim` binary built for this test run.
+/// Runs the `o3dsim` binary built for this test run, from the repo root (where its default
+/// `params/` paths point, as for a user).
 pub fn o3dsim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_o3dsim")).args(args).output().expect("run o3dsim")
+    Command::new(env!("CARGO_BIN_EXE_o3dsim")).args(args).current_dir(repo_root()).output().expect("run o3dsim")
 }
 
 /// Runs `o3dsim`, asserting success; returns stdout.

@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# Part of ./scripts/demo.sh, run inside ../shared/tools/netns-lo: starts the query-side nodes
+# (params/demo.yaml: map_server, clip_query, llm_bridge) as separate processes, sends the demo's
+# commands over DDS with `o3dsim command`, prints each outcome and the goals heard on
+# /goal_pose, draws them on the map, then stops the nodes.
+# usage: scripts/demo_commands.sh BIN_DIR OUT_PNG COMMAND...
+set -euo pipefail
+bin_dir=$1 png=$2
+shift 2
+cd "$(dirname "$0")/.."
+[[ ${O3DSIM_IN_NETNS:-} == 1 ]] || { echo "run me under ../shared/tools/netns-lo (DDS must stay on loopback)" >&2; exit 2; }
+log=$(mktemp -t o3dsim_demo_nodes.XXXXXX.log)
+"$bin_dir/o3dsim" launch params/demo.yaml >"$log" 2>&1 &
+launcher=$!
+stop() {
+  kill -INT "$launcher" 2>/dev/null || true
+  wait "$launcher" 2>/dev/null || true
+}
+trap stop EXIT
+status=0
+"$bin_dir/o3dsim" command --map bags/demo/demo.o3dsim --png "$png" --wait-bridge-s 60 "$@" || status=$?
+stop
+trap - EXIT
+echo "-- node logs (info lines of the bridge and the map server) --"
+grep -E "\[ *(llm_bridge|map_server|clip_query)\].*(ready|loaded|serving|published|goal|error|ERROR)" "$log" | sed -e 's/\x1b\[[0-9;]*m//g' | head -40 || true
+[[ $status -eq 0 ]] || { echo "node log: $log" >&2; exit "$status"; }
+rm -f "$log"
