@@ -11,9 +11,9 @@ RUN cargo build --release --workspace --bins \
 
 FROM debian:bookworm-slim AS runtime
 RUN apt-get update && apt-get install -y --no-install-recommends ca-certificates libgomp1 && rm -rf /var/lib/apt/lists/*
-# map_server, clip_query, goal_planner and llm_bridge join this list when their binaries land.
 COPY --from=build /src/target/release/o3dsim /src/target/release/rgbd_ingest \
-     /src/target/release/map_builder /usr/local/bin/
+     /src/target/release/map_builder /src/target/release/map_server /src/target/release/clip_query \
+     /src/target/release/goal_planner /src/target/release/llm_bridge /usr/local/bin/
 COPY --from=build /src/.cache/onnxruntime /opt/o3dsim/onnxruntime
 COPY --from=build /src/.cache/minilm /opt/o3dsim/minilm
 COPY params /opt/o3dsim/params

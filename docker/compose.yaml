@@ -14,6 +14,6 @@ services:
       RUST_LOG: "${RUST_LOG:-info}"
     volumes:
       - ../params:/opt/o3dsim/params:ro
-      - ./maps:/opt/o3dsim/maps
+      - ../maps:/opt/o3dsim/maps   # put the map built on the GPU server here as maps/map.o3dsim
     command: ["launch", "params/robot.yaml"]
     restart: unless-stopped

@@ -1,6 +1,7 @@
 # The node suite for a robot laptop, started by `o3dsim launch params/robot.yaml`.
 # Each node runs as its own process with its own params file; a crashed node is restarted with
-# exponential backoff; Ctrl-C stops all. Paths are relative to this file.
+# exponential backoff; Ctrl-C stops all. Paths are relative to this file: the map built on the
+# GPU server goes to maps/map.o3dsim (docker/compose.yaml mounts maps/). The demo: params/demo.yaml.
 o3dsim_launch:
   restart:
     initial_backoff_s: 0.5    # first restart delay
@@ -19,16 +20,16 @@ o3dsim_launch:
     - name: map_server
       executable: map_server
       params_file: map_server.yaml
-      parameters: {map_path: ../bags/demo/demo.o3dsim}
+      parameters: {map_path: ../maps/map.o3dsim}
     - name: clip_query
       executable: clip_query
       params_file: clip_query.yaml
-      parameters: {map_path: ../bags/demo/demo.o3dsim}
+      parameters: {map_path: ../maps/map.o3dsim}
     - name: goal_planner      # phrase or instance id on /o3dsim/goal_request -> Nav2 goal (the bridge plans in-process; this serves other clients)
       executable: goal_planner
       params_file: goal_planner.yaml
-      parameters: {map_path: ../bags/demo/demo.o3dsim}
+      parameters: {map_path: ../maps/map.o3dsim}
     - name: llm_bridge
       executable: llm_bridge
       params_file: llm_bridge.yaml
-      parameters: {map_path: ../bags/demo/demo.o3dsim}
+      parameters: {map_path: ../maps/map.o3dsim}

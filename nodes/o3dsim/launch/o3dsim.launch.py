@@ -1,7 +1,8 @@
 """ROS 2 launch file for users with ROS installed: `ros2 launch nodes/o3dsim/launch/o3dsim.launch.py`.
 
 Starts the same node suite as `o3dsim launch params/robot.yaml`, from the cargo-built binaries
-(`target/release/` by default; set O3DSIM_BIN_DIR to change it), each with its params YAML.
+(`target/release/` when built there, else `target/debug/` as `./scripts/demo.sh` builds; set
+O3DSIM_BIN_DIR to change it), each with its params YAML.
 """
 import os
 import pathlib
@@ -12,7 +13,8 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 ROOT = pathlib.Path(__file__).resolve().parents[3]
-BIN = pathlib.Path(os.environ.get("O3DSIM_BIN_DIR", ROOT / "target" / "release"))
+_RELEASE = ROOT / "target" / "release"
+BIN = pathlib.Path(os.environ.get("O3DSIM_BIN_DIR", _RELEASE if (_RELEASE / "llm_bridge").is_file() else ROOT / "target" / "debug"))
 PARAMS = ROOT / "params"
 
 
