@@ -26,54 +26,12 @@ use o3dsim_kit::qos;
 use o3dsim_msgs::map::Map;
 use o3dsim_msgs::{NavigateToPoseFeedback, NavigateToPoseGoal, NavigateToPoseResult, NavigateToPoseResultHumble, PoseStamped, StringMsg, TFMessage};
 use perception::text::TextEncoder;
-use rgbd_ingest::tf::TfBuffer;
+use rgbd_ingest::tf::RobotPose;
 use ros2_client::action::{ActionClient, ActionClientQosPolicies, GoalId, GoalStatusEnum};
 use ros2_client::{ActionTypeName, Name, RmwRequestId};
-use tracing::{debug, error, info, warn};
+use tracing::{error, info, warn};
 
 
-
-/// The robot pose from TF, with the start-pose parameter as fallback.
-struct RobotPose {
-    /// Static and dynamic transforms.
-    tf: TfBuffer,
-    /// Newest dynamic stamp seen, ns (lookups are made there).
-    latest_ns: Option<i64>,
-    /// `map_frame`.
-    map_frame: String,
-    /// `robot_frame`.
-    robot_frame: String,
-    /// Use TF at all.
-    use_tf: bool,
-    /// Fallback pose.
-    fallback: Pose2D,
-}
-
-impl RobotPose {
-    /// Adds one TF message.
-    fn insert(&mut self, msg: &TFMessage, is_static: bool) {
-        self.tf.insert(msg, is_static);
-        if !is_static {
-            let newest = msg.transforms.iter().map(|t| t.header.stamp.as_nanos()).max();
-            self.latest_ns = self.latest_ns.max(newest);
-        }
-    }
-
-    /// The robot pose now: TF when available, else the fallback (logged).
-    fn get(&self) -> Pose2D {
-        if self.use_tf {
-            match self.tf.lookup(&self.map_frame, &self.robot_frame, self.latest_ns.unwrap_or(0)) {
-                Ok(iso) => {
-                    let t = iso.translation.vector;
-                    let (_, _, yaw) = iso.rotation.euler_angles();
-                    return Pose2D::new(t.x, t.y, yaw);
-                }
-                Err(e) => debug!(error = %e, "no TF robot pose; using start_pose"),
-            }
-        }
-        self.fallback
-    }
-}
 
 /// A perception text encoder as the query library's embedder.
 struct Encoder(Box<dyn TextEncoder>);
@@ -253,14 +211,7 @@ fn main() -> anyhow::Result<()> {
     };
     let planning = Planning { map, planner, encoder, query_params: QueryParams::default() };
 
-    let mut robot = RobotPose {
-        tf: TfBuffer::new(10_000_000_000, 1_000_000_000, 1_000_000_000),
-        latest_ns: None,
-        map_frame: params.map_frame.clone(),
-        robot_frame: params.robot_frame.clone(),
-        use_tf: params.use_tf_start,
-        fallback: Pose2D::new(params.start_pose[0], params.start_pose[1], params.start_pose[2]),
-    };
+    let mut robot = RobotPose::new(&params.map_frame, &params.robot_frame, (!params.use_tf_start).then_some(params.start_pose));
     let requests = ctx.subscription::<StringMsg>("/o3dsim/goal_request", qos::reliable())?;
     let tf_sub = ctx.subscription::<TFMessage>("/tf", qos::reliable_depth(100))?;
     let tf_static_sub = ctx.subscription::<TFMessage>("/tf_static", qos::latched().history(ros2_client::qos::History::KeepLast { depth: 100 }))?;
@@ -302,7 +253,13 @@ fn main() -> anyhow::Result<()> {
         match requests.take() {
             Ok(Some((msg, _))) => {
                 idle = false;
-                let start = robot.get();
+                let start = match robot.pose() {
+                    Ok([x, y, yaw]) => Pose2D::new(x, y, yaw),
+                    Err(e) => {
+                        warn!(request = %msg.data, "robot pose unknown ({e}): no goal published (use_tf_start: false plans from start_pose)");
+                        continue;
+                    }
+                };
                 match planning.plan(&msg.data, start) {
                     Err(why) => warn!(request = %msg.data, "no goal published: {why}"),
                     Ok(plan) => {

@@ -41,7 +41,7 @@ use o3dsim_msgs::{
     CommandStatus, Header, NavigateToPoseFeedback, NavigateToPoseGoal, NavigateToPoseResult, NavigateToPoseResultHumble, PoseStamped,
     StringMsg, TFMessage,
 };
-use rgbd_ingest::tf::TfBuffer;
+use rgbd_ingest::tf::RobotPose;
 use ros2_client::action::{ActionClient, ActionClientQosPolicies, GoalId, GoalStatusEnum};
 use ros2_client::{ActionTypeName, Name, RmwRequestId};
 use tracing::{debug, error, info, warn};
@@ -310,45 +310,6 @@ impl StatusBuilder {
     }
 }
 
-/// The robot pose from TF, with the start-pose parameter as fallback.
-struct RobotPose {
-    /// Static and dynamic transforms.
-    tf: TfBuffer,
-    /// Newest dynamic stamp seen, ns.
-    latest_ns: Option<i64>,
-    /// Frames looked up (map, robot).
-    frames: (String, String),
-    /// Use TF at all.
-    use_tf: bool,
-    /// Fallback pose.
-    fallback: Pose2D,
-}
-
-impl RobotPose {
-    /// Adds one TF message.
-    fn insert(&mut self, msg: &TFMessage, is_static: bool) {
-        self.tf.insert(msg, is_static);
-        if !is_static {
-            let newest = msg.transforms.iter().map(|t| t.header.stamp.as_nanos()).max();
-            self.latest_ns = self.latest_ns.max(newest);
-        }
-    }
-    /// The viewer for the resolver: TF when available, else the fallback.
-    fn viewer(&self) -> Viewer {
-        let mut p = self.fallback;
-        if self.use_tf {
-            match self.tf.lookup(&self.frames.0, &self.frames.1, self.latest_ns.unwrap_or(0)) {
-                Ok(iso) => {
-                    let t = iso.translation.vector;
-                    p = Pose2D::new(t.x, t.y, iso.rotation.euler_angles().2);
-                }
-                Err(e) => debug!(error = %e, "no TF robot pose; using start_pose"),
-            }
-        }
-        Viewer { position: [p.x_m, p.y_m, 0.0], yaw_rad: p.yaw_rad }
-    }
-}
-
 /// A command being executed on its worker thread.
 struct Running {
     /// Its cancel flag.
@@ -452,13 +413,7 @@ fn main() -> anyhow::Result<()> {
         map_frame: map_frame.clone(),
         server_timeout: Duration::from_secs_f64(server_timeout_s),
     });
-    let mut robot = RobotPose {
-        tf: TfBuffer::new(10_000_000_000, 1_000_000_000, 1_000_000_000),
-        latest_ns: None,
-        frames: (map_frame.clone(), robot_frame),
-        use_tf,
-        fallback: Pose2D::new(start_pose[0], start_pose[1], start_pose[2]),
-    };
+    let mut robot = RobotPose::new(&map_frame, &robot_frame, (!use_tf).then_some(start_pose));
     info!(mode = %nav2_mode, "llm_bridge ready on /o3dsim/command");
 
     let (status_tx, status_rx) = mpsc::channel::<CommandStatus>();
@@ -485,11 +440,31 @@ fn main() -> anyhow::Result<()> {
                         warn!("status not published: {e:?}");
                     }
                 }
+                // Egocentric words and the BFS start need the robot pose: never plan from a guess.
+                let viewer = match robot.pose() {
+                    Ok([x, y, yaw]) => Viewer { position: [x, y, 0.0], yaw_rad: yaw },
+                    Err(e) => {
+                        let why = format!("robot pose unknown ({e}): nothing sent; is TF {map_frame} -> {robot_frame} published? (use_tf_start: false uses start_pose)");
+                        warn!(command_id, "{why}");
+                        let s = CommandStatus {
+                            header: Header::new(o3dsim_kit::frames::wall_ns(), map_frame.clone()),
+                            command_id,
+                            command: msg.data.clone(),
+                            state: CommandStatus::FAILED,
+                            instance_id: -1,
+                            message: why,
+                            ..CommandStatus::default()
+                        };
+                        if let Err(e) = status_pub.publish(s) {
+                            warn!("status not published: {e:?}");
+                        }
+                        continue;
+                    }
+                };
                 match nav.take() {
                     None => error!("no navigator (lost to a panic); command ignored"),
                     Some(mut navigator) => {
                         let cancel = CancelToken::new();
-                        let viewer = robot.viewer();
                         let engine = engine.clone();
                         let tx = status_tx.clone();
                         let c = cancel.clone();

@@ -132,25 +132,26 @@ impl Drop for Nav2Emulator {
 }
 
 fn spawn_bridge(domain: u16, map: &std::path::Path, mode: &str) -> ChildGuard {
-    spawn_node(
-        env!("CARGO_BIN_EXE_llm_bridge"),
-        "llm_bridge",
-        domain,
-        &[
-            "--params-file".into(),
-            repo_root().join("params/llm_bridge.yaml").display().to_string(),
-            "-p".into(),
-            format!("map_path:={}", map.display()),
-            "-p".into(),
-            "use_tf_start:=false".into(),
-            "-p".into(),
-            "start_pose:=[3.0, 3.0, 0.0]".into(),
-            "-p".into(),
-            format!("nav2_mode:={mode}"),
-            "-p".into(),
-            "exec.step_timeout_s:=10.0".into(),
-        ],
-    )
+    spawn_bridge_with(domain, map, mode, &["use_tf_start:=false", "start_pose:=[3.0, 3.0, 0.0]"])
+}
+
+/// The bridge with `extra` `-p` parameters.
+fn spawn_bridge_with(domain: u16, map: &std::path::Path, mode: &str, extra: &[&str]) -> ChildGuard {
+    let mut args: Vec<String> = vec![
+        "--params-file".into(),
+        repo_root().join("params/llm_bridge.yaml").display().to_string(),
+        "-p".into(),
+        format!("map_path:={}", map.display()),
+        "-p".into(),
+        format!("nav2_mode:={mode}"),
+        "-p".into(),
+        "exec.step_timeout_s:=10.0".into(),
+    ];
+    for e in extra {
+        args.push("-p".into());
+        args.push((*e).into());
+    }
+    spawn_node(env!("CARGO_BIN_EXE_llm_bridge"), "llm_bridge", domain, &args)
 }
 
 /// Statuses of command `id` until a final state (or `timeout`).
@@ -256,5 +257,58 @@ fn new_command_cancels_the_running_one() {
     assert_eq!(s.last().map(|s| s.state), Some(CommandStatus::SUCCEEDED), "{s:#?}");
     assert!(*nav2.cancels.lock().expect("lock") >= 1, "Nav2 got a cancel request");
     assert_eq!(nav2.goals().len(), 2);
+    assert!(bridge.terminate(), "llm_bridge did not exit on SIGTERM");
+}
+
+#[test]
+fn robot_pose_comes_from_tf_and_unknown_pose_sends_nothing() {
+    o3dsim_kit::testing::require_netns();
+    let domain = domain(6);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let map = write_map(dir.path(), "room.o3dsim", 4);
+    let mut bridge = spawn_bridge_with(domain, &map, "topic", &["use_tf_start:=true"]);
+    let mut t = TestNode::new("commander", domain);
+    let status = t.sub::<CommandStatus>("/o3dsim/command_status", reliable());
+    let goals = t.sub::<o3dsim_msgs::PoseStamped>("/goal_pose", reliable());
+    let cmd = t.publisher::<StringMsg>("/o3dsim/command", reliable());
+    let tf = t.publisher::<o3dsim_msgs::TFMessage>("/tf", reliable());
+    assert!(t.wait_matched(&cmd, Duration::from_secs(20)), "llm_bridge never subscribed /o3dsim/command");
+    std::thread::sleep(Duration::from_millis(500));
+
+    // No TF yet: the pose is unknown, the command fails and nothing is published.
+    cmd.publish(StringMsg { data: "go to the sofa".into() }).expect("publish");
+    let s = until_final(&status, 1, Duration::from_secs(10));
+    let last = s.last().expect("a status");
+    assert_eq!(last.state, CommandStatus::FAILED, "{s:#?}");
+    assert!(last.message.contains("robot pose unknown"), "{}", last.message);
+    assert!(wait_for(&goals, Duration::from_millis(500), |_| true).is_none(), "a goal was sent without a robot pose");
+
+    // TF map -> base_link: the command succeeds, planned from there.
+    assert!(t.wait_matched(&tf, Duration::from_secs(20)), "llm_bridge never subscribed /tf");
+    let stamp = o3dsim_msgs::Time::from_nanos(o3dsim_kit::frames::wall_ns());
+    let pose = o3dsim_msgs::TransformStamped {
+        header: o3dsim_msgs::Header { stamp, frame_id: "map".into() },
+        child_frame_id: "base_link".into(),
+        transform: o3dsim_msgs::Transform {
+            translation: o3dsim_msgs::Vector3 { x: 3.0, y: 3.0, z: 0.0 },
+            rotation: o3dsim_msgs::Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 },
+        },
+    };
+    let end = Instant::now() + Duration::from_secs(10);
+    let mut id = 2;
+    loop {
+        tf.publish(o3dsim_msgs::TFMessage { transforms: vec![pose.clone()] }).expect("publish tf");
+        std::thread::sleep(Duration::from_millis(100));
+        cmd.publish(StringMsg { data: "go to the sofa".into() }).expect("publish");
+        let s = until_final(&status, id, Duration::from_secs(10));
+        if s.last().map(|s| s.state) == Some(CommandStatus::SUCCEEDED) {
+            break;
+        }
+        assert!(Instant::now() < end, "never succeeded with TF: {s:#?}");
+        id += 1;
+    }
+    let g = wait_for(&goals, Duration::from_secs(5), |_| true).expect("a goal on /goal_pose");
+    assert_eq!(g.header.frame_id, "map");
+    assert!(g.pose.position.x > 3.0, "goal near the sofa: {:?}", g.pose.position);
     assert!(bridge.terminate(), "llm_bridge did not exit on SIGTERM");
 }

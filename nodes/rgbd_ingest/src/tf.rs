@@ -353,3 +353,76 @@ mod tests {
         assert_eq!(tf.insert(&TFMessage { transforms: vec![bad] }, false).invalid, 1);
     }
 }
+
+/// The robot's planar pose (`x_m`, `y_m`, `yaw_rad`) in the map: from TF `map_frame` →
+/// `robot_frame` at the newest dynamic stamp seen, or a fixed start pose when TF is not used.
+/// With TF enabled and no chain yet, the pose is unknown and callers must not plan from a guess.
+#[derive(Debug)]
+pub struct RobotPose {
+    /// Static and dynamic transforms.
+    tf: TfBuffer,
+    /// Newest dynamic stamp seen, ns (lookups are made there).
+    latest_ns: Option<i64>,
+    /// Frame of the pose (REP 105 `map`).
+    map_frame: String,
+    /// The robot's body frame (REP 105 `base_link`).
+    robot_frame: String,
+    /// `Some` = use this `[x_m, y_m, yaw_rad]` instead of TF.
+    fixed: Option<[f64; 3]>,
+}
+
+impl RobotPose {
+    /// A pose source: TF between the frames when `fixed` is `None`, else the fixed pose.
+    pub fn new(map_frame: &str, robot_frame: &str, fixed: Option<[f64; 3]>) -> RobotPose {
+        RobotPose {
+            tf: TfBuffer::new(10_000_000_000, 1_000_000_000, 1_000_000_000),
+            latest_ns: None,
+            map_frame: map_frame.to_string(),
+            robot_frame: robot_frame.to_string(),
+            fixed,
+        }
+    }
+
+    /// Adds one `/tf` (`is_static` false) or `/tf_static` message.
+    pub fn insert(&mut self, msg: &TFMessage, is_static: bool) {
+        self.tf.insert(msg, is_static);
+        if !is_static {
+            let newest = msg.transforms.iter().map(|t| t.header.stamp.as_nanos()).max();
+            self.latest_ns = self.latest_ns.max(newest);
+        }
+    }
+
+    /// `[x_m, y_m, yaw_rad]` now, or why it is unknown.
+    pub fn pose(&self) -> Result<[f64; 3], TfError> {
+        if let Some(p) = self.fixed {
+            return Ok(p);
+        }
+        let iso = self.tf.lookup(&self.map_frame, &self.robot_frame, self.latest_ns.unwrap_or(0))?;
+        let t = iso.translation.vector;
+        let (_, _, yaw) = iso.rotation.euler_angles();
+        Ok([t.x, t.y, yaw])
+    }
+}
+
+#[cfg(test)]
+mod robot_pose_tests {
+    use super::*;
+    use o3dsim_msgs::{Header, Quaternion as QuatMsg, Time, Transform, Vector3};
+
+    #[test]
+    fn unknown_until_tf_then_tracks_it() {
+        let mut r = RobotPose::new("map", "base_link", None);
+        assert!(r.pose().is_err(), "no TF yet: the pose is unknown, not a default");
+        let (s, c) = (0.25f64.sin(), 0.25f64.cos()); // yaw 0.5 rad
+        let t = TransformStamped {
+            header: Header { stamp: Time::from_nanos(1_000_000_000), frame_id: "map".into() },
+            child_frame_id: "base_link".into(),
+            transform: Transform { translation: Vector3 { x: 1.5, y: -2.0, z: 0.0 }, rotation: QuatMsg { x: 0.0, y: 0.0, z: s, w: c } },
+        };
+        r.insert(&TFMessage { transforms: vec![t] }, false);
+        let p = r.pose().expect("pose from TF");
+        assert!((p[0] - 1.5).abs() < 1e-9 && (p[1] + 2.0).abs() < 1e-9 && (p[2] - 0.5).abs() < 1e-9, "{p:?}");
+        let fixed = RobotPose::new("map", "base_link", Some([3.0, 4.0, 1.0]));
+        assert_eq!(fixed.pose().expect("fixed"), [3.0, 4.0, 1.0]);
+    }
+}
