@@ -11,7 +11,9 @@ llm_bridge:
     map_frame: map                  # [frame] frame of the goals (REP 105)
     robot_frame: base_link          # [frame] robot pose = TF map -> robot_frame, for egocentric words and the BFS start
     start_pose: [0.0, 0.0, 0.0]     # [m, m, rad] robot pose when TF has none (or use_tf_start is false)
-    use_tf_start: true              # [bool] take the robot pose from TF
+    use_tf_start: true              # [bool] take the robot pose from TF (no TF = command fails, nothing sent)
+    query_space: auto               # auto = labels, then clip_query's MiniLM text query vs the map's text embeddings; labels = labels only
+    minilm_model_dir: ""            # [path] MiniLM folder (empty = $O3DSIM_MINILM_DIR or <cache>/minilm)
     backend: rules                  # rules | llm | rules_then_llm; rules is offline and deterministic
     max_input_chars: 1000           # longer commands are rejected before any backend sees them
     limits:

@@ -109,6 +109,18 @@ pub trait TextEmbedder {
     fn embed_texts(&self, texts: &[&str]) -> Result<Vec<Vec<f32>>, QueryError>;
 }
 
+/// A perception text encoder (MiniLM, the CLIP text tower) as a [`TextEmbedder`] (feature
+/// `node`, which brings the perception crate).
+#[cfg(feature = "node")]
+pub struct Encoder(pub Box<dyn perception::text::TextEncoder>);
+
+#[cfg(feature = "node")]
+impl TextEmbedder for Encoder {
+    fn embed_texts(&self, texts: &[&str]) -> Result<Vec<Vec<f32>>, QueryError> {
+        self.0.embed(texts).map_err(|e| QueryError::Encoder(e.to_string()))
+    }
+}
+
 /// One instance as the query sees it (borrowed from the map).
 #[derive(Debug, Clone, Copy)]
 pub struct Candidate<'a> {

@@ -19,27 +19,18 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::Context as _;
-use clip_query::{ClipQueryNodeParams, EmbeddingSpace, QueryError, QueryOutcome, TextEmbedder};
+use clip_query::{ClipQueryNodeParams, EmbeddingSpace, Encoder, QueryError, QueryOutcome};
 use o3dsim_kit::node::Ros;
 use o3dsim_kit::node::NodeCtx;
 use o3dsim_kit::qos;
 use o3dsim_msgs::map::Map;
 use o3dsim_msgs::srv::{QueryRequest, QueryResponse};
 use o3dsim_msgs::{Header, QueryResult, StringMsg};
-use perception::text::TextEncoder;
 use ros2_client::{Name, ServiceTypeName};
 use tracing::{error, info, warn};
 
 
 
-/// A perception text encoder as the query library's embedder.
-struct Encoder(Box<dyn TextEncoder>);
-
-impl TextEmbedder for Encoder {
-    fn embed_texts(&self, texts: &[&str]) -> Result<Vec<Vec<f32>>, QueryError> {
-        self.0.embed(texts).map_err(|e| QueryError::Encoder(e.to_string()))
-    }
-}
 
 /// The map, the space its queries are scored in, and the encoder for that space.
 struct QueryEngine {

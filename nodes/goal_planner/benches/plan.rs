@@ -1,14 +1,22 @@
-//! Benchmarks: flood (8-connected Dijkstra) on a 2000x2000 grid, and query → goal on a synthetic
-//! 10 m x 8 m two-room map (toy text encoder, so model inference is not included).
+//! Benchmarks, reference (full 8-connected Dijkstra flood per query, `goal_planner::reference`)
+//! against the planner (component labels once per grid, then rings around the target + A* per
+//! query), side by side:
+//! - room-like grids of 2000x2000 and 200x200 cells (walls with doors, furniture blocks):
+//!   one-time preparation, per-query median, ratio, and a check that both give the same goals
+//!   and path lengths;
+//! - query → goal on a synthetic 10 m x 8 m two-room map (toy text encoder, so model inference
+//!   is not included).
 //!
-//! `cargo bench -p goal_planner --bench plan` (add `-- --write-map PATH` to also save the
-//! synthetic map as an `.o3dsim` file for `o3dsim goal`).
+//! Dev profile (goal_planner is built at opt-level 2 there):
+//! `cargo test -p goal_planner --benches --no-run`, then run the printed
+//! `target/debug/deps/plan-*` binary. Add `--write-map PATH` to also save the synthetic map as
+//! an `.o3dsim` file for `o3dsim goal`, `--png PATH` to draw a plan.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
 
 use clip_query::{Candidate, EmbeddingSpace, QueryError, QueryParams, TextEmbedder};
-use goal_planner::{CellState, GoalPlanner, Grid, GridParams, PlannerParams, Pose2D, Target, TargetObject};
+use goal_planner::{reference, CellState, GoalPlan, GoalPlanner, Grid, GridParams, PlanError, PlannerParams, Pose2D, Target, TargetObject};
 use o3dsim_msgs::map::{Aabb3, Embedding, Map, MapInstance, ModelInfo, Obb3, SceneCloud};
 
 const DIM: usize = 384;
@@ -139,53 +147,175 @@ fn synthetic_map() -> Map {
     map
 }
 
-fn bench_flood_2000() {
-    let n = 2000u32;
+/// splitmix64: seeded layouts and queries, the same on every run.
+struct Rng(u64);
+impl Rng {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e3779b97f4a7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58476d1ce4e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d049bb133111eb);
+        z ^ (z >> 31)
+    }
+    fn below(&mut self, n: u32) -> u32 {
+        (self.next_u64() % u64::from(n.max(1))) as u32
+    }
+}
+
+/// A room-like `n` x `n` layout: outer walls and walls every `room` cells both ways, one
+/// `door`-cell gap per wall segment (a tenth of them left closed), `per_room` furniture blocks
+/// per room. Returns the cells and the furniture rectangles `[c0, r0, c1, r1)`.
+fn room_layout(n: u32, room: u32, door: u32, per_room: u32, seed: u64) -> (Vec<CellState>, Vec<[u32; 4]>) {
+    let mut rng = Rng(seed);
     let mut cells = vec![CellState::Free; (n * n) as usize];
-    // Walls every 200 cells (10 m) in both directions, each with a 20-cell door per room.
-    for r in 0..n {
-        for c in 0..n {
-            let wall_x = c % 200 == 0 && (r % 200) < 90 || c % 200 == 0 && (r % 200) > 110;
-            let wall_y = r % 200 == 0 && (c % 200) < 90 || r % 200 == 0 && (c % 200) > 110;
-            if wall_x || wall_y {
-                cells[(r * n + c) as usize] = CellState::Occupied;
+    let at = |c: u32, r: u32| (r * n + c) as usize;
+    let mut lines: Vec<u32> = (0..n).step_by(room as usize).collect();
+    lines.push(n - 1);
+    for &k in &lines {
+        for t in 0..n {
+            cells[at(k, t)] = CellState::Occupied;
+            cells[at(t, k)] = CellState::Occupied;
+        }
+    }
+    let margin = room / 5;
+    for &k in &lines[1..lines.len() - 1] {
+        for seg in (0..n).step_by(room as usize) {
+            for vertical in [true, false] {
+                if rng.below(10) == 0 {
+                    continue; // closed
+                }
+                let d = seg + margin + rng.below(room.saturating_sub(2 * margin + door));
+                for t in d..(d + door).min(n - 1) {
+                    let i = if vertical { at(k, t) } else { at(t, k) };
+                    cells[i] = CellState::Free;
+                }
             }
         }
     }
-    let t = Instant::now();
-    let grid = Grid::from_cells(n, n, 0.05, [0.0, 0.0], cells, 0.25).expect("grid");
-    let edt_ms = t.elapsed().as_secs_f64() * 1e3;
-    let t = Instant::now();
-    let planner = GoalPlanner::new(grid, PlannerParams::default()).expect("planner");
-    let mask_ms = t.elapsed().as_secs_f64() * 1e3;
-    let start = Some(Pose2D::new(50.05, 50.05, 0.0));
-    let mut times = Vec::new();
-    let mut cpu = Vec::new();
-    let mut reached = 0;
-    for _ in 0..10 {
-        let (t, c) = (Instant::now(), cpu_ns());
-        let r = planner.flood(start).expect("flood");
-        times.push(t.elapsed().as_secs_f64() * 1e3);
-        cpu.push((cpu_ns() - c) as f64 / 1e6);
-        reached = r.reachable_cells();
+    let mut furniture = Vec::new();
+    for rr in (0..n / room).map(|k| k * room) {
+        for rc in (0..n / room).map(|k| k * room) {
+            for _ in 0..per_room {
+                let (w, h) = (3 + rng.below(room / 4), 3 + rng.below(room / 4));
+                let c0 = rc + 3 + rng.below(room.saturating_sub(w + 6));
+                let r0 = rr + 3 + rng.below(room.saturating_sub(h + 6));
+                for r in r0..r0 + h {
+                    for c in c0..c0 + w {
+                        cells[at(c, r)] = CellState::Occupied;
+                    }
+                }
+                furniture.push([c0, r0, c0 + w, r0 + h]);
+            }
+        }
     }
-    let pts = [[95.0f32, 95.0, 0.5]];
-    let far = Target::go_to(TargetObject { id: 0, label: "far", centroid_m: [95.0, 95.0, 0.5], points_m: &pts });
+    (cells, furniture)
+}
+
+fn ms_since(t: Instant, c: u64) -> (f64, f64) {
+    (t.elapsed().as_secs_f64() * 1e3, (cpu_ns().saturating_sub(c)) as f64 / 1e6)
+}
+
+fn same_result(a: &Result<GoalPlan, PlanError>, b: &Result<GoalPlan, PlanError>) -> (bool, bool) {
+    match (a, b) {
+        (Ok(a), Ok(b)) => (a.goal == b.goal && a.goal_cell == b.goal_cell, (a.path_length_m - b.path_length_m).abs() < 1e-9),
+        (Err(a), Err(b)) => {
+            let same = a.to_string() == b.to_string();
+            (same, same)
+        }
+        _ => (false, false),
+    }
+}
+
+/// Reference vs planner on a room-like grid of `n` x `n` cells: one-time preparation, then
+/// go_to a random furniture block from a random traversable start, `queries` times.
+fn bench_rooms(n: u32, room: u32, door: u32, per_room: u32, queries: usize, prep_runs: usize) {
+    let res = 0.05;
+    let (cells, furniture) = room_layout(n, room, door, per_room, 0x0003_d51a ^ u64::from(n));
     let t = Instant::now();
-    let plan = planner.plan(start, &far).expect("plan");
-    let plan_ms = t.elapsed().as_secs_f64() * 1e3;
-    println!("grid 2000x2000 (4.0 Mcells, 0.05 m): distance transform + inflation {edt_ms:.1} ms, traversable mask {mask_ms:.1} ms");
+    let grid = Grid::from_cells(n, n, res, [0.0, 0.0], cells, 0.25).expect("grid");
+    let edt_ms = t.elapsed().as_secs_f64() * 1e3;
+    let (mut prep, mut mask) = (Vec::new(), Vec::new());
+    let mut planner = None;
+    for _ in 0..prep_runs {
+        let g = grid.clone();
+        let (t, c) = (Instant::now(), cpu_ns());
+        let m = g.traversable_mask();
+        mask.push(ms_since(t, c).1);
+        drop(m);
+        let (t, c) = (Instant::now(), cpu_ns());
+        let p = GoalPlanner::new(g, PlannerParams::default()).expect("planner");
+        prep.push(ms_since(t, c).1);
+        planner = Some(p);
+    }
+    let Some(planner) = planner else { return };
+    let g = planner.grid();
+    let mut rng = Rng(0x9e37 ^ u64::from(n));
+    let (mut ref_wall, mut ref_cpu, mut new_wall, mut new_cpu) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut same_goal, mut same_len, mut ok, mut unreachable, mut lengths) = (0, 0, 0, 0, Vec::new());
+    for q in 0..queries {
+        let mut start = Pose2D::new(0.0, 0.0, 0.0);
+        for _ in 0..1000 {
+            let cell = [rng.below(n), rng.below(n)];
+            if g.is_traversable(cell) {
+                let xy = g.cell_center_m(cell);
+                start = Pose2D::new(xy[0], xy[1], 0.0);
+                break;
+            }
+        }
+        let Some(f) = furniture.get(rng.below(furniture.len() as u32) as usize) else { return };
+        let mut pts = Vec::new();
+        for r in f[1]..f[3] {
+            for c in f[0]..f[2] {
+                let xy = g.cell_center_m([c, r]);
+                pts.push([xy[0] as f32, xy[1] as f32, 0.5f32]);
+            }
+        }
+        let centroid = [f64::from(f[0] + f[2]) * res / 2.0, f64::from(f[1] + f[3]) * res / 2.0, 0.5];
+        let target = Target::go_to(TargetObject { id: q as u32, label: "block", centroid_m: centroid, points_m: &pts });
+        let (t, c) = (Instant::now(), cpu_ns());
+        let want = reference::plan(&planner, Some(start), &target);
+        let (w, cu) = ms_since(t, c);
+        ref_wall.push(w);
+        ref_cpu.push(cu);
+        let (t, c) = (Instant::now(), cpu_ns());
+        let got = planner.plan(Some(start), &target);
+        let (w, cu) = ms_since(t, c);
+        new_wall.push(w);
+        new_cpu.push(cu);
+        let (sg, sl) = same_result(&want, &got);
+        same_goal += usize::from(sg);
+        same_len += usize::from(sl);
+        match &got {
+            Ok(p) => {
+                ok += 1;
+                lengths.push(p.path_length_m);
+            }
+            Err(_) => unreachable += 1,
+        }
+    }
+    let p50 = |v: &[f64]| percentile(&mut v.to_vec(), 50.0);
+    let (r, nw) = (p50(&ref_cpu), p50(&new_cpu));
+    let prep_ms = p50(&prep);
     println!(
-        "flood 8-connected Dijkstra (bucket queue) from centre: wall p50 {:.1} ms (min {:.1}), on-CPU p50 {:.1} ms, 10 runs; {} cells reached",
-        percentile(&mut times.clone(), 50.0),
-        times.iter().cloned().fold(f64::INFINITY, f64::min),
-        percentile(&mut cpu.clone(), 50.0),
-        reached
+        "== grid {n}x{n} ({:.2} Mcells, {res} m): rooms of {:.1} m, {:.2} m doors (a tenth closed), {} furniture blocks, robot radius 0.25 m",
+        f64::from(n * n) / 1e6,
+        f64::from(room) * res,
+        f64::from(door) * res,
+        furniture.len()
     );
+    println!("   distance transform + inflation (Grid::from_cells, once per map): {edt_ms:.1} ms");
     println!(
-        "plan to a point 63.6 m away (flood + goal + backtrack): {plan_ms:.1} ms, path {:.2} m, {} cells",
-        plan.path_length_m,
-        plan.path_cells.len()
+        "   one-time preparation GoalPlanner::new (mask + component labels): on-CPU p50 {prep_ms:.2} ms over {prep_runs} runs (mask alone {:.2} ms; {} components)",
+        p50(&mask),
+        planner.component_count()
+    );
+    println!("   per query, go_to a random furniture block from a random start, {queries} queries, on-CPU p50 (wall p50):");
+    println!("     reference  full Dijkstra flood + goal + backtrack : {r:9.3} ms ({:.3} ms)", p50(&ref_wall));
+    println!("     new        labels + rings around target + A*      : {nw:9.3} ms ({:.3} ms)   ratio {:.0}x", p50(&new_wall), r / nw.max(1e-9));
+    println!(
+        "   same goal {same_goal}/{queries}, same path length {same_len}/{queries}; {ok} plans (path p50 {:.1} m), {unreachable} unreachable; preparation repaid after {:.1} queries",
+        if lengths.is_empty() { 0.0 } else { p50(&lengths) },
+        prep_ms / (r - nw).max(1e-9)
     );
 }
 
@@ -204,36 +334,62 @@ fn bench_query_to_goal(map: &Map) {
     let phrases = ["go to the sofa", "the tv", "find the plant", "go to the bed", "the wardrobe", "the desk", "go to the lamp", "the bookshelf", "the unicorn"];
     let starts = [Pose2D::new(2.5, 2.5, 0.0), Pose2D::new(4.0, 6.0, 1.0), Pose2D::new(8.0, 3.5, 3.0), Pose2D::new(6.0, 7.0, -1.0)];
     let params = QueryParams { text_threshold: 0.5, ..QueryParams::default() };
-    let mut times = Vec::new();
-    let mut cpu = Vec::new();
-    let (mut ok, mut no_match, mut unreachable) = (0, 0, 0);
+    // Per run: rank the phrase (shared), then plan with the reference and with the planner.
+    let (mut new_wall, mut new_cpu, mut ref_wall, mut ref_cpu) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut plan_only_new, mut plan_only_ref) = (Vec::new(), Vec::new());
+    let (mut ok, mut no_match, mut unreachable, mut same) = (0, 0, 0, 0);
     for it in 0..400 {
         let phrase = phrases[it % phrases.len()];
         let start = starts[(it / phrases.len()) % starts.len()];
         let (t, c) = (Instant::now(), cpu_ns());
         let cands: Vec<Candidate<'_>> = clip_query::candidates(map, EmbeddingSpace::Text);
         let outcome = clip_query::query(phrase, EmbeddingSpace::Text, &ToyEncoder, &cands, &params).expect("query");
+        let (rank_w, rank_c) = ms_since(t, c);
+        let (mut plan_new, mut plan_ref) = ((0.0, 0.0), (0.0, 0.0));
         if let Some(best) = outcome.best() {
             let inst = map.instance(best.id).expect("instance");
-            match planner.plan(Some(start), &Target::go_to(TargetObject::from_instance(inst))) {
+            let target = Target::go_to(TargetObject::from_instance(inst));
+            let (t, c) = (Instant::now(), cpu_ns());
+            let want = reference::plan(&planner, Some(start), &target);
+            plan_ref = ms_since(t, c);
+            let (t, c) = (Instant::now(), cpu_ns());
+            let got = planner.plan(Some(start), &target);
+            plan_new = ms_since(t, c);
+            plan_only_ref.push(plan_ref.1);
+            plan_only_new.push(plan_new.1);
+            let (sg, sl) = same_result(&want, &got);
+            same += usize::from(sg && sl);
+            match got {
                 Ok(_) => ok += 1,
                 Err(_) => unreachable += 1,
             }
         } else {
-            no_match += 1;
+            no_match += 1; // nothing to plan: both pipelines end after ranking
         }
-        times.push(t.elapsed().as_secs_f64() * 1e3);
-        cpu.push((cpu_ns() - c) as f64 / 1e6);
+        new_wall.push(rank_w + plan_new.0);
+        new_cpu.push(rank_c + plan_new.1);
+        ref_wall.push(rank_w + plan_ref.0);
+        ref_cpu.push(rank_c + plan_ref.1);
     }
+    let q = |v: &[f64], p: f64| percentile(&mut v.to_vec(), p);
     println!(
-        "query -> goal (rank {} instances + flood + goal), 400 runs: wall p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms; on-CPU p50 {:.2} ms, p99 {:.2} ms; {ok} goals, {no_match} no-match ('unicorn'), {unreachable} unreachable",
+        "query -> goal (rank {} instances + plan), 400 runs; {ok} goals, {no_match} no-match ('unicorn'), {unreachable} unreachable; same result {same}/{}",
         map.instances.len(),
-        percentile(&mut times.clone(), 50.0),
-        percentile(&mut times.clone(), 99.0),
-        times.iter().cloned().fold(0.0, f64::max),
-        percentile(&mut cpu.clone(), 50.0),
-        percentile(&mut cpu.clone(), 99.0)
+        ok + unreachable
     );
+    for (name, wall, cpu) in [("reference (full flood)", &ref_wall, &ref_cpu), ("new (labels + A*)     ", &new_wall, &new_cpu)] {
+        println!(
+            "   {name}: wall p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms; on-CPU p50 {:.3} ms, p99 {:.3} ms",
+            q(wall, 50.0),
+            q(wall, 99.0),
+            wall.iter().cloned().fold(0.0, f64::max),
+            q(cpu, 50.0),
+            q(cpu, 99.0)
+        );
+    }
+    println!("   ratio of on-CPU p50: {:.1}x", q(&ref_cpu, 50.0) / q(&new_cpu, 50.0).max(1e-9));
+    let (pr, pn) = (q(&plan_only_ref, 50.0), q(&plan_only_new, 50.0));
+    println!("   plan step alone, on-CPU p50: reference {pr:.3} ms, new {pn:.3} ms, ratio {:.1}x", pr / pn.max(1e-9));
 }
 
 fn main() {
@@ -255,6 +411,7 @@ fn main() {
             println!("drew go_to sofa from (8.0, 3.5) to {path}: goal {:?}, path {:.2} m", plan.goal, plan.path_length_m);
         }
     }
-    bench_flood_2000();
+    bench_rooms(2000, 200, 20, 4, 21, 5);
+    bench_rooms(200, 50, 20, 2, 201, 21);
     bench_query_to_goal(&map);
 }

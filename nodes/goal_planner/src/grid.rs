@@ -350,7 +350,7 @@ impl Grid {
         }
     }
 
-    /// Converts to `nav_msgs/OccupancyGrid` (frame from `header`, origin at cell [0,0]'s corner,
+    /// Converts to `nav_msgs/OccupancyGrid` (frame from `header`, origin at cell `[0, 0]`'s corner,
     /// identity orientation, -1/0/100, row-major from the origin).
     pub fn to_occupancy_grid(&self, header: Header, layer: OccupancyLayer) -> OccupancyGrid {
         let data = (0..self.cells.len()).map(|i| self.ros_value(i, layer)).collect();

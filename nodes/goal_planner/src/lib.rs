@@ -2,8 +2,10 @@
 //!
 //! The scene cloud becomes a 2D occupancy grid (floor band → free, obstacle band → occupied,
 //! rest unknown), obstacles are inflated by the robot radius with an exact distance transform,
-//! an 8-connected flood from the robot finds every reachable cell, and the goal is the reachable
-//! cell nearest the primitive's target point, facing the object. Also: conversion to
+//! the connected regions of traversable cells are labelled once per grid, and the goal is the
+//! reachable cell (same region as the robot) nearest the primitive's target point, facing the
+//! object, with the path from A* (jump-point pruning). [`mod@reference`] keeps the full-flood
+//! planner for comparison (`docs/goal_planning.md`). Also: conversion to
 //! `nav_msgs/OccupancyGrid`, Nav2 map_server YAML+PGM export and a top-down PNG.
 //! No ROS I/O here; the node wires TF, parameters and topics.
 
@@ -14,7 +16,9 @@ mod export;
 mod grid;
 mod params;
 mod planner;
+pub mod reference;
 mod render;
+mod search;
 
 pub use error::{ExportError, PlanError};
 pub use export::{

@@ -18,14 +18,13 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use clip_query::{EmbeddingSpace, QueryError, QueryParams, TextEmbedder};
+use clip_query::{EmbeddingSpace, Encoder, QueryParams};
 use goal_planner::{GoalPlanner, GoalPlannerNodeParams, Grid, Pose2D, Target, TargetKind, TargetObject};
 use o3dsim_kit::node::Ros;
 use o3dsim_kit::node::NodeCtx;
 use o3dsim_kit::qos;
 use o3dsim_msgs::map::Map;
 use o3dsim_msgs::{NavigateToPoseFeedback, NavigateToPoseGoal, NavigateToPoseResult, NavigateToPoseResultHumble, PoseStamped, StringMsg, TFMessage};
-use perception::text::TextEncoder;
 use rgbd_ingest::tf::RobotPose;
 use ros2_client::action::{ActionClient, ActionClientQosPolicies, GoalId, GoalStatusEnum};
 use ros2_client::{ActionTypeName, Name, RmwRequestId};
@@ -33,14 +32,6 @@ use tracing::{error, info, warn};
 
 
 
-/// A perception text encoder as the query library's embedder.
-struct Encoder(Box<dyn TextEncoder>);
-
-impl TextEmbedder for Encoder {
-    fn embed_texts(&self, texts: &[&str]) -> Result<Vec<Vec<f32>>, QueryError> {
-        self.0.embed(texts).map_err(|e| QueryError::Encoder(e.to_string()))
-    }
-}
 
 /// What a goal request asks for.
 #[derive(Debug, serde::Deserialize)]

@@ -1,25 +1,25 @@
-//! Reachability flood from the robot and goal selection for the language primitives.
+//! Reachability from the robot and goal selection for the language primitives.
 //!
-//! The flood is an 8-connected Dijkstra over traversable cells with a bucket queue (integer step
-//! costs 70 and 99, i.e. 1 : 1.4143 ≈ 1 : √2), linear in the number of cells. Diagonal steps may
-//! not cut an obstacle corner. Reported path lengths are exact along the returned cell path
-//! (resolution per straight step, √2·resolution per diagonal step), in metres.
+//! Moves are 8-connected over traversable cells with integer step costs 70 and 99
+//! (1 : 1.4143 ≈ 1 : √2); diagonal steps may not cut an obstacle corner. The planner labels the
+//! connected components of the traversable cells once, so reachability is a label comparison;
+//! a query searches rings around its target point for the nearest reachable cell and runs A*
+//! (octile heuristic, jump-point pruning) from the start to that goal only. The full-grid
+//! Dijkstra flood this replaced is kept as [`mod@crate::reference`]; it gives the same goals and
+//! path costs. Reported
+//! path lengths are exact along the returned cell path (resolution per straight step,
+//! √2·resolution per diagonal step), in metres.
 
 use std::fmt;
 use std::str::FromStr;
+use std::sync::Arc;
 
 use o3dsim_msgs::{Header, Point, Pose, PoseStamped, Quaternion};
 use serde::{Deserialize, Serialize};
-use tracing::warn;
+use tracing::{debug, warn};
 
+use crate::search::{astar, Components};
 use crate::{Grid, PlanError, PlannerParams};
-
-const COST_STRAIGHT: u32 = 70;
-const COST_DIAGONAL: u32 = 99;
-const BUCKETS: usize = 100;
-const NO_PARENT: u8 = u8::MAX;
-/// The 8 moves as (dcol, drow); 0..4 straight, 4..8 diagonal.
-const MOVES: [(i32, i32); 8] = [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)];
 
 /// A planar pose in the `map` frame (REP 103: yaw counter-clockwise from +x).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -165,7 +165,7 @@ impl<'a> Target<'a> {
     pub fn go_to(object: TargetObject<'a>) -> Self {
         Self { kind: TargetKind::GoTo, object, other: None }
     }
-    fn ids(&self) -> Vec<u32> {
+    pub(crate) fn ids(&self) -> Vec<u32> {
         std::iter::once(self.object.id).chain(self.other.map(|o| o.id)).collect()
     }
 }
@@ -189,7 +189,7 @@ pub struct GoalPlan {
     pub path_length_m: f64,
     /// Path cells `[col, row]` from the start cell to the goal cell.
     pub path_cells: Vec<[u32; 2]>,
-    /// Where the flood started (differs from the robot's cell when that was blocked).
+    /// Where the path starts (differs from the robot's cell when that was blocked).
     pub start_cell: [u32; 2],
     /// The goal cell.
     pub goal_cell: [u32; 2],
@@ -208,27 +208,27 @@ impl GoalPlan {
     }
 }
 
-/// Costs from one start over the whole grid; reusable for several targets from the same pose.
+/// Where the robot can go from one start: the start cell and its connected component of
+/// traversable cells. Reusable for several targets from the same pose; cheap to make (the
+/// component labels are computed once per planner) and to clone (the labels are shared).
 #[derive(Debug, Clone)]
 pub struct Reachability {
     start_pose: Pose2D,
     start_cell: [u32; 2],
-    /// Costs (70 per straight, 99 per diagonal step) in padded indices, u32::MAX = unreachable.
-    cost: Vec<u32>,
-    /// Move index that reached each padded cell.
-    parent: Vec<u8>,
-    /// Grid width in cells (padded rows are this + 2).
-    width_cells: usize,
+    /// Component label of the start cell (never 0: the start cell is traversable).
+    label: u32,
+    /// The planner's component labels, row-major.
+    labels: Arc<[u32]>,
     reachable_cells: usize,
     warnings: Vec<String>,
 }
 
 impl Reachability {
-    /// The robot pose the flood was made for.
+    /// The robot pose the reachability was computed for.
     pub fn start_pose(&self) -> Pose2D {
         self.start_pose
     }
-    /// The cell the flood started from.
+    /// The cell paths start from.
     pub fn start_cell(&self) -> [u32; 2] {
         self.start_cell
     }
@@ -240,23 +240,36 @@ impl Reachability {
     pub fn warnings(&self) -> &[String] {
         &self.warnings
     }
-    /// Whether a row-major grid cell index is reachable.
+    /// Whether a row-major grid cell index is reachable (O(1): same component as the start).
     pub fn is_reachable(&self, index: usize) -> bool {
-        let w = self.width_cells;
-        let p = (index / w + 1) * (w + 2) + index % w + 1;
-        self.cost.get(p).is_some_and(|c| *c != u32::MAX)
+        self.labels.get(index) == Some(&self.label)
     }
 }
 
-/// Plans goals on one grid; holds the traversability mask so floods do not recompute it.
+/// The start of a search: the robot pose, the traversable cell searches begin from, and the
+/// warning when that cell had to be moved out of an obstacle.
+#[derive(Debug, Clone)]
+pub(crate) struct Start {
+    pub pose: Pose2D,
+    pub cell: [u32; 2],
+    pub warnings: Vec<String>,
+}
+
+/// Plans goals on one grid. Construction computes, once, the traversability mask (the grid's
+/// distance transform thresholded at the robot radius) and the connected-component labels of
+/// the traversable cells; each plan then only searches around the target (nearest reachable
+/// cell = nearest cell with the start's label) and runs A* from the start to the goal.
 #[derive(Debug, Clone)]
 pub struct GoalPlanner {
     grid: Grid,
     params: PlannerParams,
-    passable: Vec<bool>,
-    /// `passable` with a one-cell non-passable border, (w+2) x (h+2): the flood needs no bounds
-    /// checks or divisions.
+    /// Traversability with a one-cell non-passable border, (w+2) x (h+2): searches need no
+    /// bounds checks or divisions.
     padded: Vec<bool>,
+    /// Component label per cell (row-major), 0 = not traversable.
+    labels: Arc<[u32]>,
+    /// Cells per component label (index 0 unused).
+    component_sizes: Vec<usize>,
 }
 
 /// Geometry of a target object on the grid.
@@ -326,19 +339,21 @@ fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
 }
 
 impl GoalPlanner {
-    /// A planner over `grid` with `params` (validated).
+    /// A planner over `grid` with `params` (validated). Computes the traversability mask and
+    /// the connected components once (linear in the cells; see `docs/goal_planning.md`).
     pub fn new(grid: Grid, params: PlannerParams) -> Result<Self, PlanError> {
         params.validate()?;
         let passable = grid.traversable_mask();
-        if !passable.iter().any(|p| *p) {
+        let (w, h) = (grid.width_cells() as usize, grid.height_cells() as usize);
+        let components = Components::label(&passable, w, h);
+        if components.count() == 0 {
             warn!("occupancy grid has no traversable cell");
         }
-        let (w, h) = (grid.width_cells() as usize, grid.height_cells() as usize);
         let mut padded = vec![false; (w + 2) * (h + 2)];
         for r in 0..h {
             padded[(r + 1) * (w + 2) + 1..(r + 1) * (w + 2) + 1 + w].copy_from_slice(&passable[r * w..(r + 1) * w]);
         }
-        Ok(Self { grid, params, passable, padded })
+        Ok(Self { grid, params, padded, labels: components.labels.into(), component_sizes: components.sizes })
     }
     /// The grid.
     pub fn grid(&self) -> &Grid {
@@ -348,11 +363,24 @@ impl GoalPlanner {
     pub fn params(&self) -> &PlannerParams {
         &self.params
     }
+    /// Number of connected regions of traversable cells (8-connected without corner cutting).
+    pub fn component_count(&self) -> usize {
+        self.component_sizes.len().saturating_sub(1)
+    }
 
-    /// Floods from the robot pose (`None` = unknown → error). A blocked start cell (occupied,
-    /// inflated or unknown) is replaced by the nearest traversable cell within
+    /// Whether grid index `i` is traversable.
+    pub(crate) fn passable(&self, i: usize) -> bool {
+        self.labels.get(i).is_some_and(|l| *l != 0)
+    }
+    /// The padded traversability mask and its row width.
+    pub(crate) fn padded_mask(&self) -> (&[bool], usize) {
+        (&self.padded, self.grid.width_cells() as usize + 2)
+    }
+
+    /// Resolves the robot pose to the start cell (`None` = unknown → error). A blocked start
+    /// cell (occupied, inflated or unknown) is replaced by the nearest traversable cell within
     /// `start_search_radius_m`, with a warning.
-    pub fn flood(&self, start: Option<Pose2D>) -> Result<Reachability, PlanError> {
+    pub(crate) fn resolve_start(&self, start: Option<Pose2D>) -> Result<Start, PlanError> {
         let start_pose = start.ok_or(PlanError::RobotPoseUnknown)?;
         if !start_pose.is_finite() {
             return Err(PlanError::RobotPoseUnknown);
@@ -362,11 +390,11 @@ impl GoalPlanner {
             .cell_of(start_pose.x_m, start_pose.y_m)
             .ok_or(PlanError::StartOutsideMap { x_m: start_pose.x_m, y_m: start_pose.y_m })?;
         let mut warnings = Vec::new();
-        let start_cell = if self.passable[g.index(robot_cell)] {
+        let start_cell = if self.passable(g.index(robot_cell)) {
             robot_cell
         } else {
             let r = self.params.start_search_radius_m;
-            let found = self.nearest_cell([start_pose.x_m, start_pose.y_m], Some(r), |i| self.passable[i]);
+            let found = self.nearest_cell([start_pose.x_m, start_pose.y_m], Some(r), |i| self.passable(i));
             let (i, d) = found.ok_or(PlanError::StartBlocked { x_m: start_pose.x_m, y_m: start_pose.y_m, radius_m: r })?;
             let cell = g.cell_of_index(i);
             let msg = format!(
@@ -380,78 +408,37 @@ impl GoalPlanner {
             warnings.push(msg);
             cell
         };
-        let (cost, parent, reachable_cells) = self.dijkstra(g.index(start_cell));
-        let width_cells = g.width_cells() as usize;
-        Ok(Reachability { start_pose, start_cell, cost, parent, width_cells, reachable_cells, warnings })
+        Ok(Start { pose: start_pose, cell: start_cell, warnings })
+    }
+
+    /// Where the robot can go from `start` (`None` = unknown → error). A blocked start cell
+    /// (occupied, inflated or unknown) is replaced by the nearest traversable cell within
+    /// `start_search_radius_m`, with a warning. O(1) after the start search: reachability is
+    /// membership in the start cell's connected component.
+    pub fn flood(&self, start: Option<Pose2D>) -> Result<Reachability, PlanError> {
+        let s = self.resolve_start(start)?;
+        let i = self.grid.index(s.cell);
+        let label = self.labels.get(i).copied().unwrap_or(0);
+        let reachable_cells = self.component_sizes.get(label as usize).copied().unwrap_or(0);
+        Ok(Reachability {
+            start_pose: s.pose,
+            start_cell: s.cell,
+            label,
+            labels: Arc::clone(&self.labels),
+            reachable_cells,
+            warnings: s.warnings,
+        })
     }
 
     /// Padded index of a grid index.
-    fn pad(&self, i: usize) -> usize {
+    pub(crate) fn pad(&self, i: usize) -> usize {
         let w = self.grid.width_cells() as usize;
         (i / w + 1) * (w + 2) + i % w + 1
     }
-    /// Grid index of a padded index (inside the border).
-    fn unpad(&self, p: usize) -> usize {
+    /// Grid cell of a padded index (inside the border).
+    pub(crate) fn unpad_cell(&self, p: usize) -> [u32; 2] {
         let pw = self.grid.width_cells() as usize + 2;
-        (p / pw - 1) * (pw - 2) + p % pw - 1
-    }
-
-    /// Bucket-queue Dijkstra over the padded mask from grid index `start`; costs and parents are
-    /// in padded indices.
-    fn dijkstra(&self, start: usize) -> (Vec<u32>, Vec<u8>, usize) {
-        let pw = self.grid.width_cells() as isize + 2;
-        let pp = &self.padded;
-        let n = pp.len();
-        let mut cost = vec![u32::MAX; n];
-        let mut parent = vec![NO_PARENT; n];
-        let mut buckets: Vec<Vec<u32>> = (0..BUCKETS).map(|_| Vec::new()).collect();
-        let s = self.pad(start);
-        cost[s] = 0;
-        buckets[0].push(s as u32);
-        let mut pending = 1usize;
-        let mut reached = 0usize;
-        let mut d: u32 = 0;
-        let offsets: [isize; 8] = MOVES.map(|(dc, dr)| dr as isize * pw + dc as isize);
-        while pending > 0 {
-            let b = d as usize % BUCKETS;
-            let mut bucket = std::mem::take(&mut buckets[b]);
-            // Steps cost 70 or 99 < BUCKETS, so nothing is pushed into bucket `b` while it drains.
-            for &iu in &bucket {
-                let i = iu as usize;
-                if cost[i] != d {
-                    continue;
-                }
-                reached += 1;
-                for (m, &off) in offsets.iter().enumerate() {
-                    let j = i.wrapping_add(off as usize);
-                    if !pp[j] {
-                        continue;
-                    }
-                    let step = if m < 4 {
-                        COST_STRAIGHT
-                    } else {
-                        // No corner cutting: both straight neighbours must be passable.
-                        let (dc, dr) = MOVES[m];
-                        if !(pp[i.wrapping_add(dc as usize)] && pp[i.wrapping_add((dr as isize * pw) as usize)]) {
-                            continue;
-                        }
-                        COST_DIAGONAL
-                    };
-                    let nd = d + step;
-                    if nd < cost[j] {
-                        cost[j] = nd;
-                        parent[j] = m as u8;
-                        buckets[nd as usize % BUCKETS].push(j as u32);
-                        pending += 1;
-                    }
-                }
-            }
-            pending -= bucket.len();
-            bucket.clear();
-            buckets[b] = bucket;
-            d += 1;
-        }
-        (cost, parent, reached)
+        [(p % pw - 1) as u32, (p / pw - 1) as u32]
     }
 
     /// Nearest cell (by centre distance to `xy`) that satisfies `accept`, searching square rings
@@ -475,7 +462,7 @@ impl GoalPlanner {
             }
         };
         let Some(center) = g.cell_of(xy[0], xy[1]) else {
-            for i in 0..self.passable.len() {
+            for i in 0..self.labels.len() {
                 consider(i, &mut best);
             }
             return best;
@@ -508,7 +495,7 @@ impl GoalPlanner {
         best
     }
 
-    /// Floods from `start` and plans `target` (see [`GoalPlanner::plan_from`]).
+    /// Plans `target` from `start` (see [`GoalPlanner::plan_from`]); face needs no search.
     pub fn plan(&self, start: Option<Pose2D>, target: &Target<'_>) -> Result<GoalPlan, PlanError> {
         if target.kind == TargetKind::Face {
             return self.face(start.ok_or(PlanError::RobotPoseUnknown)?, target);
@@ -517,7 +504,7 @@ impl GoalPlanner {
         self.plan_from(&reach, target)
     }
 
-    fn face(&self, start: Pose2D, target: &Target<'_>) -> Result<GoalPlan, PlanError> {
+    pub(crate) fn face(&self, start: Pose2D, target: &Target<'_>) -> Result<GoalPlan, PlanError> {
         if !start.is_finite() {
             return Err(PlanError::RobotPoseUnknown);
         }
@@ -541,18 +528,48 @@ impl GoalPlanner {
         })
     }
 
-    /// Plans `target` on an existing flood: computes the target point for the primitive, takes
-    /// the reachable cell nearest to it (respecting the standoff), checks it is within
-    /// `max_goal_distance_m` of the target region, and backtracks the path.
+    /// Plans `target` from an existing reachability: computes the target point for the
+    /// primitive, takes the reachable cell nearest to it (respecting the standoff; rings around
+    /// the target, O(1) reachability test per cell), checks it is within `max_goal_distance_m`
+    /// of the target region, and finds the path with A* (octile heuristic) from the start cell.
     pub fn plan_from(&self, reach: &Reachability, target: &Target<'_>) -> Result<GoalPlan, PlanError> {
         if target.kind == TargetKind::Face {
             return self.face(reach.start_pose, target);
         }
+        let start = Start { pose: reach.start_pose, cell: reach.start_cell, warnings: reach.warnings.clone() };
+        let label = reach.label;
+        let labels = &self.labels;
+        self.plan_on(&start, reach.reachable_cells, |i| labels[i] == label, |goal_i| self.astar_path(reach.start_cell, goal_i), target)
+    }
+
+    /// Shortest path (grid cells, start first) from `start_cell` to grid index `goal`: A* with
+    /// the octile heuristic and jump-point pruning.
+    fn astar_path(&self, start_cell: [u32; 2], goal: usize) -> Result<Vec<[u32; 2]>, PlanError> {
+        let (pp, pw) = self.padded_mask();
+        let s = self.pad(self.grid.index(start_cell));
+        let path = astar(pp, pw, s, self.pad(goal)).ok_or_else(|| {
+            // Not expected: the goal was chosen in the start's component.
+            PlanError::Unreachable(format!("no path from cell {start_cell:?} to cell {:?}", self.grid.cell_of_index(goal)))
+        })?;
+        debug!(cost = path.cost, expanded = path.expanded, steps = path.cells.len(), "A* path");
+        Ok(path.cells.iter().map(|p| self.unpad_cell(*p)).collect())
+    }
+
+    /// Goal selection shared by the fast planner and the reference: `reachable(i)` says whether
+    /// grid index `i` can be reached from `start`, `path(goal)` returns the cell path to it.
+    pub(crate) fn plan_on(
+        &self,
+        start: &Start,
+        reachable_cells: usize,
+        reachable: impl Fn(usize) -> bool,
+        path: impl FnOnce(usize) -> Result<Vec<[u32; 2]>, PlanError>,
+        target: &Target<'_>,
+    ) -> Result<GoalPlan, PlanError> {
         let g = &self.grid;
         let p = &self.params;
         let fp = Footprint::new(g, &target.object)?;
-        let start_xy = [reach.start_pose.x_m, reach.start_pose.y_m];
-        let mut warnings = reach.warnings.clone();
+        let start_xy = [start.pose.x_m, start.pose.y_m];
+        let mut warnings = start.warnings.clone();
         // Viewer-centric direction robot → object (REP 103: left is +90° counter-clockwise).
         let view = unit([fp.centroid_xy_m[0] - start_xy[0], fp.centroid_xy_m[1] - start_xy[1]]).unwrap_or([1.0, 0.0]);
         let offset_point = |dir: [f64; 2]| {
@@ -577,9 +594,8 @@ impl GoalPlanner {
             TargetKind::RightOf => (offset_point([view[1], -view[0]]), 0.0, false),
             TargetKind::InFrontOf => (offset_point([-view[0], -view[1]]), 0.0, false),
             TargetKind::Behind => (offset_point(view), 0.0, false),
-            TargetKind::Face => unreachable!("handled above"),
+            TargetKind::Face => return self.face(start.pose, target),
         };
-        let reachable = |i: usize| reach.cost[self.pad(i)] != u32::MAX;
         let pick = |standoff: f64| {
             self.nearest_cell(target_xy, None, |i| {
                 reachable(i) && (standoff <= 0.0 || fp.distance_m(g.cell_center_m(g.cell_of_index(i))) >= standoff)
@@ -599,7 +615,7 @@ impl GoalPlanner {
             None => format!("{} {} #{}", target.kind, target.object.label, target.object.id),
         };
         let (goal_i, goal_to_target_m) = found.ok_or_else(|| {
-            PlanError::Unreachable(format!("{}: no free cell reachable from the robot ({} reachable cells)", describe(), reach.reachable_cells))
+            PlanError::Unreachable(format!("{}: no free cell reachable from the robot ({reachable_cells} reachable cells)", describe()))
         })?;
         let goal_cell = g.cell_of_index(goal_i);
         let goal_xy = g.cell_center_m(goal_cell);
@@ -625,14 +641,14 @@ impl GoalPlanner {
                         let s = if n[0] * t[0] + n[1] * t[1] >= 0.0 { 1.0 } else { -1.0 };
                         (s * n[1]).atan2(s * n[0])
                     }
-                    None => travel.map_or(reach.start_pose.yaw_rad, |t| t[1].atan2(t[0])),
+                    None => travel.map_or(start.pose.yaw_rad, |t| t[1].atan2(t[0])),
                 }
             }
             _ => unit([fp.centroid_xy_m[0] - goal_xy[0], fp.centroid_xy_m[1] - goal_xy[1]])
                 .or(travel)
-                .map_or(reach.start_pose.yaw_rad, |d| d[1].atan2(d[0])),
+                .map_or(start.pose.yaw_rad, |d| d[1].atan2(d[0])),
         };
-        let path_cells = self.backtrack(reach, goal_i);
+        let path_cells = path(goal_i)?;
         let path_length_m = path_length_m(&path_cells, g.resolution_m());
         Ok(GoalPlan {
             kind: target.kind,
@@ -643,27 +659,10 @@ impl GoalPlanner {
             goal_to_footprint_m,
             path_length_m,
             path_cells,
-            start_cell: reach.start_cell,
+            start_cell: start.cell,
             goal_cell,
             warnings,
         })
-    }
-
-    fn backtrack(&self, reach: &Reachability, goal: usize) -> Vec<[u32; 2]> {
-        let g = &self.grid;
-        let pw = g.width_cells() as isize + 2;
-        let mut out = vec![g.cell_of_index(goal)];
-        let mut p = self.pad(goal);
-        while let Some(&m) = reach.parent.get(p) {
-            if m == NO_PARENT || out.len() > reach.parent.len() {
-                break;
-            }
-            let (dc, dr) = MOVES[m as usize];
-            p = p.wrapping_sub((dr as isize * pw + dc as isize) as usize);
-            out.push(g.cell_of_index(self.unpad(p)));
-        }
-        out.reverse();
-        out
     }
 }
 

@@ -351,3 +351,249 @@ fn params_yaml_matches_defaults() {
     let p = GoalPlannerNodeParams::from_ros_yaml(&text, "goal_planner").unwrap();
     assert_eq!(p, GoalPlannerNodeParams::default());
 }
+
+/// splitmix64: a tiny seeded generator, so the random grids are the same on every run.
+struct Rng(u64);
+impl Rng {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e3779b97f4a7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58476d1ce4e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d049bb133111eb);
+        z ^ (z >> 31)
+    }
+    /// Uniform in lo..hi (hi exclusive).
+    fn range(&mut self, lo: i64, hi: i64) -> i64 {
+        lo + (self.next_u64() % (hi - lo) as u64) as i64
+    }
+    fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// A random `n` x `n` grid: rooms split by walls with random doors, random furniture blocks,
+/// unknown patches and single-cell noise.
+fn random_grid(rng: &mut Rng, n: u32, robot_radius_m: f64) -> Grid {
+    let ni = i64::from(n);
+    let mut cells = vec![CellState::Free; (n * n) as usize];
+    let set = |c: i64, r: i64, s: CellState, cells: &mut Vec<CellState>| {
+        if c >= 0 && r >= 0 && c < ni && r < ni {
+            cells[(r * ni + c) as usize] = s;
+        }
+    };
+    // Walls along x and y with 0..3 doors each.
+    for _ in 0..rng.range(1, 5) {
+        let vertical = rng.range(0, 2) == 0;
+        let at = rng.range(10, ni - 10);
+        let doors: Vec<(i64, i64)> = (0..rng.range(0, 4)).map(|_| (rng.range(0, ni), rng.range(4, 25))).collect();
+        for t in 0..ni {
+            if doors.iter().any(|(d, len)| t >= *d && t < d + len) {
+                continue;
+            }
+            let (c, r) = if vertical { (at, t) } else { (t, at) };
+            set(c, r, CellState::Occupied, &mut cells);
+        }
+    }
+    for _ in 0..rng.range(5, 30) {
+        let (c0, r0, cw, rh) = (rng.range(0, ni), rng.range(0, ni), rng.range(1, 25), rng.range(1, 25));
+        let state = if rng.range(0, 5) == 0 { CellState::Unknown } else { CellState::Occupied };
+        for r in r0..r0 + rh {
+            for c in c0..c0 + cw {
+                set(c, r, state, &mut cells);
+            }
+        }
+    }
+    for _ in 0..rng.range(0, 200) {
+        let (c, r) = (rng.range(0, ni), rng.range(0, ni));
+        set(c, r, CellState::Occupied, &mut cells);
+    }
+    Grid::from_cells(n, n, RES, [-1.0, 2.0], cells, robot_radius_m).unwrap()
+}
+
+/// Points of a random object footprint (cell-centre points at two heights) inside or near the grid.
+fn random_object_points(rng: &mut Rng, g: &Grid) -> Vec<[f32; 3]> {
+    let o = g.origin_xy_m();
+    let size_m = f64::from(g.width_cells()) * RES;
+    let (x0, y0) = (o[0] - 0.5 + rng.unit() * (size_m + 1.0), o[1] - 0.5 + rng.unit() * (size_m + 1.0));
+    let (w, h) = (RES * rng.range(0, 20) as f64, RES * rng.range(0, 20) as f64);
+    let mut pts = Vec::new();
+    let mut x = x0;
+    while x <= x0 + w {
+        let mut y = y0;
+        while y <= y0 + h {
+            pts.push([x as f32, y as f32, 0.4]);
+            pts.push([x as f32, y as f32, 0.9]);
+            y += RES;
+        }
+        x += RES;
+    }
+    pts
+}
+
+/// Consecutive cells are 8-neighbours on traversable cells, diagonal steps cut no corner.
+fn assert_valid_path(g: &Grid, plan: &GoalPlan) {
+    let cells = &plan.path_cells;
+    assert_eq!(cells.first(), Some(&plan.start_cell));
+    assert_eq!(cells.last(), Some(&plan.goal_cell));
+    for c in cells {
+        assert!(g.is_traversable(*c), "path cell {c:?} not traversable");
+    }
+    for s in cells.windows(2) {
+        let (dc, dr) = (i64::from(s[1][0]) - i64::from(s[0][0]), i64::from(s[1][1]) - i64::from(s[0][1]));
+        assert!(dc.abs() <= 1 && dr.abs() <= 1 && (dc, dr) != (0, 0), "step {s:?}");
+        if dc != 0 && dr != 0 {
+            assert!(g.is_traversable([s[1][0], s[0][1]]) && g.is_traversable([s[0][0], s[1][1]]), "corner cut at {s:?}");
+        }
+    }
+}
+
+/// The fast planner (component labels + rings around the target + A*) against the reference
+/// full-flood planner on 50 seeded random 200x200 grids: same goals, warnings, errors, path
+/// costs and path lengths; valid paths.
+#[test]
+fn fast_planner_matches_reference_on_random_grids() {
+    let mut rng = Rng(0x5eed_0007);
+    let (mut ok, mut errors, mut unreachable, mut detours, mut moved_starts, mut standoffs) = (0, 0, 0, 0, 0, 0);
+    for grid_no in 0..50 {
+        let radius = [0.0, 0.05, 0.1, 0.25][grid_no % 4];
+        let grid = random_grid(&mut rng, 200, radius);
+        let params = PlannerParams {
+            standoff_m: if rng.range(0, 2) == 0 { 0.0 } else { 0.3 },
+            max_goal_distance_m: 0.2 + rng.unit() * 2.0,
+            ..PlannerParams::default()
+        };
+        let planner = GoalPlanner::new(grid, params).unwrap();
+        let g = planner.grid();
+        let size_m = f64::from(g.width_cells()) * RES;
+        // Reachability: the same cells as the full flood.
+        let o = g.origin_xy_m();
+        let start0 = Pose2D::new(o[0] + rng.unit() * size_m, o[1] + rng.unit() * size_m, 0.0);
+        match (reference::flood(&planner, Some(start0)), planner.flood(Some(start0))) {
+            (Ok(a), Ok(b)) => {
+                assert_eq!(a.start_cell(), b.start_cell());
+                assert_eq!(a.reachable_cells(), b.reachable_cells(), "grid {grid_no}");
+                let n = (g.width_cells() * g.height_cells()) as usize;
+                assert!((0..n).all(|i| a.is_reachable(i) == b.is_reachable(i)), "grid {grid_no}: reachable sets differ");
+            }
+            (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
+            (a, b) => panic!("grid {grid_no}: flood {a:?} vs {b:?}"),
+        }
+        for q in 0..12 {
+            // Starts slightly outside the grid now and then (both must fail the same way).
+            let start = Pose2D::new(o[0] - 0.2 + rng.unit() * (size_m + 0.4), o[1] - 0.2 + rng.unit() * (size_m + 0.4), rng.unit() * 6.0 - 3.0);
+            let (pa, pb) = (random_object_points(&mut rng, g), random_object_points(&mut rng, g));
+            let (a, b) = (object(1, "a", &pa), object(2, "b", &pb));
+            let kind = TargetKind::ALL[rng.range(0, 8) as usize];
+            let objs: Vec<TargetObject<'_>> = if kind == TargetKind::GoBetween { vec![a, b] } else { vec![a] };
+            let target = Target::new(kind, &objs).unwrap();
+            let want = reference::plan(&planner, Some(start), &target);
+            let got = planner.plan(Some(start), &target);
+            match (&want, &got) {
+                (Ok(w), Ok(p)) => {
+                    let ctx = format!("grid {grid_no} query {q} {kind}");
+                    assert_eq!(p.goal, w.goal, "{ctx}");
+                    assert_eq!(p.goal_cell, w.goal_cell, "{ctx}");
+                    assert_eq!(p.start_cell, w.start_cell, "{ctx}");
+                    assert_eq!(p.target_xy_m, w.target_xy_m, "{ctx}");
+                    assert_eq!(p.goal_to_target_m, w.goal_to_target_m, "{ctx}");
+                    assert_eq!(p.goal_to_footprint_m, w.goal_to_footprint_m, "{ctx}");
+                    assert_eq!(p.warnings, w.warnings, "{ctx}");
+                    assert_eq!(reference::path_cost(&p.path_cells), reference::path_cost(&w.path_cells), "{ctx}");
+                    assert!((p.path_length_m - w.path_length_m).abs() < 1e-9, "{ctx}: {} vs {}", p.path_length_m, w.path_length_m);
+                    if kind != TargetKind::Face {
+                        assert_valid_path(g, p);
+                        let (s, e) = (p.start_cell, p.goal_cell);
+                        let (dc, dr) = (s[0].abs_diff(e[0]), s[1].abs_diff(e[1]));
+                        let free_space = 70 * u64::from(dc.max(dr)) + 29 * u64::from(dc.min(dr));
+                        if reference::path_cost(&p.path_cells) > free_space {
+                            detours += 1;
+                        }
+                        if p.warnings.iter().any(|w| w.contains("robot at")) {
+                            moved_starts += 1;
+                        }
+                        if kind == TargetKind::GoNear || (kind == TargetKind::GoTo && planner.params().standoff_m > 0.0) {
+                            standoffs += 1;
+                        }
+                    }
+                    ok += 1;
+                }
+                (Err(w), Err(p)) => {
+                    assert_eq!(p.to_string(), w.to_string(), "grid {grid_no} query {q}");
+                    if matches!(p, PlanError::Unreachable(_)) {
+                        unreachable += 1;
+                    }
+                    errors += 1;
+                }
+                (w, p) => panic!("grid {grid_no} query {q} {kind}: reference {w:?}, fast {p:?}"),
+            }
+        }
+    }
+    // The comparison exercised every branch (a generator change that made everything fail or
+    // everything trivial would not pass silently).
+    assert!(ok >= 200, "{ok} plans");
+    assert!(unreachable >= 20, "{unreachable} unreachable");
+    assert!(errors > unreachable, "other errors (start outside/blocked) too: {errors}");
+    assert!(detours >= 50, "{detours} paths around obstacles");
+    assert!(moved_starts >= 5, "{moved_starts} starts moved out of obstacles");
+    assert!(standoffs >= 20, "{standoffs} plans with a standoff");
+    println!("{ok} plans ({detours} detours, {moved_starts} moved starts, {standoffs} with a standoff), {errors} errors ({unreachable} unreachable)");
+}
+
+/// One reachability reused for several targets plans the same as planning each from scratch.
+#[test]
+fn reachability_is_reusable_across_targets() {
+    let mut rng = Rng(42);
+    let grid = random_grid(&mut rng, 120, 0.1);
+    let planner = GoalPlanner::new(grid, PlannerParams::default()).unwrap();
+    let o = planner.grid().origin_xy_m();
+    let start = Some(Pose2D::new(o[0] + 3.0, o[1] + 3.0, 0.0));
+    let reach = planner.flood(start).unwrap();
+    assert!(reach.reachable_cells() > 0 && reach.reachable_cells() < 120 * 120);
+    assert!(planner.component_count() >= 1);
+    let mut compared = 0;
+    for _ in 0..20 {
+        let pts = random_object_points(&mut rng, planner.grid());
+        let t = Target::go_to(object(5, "box", &pts));
+        match (planner.plan_from(&reach, &t), planner.plan(start, &t)) {
+            (Ok(a), Ok(b)) => {
+                assert_eq!(a, b);
+                compared += 1;
+            }
+            (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
+            (a, b) => panic!("{a:?} vs {b:?}"),
+        }
+    }
+    assert!(compared >= 5, "{compared}");
+}
+
+/// A closet too small for go_near's standoff: both planners relax it the same way.
+#[test]
+fn relaxed_standoff_matches_reference() {
+    let (w, h) = (30u32, 30u32);
+    let mut cells = vec![CellState::Free; (w * h) as usize];
+    // Walls of a 12x12 box around cells 10..22 (interior 10x10 cells = 0.5 m square).
+    for t in 9..=22 {
+        for (c, r) in [(9, t), (22, t), (t, 9), (t, 22)] {
+            cells[(r * w + c) as usize] = CellState::Occupied;
+        }
+    }
+    let grid = Grid::from_cells(w, h, RES, [0.0, 0.0], cells, 0.0).unwrap();
+    let planner = GoalPlanner::new(grid, PlannerParams::default()).unwrap();
+    let pts = [[0.8f32, 0.8, 0.5]];
+    let target = Target::new(TargetKind::GoNear, &[object(3, "cup", &pts)]).unwrap();
+    let start = Some(Pose2D::new(0.6, 0.6, 0.0));
+    let got = planner.plan(start, &target).unwrap();
+    let want = reference::plan(&planner, start, &target).unwrap();
+    assert!(got.warnings.iter().any(|w| w.contains("standoff relaxed")), "{:?}", got.warnings);
+    assert_eq!(got.warnings, want.warnings);
+    assert_eq!(got.goal, want.goal);
+    assert!((got.path_length_m - want.path_length_m).abs() < 1e-9);
+    assert!(got.goal_to_footprint_m < 0.5);
+    // Outside the closet the standoff holds (and the closet interior is another component).
+    let outside = Some(Pose2D::new(0.2, 0.2, 0.0));
+    assert!(planner.flood(outside).unwrap().reachable_cells() < 30 * 30 - 100);
+    let far = Target::new(TargetKind::GoNear, &[object(4, "cup", &[[1.3f32, 0.2, 0.5]])]).unwrap();
+    let p = planner.plan(outside, &far).unwrap();
+    assert!(p.warnings.is_empty() && p.goal_to_footprint_m >= 0.5, "{p:?}");
+    assert_eq!(p.goal, reference::plan(&planner, outside, &far).unwrap().goal);
+}

@@ -133,6 +133,16 @@ impl Shutdown {
     }
 }
 
+/// The usage text every node prints for `--help`.
+pub fn usage(node: &str) -> String {
+    format!(
+        "{node}: an o3dsim ROS 2 node (see README.md, Nodes)\n\n\
+         usage: {node} [--ros-args [--params-file params/{node}.yaml] [-p name:=value]... [-r from:=to]... [-r __node:=NAME] [-r __ns:=/NS]]\n\n\
+         DDS domain from ROS_DOMAIN_ID (default 0); parameters and their defaults: params/{node}.yaml.\n\
+         Stops cleanly on SIGINT/SIGTERM."
+    )
+}
+
 /// ros2-client's `Message` for an o3dsim serde type (a newtype here, for the orphan rule):
 /// services and actions are typed by it.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
@@ -184,8 +194,13 @@ pub struct NodeCtx {
 impl NodeCtx {
     /// Starts a node from the process arguments and environment; returns it and the arguments
     /// that were not ROS arguments (program name first) for the node's own CLI parser.
+    /// `--help`/`-h` (outside `--ros-args`) prints the usage and exits before any DDS traffic.
     pub fn from_env(default_name: &str) -> Result<(NodeCtx, Vec<String>), NodeError> {
         let (args, rest) = RosArgs::parse(std::env::args())?;
+        if rest.iter().skip(1).any(|a| a == "--help" || a == "-h") {
+            println!("{}", usage(default_name));
+            std::process::exit(0);
+        }
         Ok((Self::new(default_name, args)?, rest))
     }
 

@@ -16,6 +16,7 @@ pub mod matcher;
 pub mod params;
 pub mod parser;
 pub mod program;
+pub mod query_matcher;
 pub mod referit;
 pub mod resolve;
 pub mod scene;
@@ -31,6 +32,7 @@ pub use map_goals::{scene_object, scene_objects, GridGoals};
 pub use matcher::{normalize_phrase, LabelMatcher, Matcher};
 pub use params::{BridgeParams, NODE_PARAMETERS};
 pub use parser::{ParseError, RuleParser};
+pub use query_matcher::QueryMatcher;
 pub use program::{
     program_from_json, validate, Ordinal, OrdinalFrom, PrimitiveKind, Program, ProgramError,
     ProgramLimits, Reference, Relation, Step,

@@ -14,11 +14,13 @@
 //! `grid`/`planner` parameters; `geometric`: the library's obstacle-blind planner), `nav2_mode`
 //! (`action` default | `topic` | `both`), `nav2_distro` (`jazzy` | `humble`), `nav2_action`,
 //! `nav2_server_timeout_s` (5), `service_mapping` (`enhanced`), `map_frame` (`map`),
-//! `robot_frame` (`base_link`), `start_pose` (`[x, y, yaw]`), `use_tf_start` (true).
+//! `robot_frame` (`base_link`), `start_pose` (`[x, y, yaw]`), `use_tf_start` (true),
+//! `query_space` (`auto`: labels, then clip_query's MiniLM ranking against the map's text
+//! embeddings; `labels`), `minilm_model_dir`.
 //!
-//! Instances are resolved in-process by the llm_bridge resolver on the map's labels and boxes and
-//! goals planned in-process by goal_planner (the clip_query and goal_planner nodes offer the same
-//! ranking/planning over DDS). Each step waits for Nav2's result before the next; a new command
+//! Instances are resolved in-process by the llm_bridge resolver on the map's labels, text
+//! embeddings (clip_query library) and boxes, and goals planned in-process by goal_planner
+//! (the clip_query and goal_planner nodes offer the same ranking and planning over DDS). Each step waits for Nav2's result before the next; a new command
 //! cancels the running one; `exec.step_timeout_s` bounds each step. In `topic` mode a step
 //! succeeds as soon as its goal is published.
 
@@ -28,9 +30,10 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
+use clip_query::{EmbeddingSpace, Encoder, QueryParams};
 use goal_planner::{GoalPlannerNodeParams, Grid, Pose2D};
 use llm_bridge::{
-    Backend, BridgeParams, CancelToken, ExecConfig, GeometricGoalPlanner, GridGoals, NavError, NavGoal, NavOutcome, Navigator,
+    Backend, BridgeParams, CancelToken, QueryMatcher, ExecConfig, GeometricGoalPlanner, GridGoals, NavError, NavGoal, NavOutcome, Navigator,
     Resolver, SceneObject, StatusEvent, StepContext, Viewer,
 };
 use o3dsim_kit::node::Ros;
@@ -47,6 +50,33 @@ use ros2_client::{ActionTypeName, Name, RmwRequestId};
 use tracing::{debug, error, info, warn};
 
 
+
+/// The instance resolver: labels, plus clip_query's text-embedding ranking (MiniLM against the
+/// map's `text` embeddings) when `query_space` is `auto` and both are available.
+fn resolver_for(map: &Map, params: &BridgeParams, query_space: &str, minilm_dir: &str) -> anyhow::Result<Resolver> {
+    match query_space {
+        "labels" => return Ok(params.resolver()),
+        "auto" => {}
+        other => anyhow::bail!("query_space {other:?} is not auto or labels"),
+    }
+    let model = clip_query::map_model(map, EmbeddingSpace::Text).unwrap_or("").to_lowercase();
+    if !clip_query::map_has_space(map, EmbeddingSpace::Text) || !(model.is_empty() || model.contains("minilm")) {
+        info!(model = %model, "instances matched by label (the map has no MiniLM text embeddings)");
+        return Ok(params.resolver());
+    }
+    let dir = if minilm_dir.is_empty() { perception::text::default_minilm_dir() } else { std::path::PathBuf::from(minilm_dir) };
+    match perception::text::MiniLmEncoder::open(&dir) {
+        Ok(e) => {
+            info!(dir = %dir.display(), "instances matched by label, then by MiniLM text query against the map");
+            let matcher = QueryMatcher::new(params.matcher.clone(), Box::new(Encoder(Box::new(e))), map, EmbeddingSpace::Text, QueryParams::default());
+            Ok(Resolver::new(Box::new(matcher), params.resolver.clone()))
+        }
+        Err(e) => {
+            warn!(dir = %dir.display(), "MiniLM not loaded ({e}); instances matched by label only");
+            Ok(params.resolver())
+        }
+    }
+}
 
 /// Everything a command needs that does not change between commands.
 struct Engine {
@@ -343,6 +373,8 @@ fn main() -> anyhow::Result<()> {
     let robot_frame: String = ctx.param("robot_frame", "base_link".to_string())?;
     let start_pose: [f64; 3] = ctx.param("start_pose", [0.0; 3])?;
     let use_tf: bool = ctx.param("use_tf_start", true)?;
+    let query_space: String = ctx.param("query_space", "auto".to_string())?;
+    let minilm_dir: String = ctx.param("minilm_model_dir", String::new())?;
     let mapping = o3dsim_kit::node::service_mapping(&ctx.param("service_mapping", "enhanced".to_string())?)?;
     let (use_topic, use_action) = match nav2_mode.as_str() {
         "topic" => (true, false),
@@ -354,6 +386,7 @@ fn main() -> anyhow::Result<()> {
     anyhow::ensure!(server_timeout_s.is_finite() && server_timeout_s > 0.0, "nav2_server_timeout_s must be > 0");
 
     let map = Map::load(&map_path).with_context(|| format!("loading map {map_path}"))?;
+    let resolver = resolver_for(&map, &params, &query_space, &minilm_dir)?;
     let (objects, skipped) = llm_bridge::scene_objects(&map);
     if skipped > 0 {
         warn!(skipped, "instances with non-finite boxes left out");
@@ -370,7 +403,7 @@ fn main() -> anyhow::Result<()> {
     info!(map = %map_path, objects = objects.len(), goal_source = %goal_source, backend = ?params.backend, "map loaded");
     let engine = Arc::new(Engine {
         backend: params.backend(),
-        resolver: params.resolver(),
+        resolver,
         map,
         planner,
         geometric: params.planner.clone(),

@@ -61,6 +61,8 @@ pub const NODE_PARAMETERS: &[&str] = &[
     "robot_frame",
     "start_pose",
     "use_tf_start",
+    "query_space",
+    "minilm_model_dir",
 ];
 
 impl BridgeParams {

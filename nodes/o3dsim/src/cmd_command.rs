@@ -173,14 +173,20 @@ pub fn run(args: CommandArgs) -> anyhow::Result<()> {
     let publ = ctx.publisher::<StringMsg>("/o3dsim/command", qos::reliable())?;
     let status = ctx.subscription::<CommandStatus>("/o3dsim/command_status", qos::reliable_depth(100))?;
     let goal_sub = ctx.subscription::<PoseStamped>("/goal_pose", qos::reliable_depth(100))?;
-    let end = Instant::now() + Duration::from_secs_f64(args.wait_bridge_s.max(0.0));
-    // ros2-client knows its own writer only once its spinner has seen it.
-    std::thread::sleep(Duration::from_millis(300));
-    while publ.get_subscription_count(ctx.ros_node()) == 0 {
-        if Instant::now() >= end {
-            bail!("no subscriber on /o3dsim/command after {:.0} s: is the llm_bridge node running in this ROS_DOMAIN_ID?", args.wait_bridge_s);
-        }
-        std::thread::sleep(Duration::from_millis(100));
+    let wait = Duration::from_secs_f64(args.wait_bridge_s.max(0.0));
+    let node = ctx.ros_node();
+    let matched = smol::block_on(smol::future::or(
+        async {
+            publ.wait_for_subscription(node).await;
+            true
+        },
+        async {
+            smol::Timer::after(wait).await;
+            false
+        },
+    ));
+    if !matched {
+        bail!("no subscriber on /o3dsim/command after {:.0} s: is the llm_bridge node running in this ROS_DOMAIN_ID?", args.wait_bridge_s);
     }
     // Let the status and goal writers match our readers too.
     std::thread::sleep(Duration::from_millis(500));

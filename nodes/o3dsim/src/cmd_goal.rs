@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use clip_query::{ClipQueryNodeParams, EmbeddingSpace, QueryError, QueryOutcome, TextEmbedder};
+use clip_query::{ClipQueryNodeParams, EmbeddingSpace, Encoder, QueryOutcome};
 use goal_planner::{GoalPlan, GoalPlanner, GoalPlannerNodeParams, Grid, OccupancyLayer, Pose2D, RenderMark, Target, TargetKind, TargetObject};
 use o3dsim_msgs::map::Map;
 
@@ -80,14 +80,6 @@ fn parse_start(s: &str) -> Result<Pose2D> {
     }
 }
 
-/// A perception text encoder seen through clip_query's trait.
-struct Encoder(Box<dyn perception::TextEncoder>);
-
-impl TextEmbedder for Encoder {
-    fn embed_texts(&self, texts: &[&str]) -> Result<Vec<Vec<f32>>, QueryError> {
-        self.0.embed(texts).map_err(|e| QueryError::Encoder(e.to_string()))
-    }
-}
 
 fn open_clip(path: &Option<PathBuf>) -> Result<Encoder> {
     let p = path.as_ref().context("no CLIP text tower configured (--clip-text-model or clip_text_model_path)")?;
