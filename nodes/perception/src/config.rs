@@ -21,7 +21,7 @@ pub enum DetectorKind {
 }
 
 /// Tagger (RAM-style multi-label classifier) settings.
-#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default)]
 pub struct TaggerParams {
     /// ONNX model path (image -> tag logits); empty = no tagger.
@@ -39,7 +39,7 @@ pub struct TaggerParams {
 }
 
 /// Grounding DINO settings.
-#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default)]
 pub struct GroundingDinoParams {
     /// ONNX model path.
@@ -55,7 +55,7 @@ pub struct GroundingDinoParams {
 }
 
 /// CenterNet settings.
-#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default)]
 pub struct CenternetParams {
     /// ONNX model path.
@@ -69,7 +69,7 @@ pub struct CenternetParams {
 }
 
 /// SAM settings (image encoder + prompt decoder).
-#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default)]
 pub struct SamParams {
     /// Image encoder ONNX path; empty = no SAM (box mask refined by depth).
@@ -81,7 +81,7 @@ pub struct SamParams {
 }
 
 /// Image-embedding model settings (CLIP image tower or DINOv2).
-#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default)]
 pub struct ImageEmbedderParams {
     /// ONNX model path; empty = role off.
@@ -93,7 +93,7 @@ pub struct ImageEmbedderParams {
 }
 
 /// CLIP text tower settings.
-#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default)]
 pub struct ClipTextParams {
     /// ONNX model path; empty = use MiniLM for text.
@@ -103,7 +103,7 @@ pub struct ClipTextParams {
 }
 
 /// MiniLM sentence-encoder settings.
-#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default)]
 pub struct MinilmParams {
     /// Folder with config.json, model.safetensors, tokenizer.json; empty = `$O3DSIM_MINILM_DIR`
@@ -152,12 +152,88 @@ pub struct PerceptionParams {
     /// CLIP text tower role.
     pub clip_text: ClipTextParams,
     /// DINOv2 role.
+    #[serde(deserialize_with = "dinov2_section")]
     pub dinov2: ImageEmbedderParams,
     /// MiniLM text role (used when no CLIP text tower is configured).
     pub minilm: MinilmParams,
     /// Folder that relative paths are resolved against (set by the loader, not the file).
     #[serde(skip)]
     pub base_dir: PathBuf,
+}
+
+// Each section's defaults are its documented values, so a section given with only some keys
+// (say `tagger: {model_path: ...}`) keeps the others at their defaults, not at zero.
+impl Default for TaggerParams {
+    fn default() -> Self {
+        Self { model_path: String::new(), tags_path: String::new(), input_size_px: 384, threshold: 0.68, drop_tags: Vec::new(), add_classes: Vec::new() }
+    }
+}
+
+impl Default for GroundingDinoParams {
+    fn default() -> Self {
+        Self { model_path: String::new(), tokenizer_path: String::new(), input_height_px: 800, input_width_px: 1200, max_text_len: 256 }
+    }
+}
+
+impl Default for CenternetParams {
+    fn default() -> Self {
+        Self {
+            model_path: "../shared/models/centernet/centernet_mobilenetv3_coco80.onnx".into(),
+            labels_path: "../shared/models/centernet/labels.txt".into(),
+            input_size_px: 512,
+            score_threshold: 0.25,
+        }
+    }
+}
+
+impl Default for SamParams {
+    fn default() -> Self {
+        Self { encoder_path: String::new(), decoder_path: String::new(), input_size_px: 1024 }
+    }
+}
+
+impl Default for ImageEmbedderParams {
+    /// The CLIP image tower's: 224 px crop of a 224 px resize.
+    fn default() -> Self {
+        Self { model_path: String::new(), input_size_px: 224, resize_px: 224 }
+    }
+}
+
+impl ImageEmbedderParams {
+    /// DINOv2's defaults: 224 px centre crop of a 256 px resize.
+    fn dinov2() -> Self {
+        Self { resize_px: 256, ..Self::default() }
+    }
+}
+
+/// The `dinov2:` section, missing keys filled with DINOv2's defaults (not CLIP's).
+fn dinov2_section<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<ImageEmbedderParams, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Partial {
+        model_path: Option<String>,
+        input_size_px: Option<u32>,
+        resize_px: Option<u32>,
+    }
+    let p = Partial::deserialize(d)?;
+    let base = ImageEmbedderParams::dinov2();
+    Ok(ImageEmbedderParams {
+        model_path: p.model_path.unwrap_or(base.model_path),
+        input_size_px: p.input_size_px.unwrap_or(base.input_size_px),
+        resize_px: p.resize_px.unwrap_or(base.resize_px),
+    })
+}
+
+impl Default for ClipTextParams {
+    fn default() -> Self {
+        Self { model_path: String::new(), context_length: 77 }
+    }
+}
+
+impl Default for MinilmParams {
+    fn default() -> Self {
+        Self { model_dir: String::new(), enabled: true }
+    }
 }
 
 impl Default for PerceptionParams {
@@ -174,24 +250,14 @@ impl Default for PerceptionParams {
             embed_mask_crops: false,
             intra_threads: 0,
             keep_labels: Vec::new(),
-            tagger: TaggerParams { input_size_px: 384, threshold: 0.68, ..Default::default() },
-            grounding_dino: GroundingDinoParams {
-                input_height_px: 800,
-                input_width_px: 1200,
-                max_text_len: 256,
-                ..Default::default()
-            },
-            centernet: CenternetParams {
-                model_path: "../shared/models/centernet/centernet_mobilenetv3_coco80.onnx".into(),
-                labels_path: "../shared/models/centernet/labels.txt".into(),
-                input_size_px: 512,
-                score_threshold: 0.25,
-            },
-            sam: SamParams { input_size_px: 1024, ..Default::default() },
-            clip_image: ImageEmbedderParams { input_size_px: 224, resize_px: 224, ..Default::default() },
-            clip_text: ClipTextParams { context_length: 77, ..Default::default() },
-            dinov2: ImageEmbedderParams { input_size_px: 224, resize_px: 256, ..Default::default() },
-            minilm: MinilmParams { enabled: true, ..Default::default() },
+            tagger: TaggerParams::default(),
+            grounding_dino: GroundingDinoParams::default(),
+            centernet: CenternetParams::default(),
+            sam: SamParams::default(),
+            clip_image: ImageEmbedderParams::default(),
+            clip_text: ClipTextParams::default(),
+            dinov2: ImageEmbedderParams::dinov2(),
+            minilm: MinilmParams::default(),
             base_dir: PathBuf::from("."),
         }
     }
@@ -240,5 +306,25 @@ impl PerceptionParams {
         }
         let p = Path::new(configured);
         Some(if p.is_absolute() { p.to_path_buf() } else { self.base_dir.join(p) })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn partial_sections_keep_their_defaults() {
+        let text = "perception:\n  ros__parameters:\n    tagger: {model_path: ram.onnx}\n    grounding_dino: {model_path: gd.onnx}\n    dinov2: {model_path: dino.onnx}\n    clip_image: {model_path: clip.onnx}\n";
+        let p = PerceptionParams::from_yaml_str(text, Path::new(".")).expect("params");
+        assert_eq!((p.tagger.model_path.as_str(), p.tagger.threshold, p.tagger.input_size_px), ("ram.onnx", 0.68, 384));
+        assert_eq!((p.grounding_dino.max_text_len, p.grounding_dino.input_width_px), (256, 1200));
+        assert_eq!((p.dinov2.model_path.as_str(), p.dinov2.input_size_px, p.dinov2.resize_px), ("dino.onnx", 224, 256));
+        assert_eq!((p.clip_image.input_size_px, p.clip_image.resize_px), (224, 224));
+        let d = PerceptionParams::default();
+        assert_eq!((d.dinov2.resize_px, d.centernet.input_size_px, d.minilm.enabled), (256, 512, true));
+        // A misspelt key in the DINOv2 section is refused, not ignored.
+        let bad = "perception:\n  ros__parameters:\n    dinov2: {resize: 256}\n";
+        assert!(PerceptionParams::from_yaml_str(bad, Path::new(".")).is_err());
     }
 }
