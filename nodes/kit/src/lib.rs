@@ -5,6 +5,7 @@ pub mod bag;
 pub mod import;
 pub mod frames;
 pub mod logging;
+pub mod nav2;
 pub mod node;
 pub mod params;
 pub mod play;

@@ -51,6 +51,9 @@ pub enum NodeError {
     /// The type name is not `package/msg/Type`.
     #[error("type name {0:?} is not package/msg/Type")]
     TypeName(&'static str),
+    /// The `nav2_distro` parameter names no supported NavigateToPose layout.
+    #[error("nav2_distro {0:?} is not jazzy or humble")]
+    Nav2Distro(String),
     /// The `service_mapping` parameter names no mapping.
     #[error("service_mapping {0:?} is not enhanced, cyclone or basic")]
     ServiceMapping(String),

@@ -36,17 +36,13 @@ use llm_bridge::{
     Backend, BridgeParams, CancelToken, QueryMatcher, ExecConfig, GeometricGoalPlanner, GridGoals, NavError, NavGoal, NavOutcome, Navigator,
     Resolver, SceneObject, StatusEvent, StepContext, Viewer,
 };
-use o3dsim_kit::node::Ros;
+use o3dsim_kit::nav2::Nav2Client;
 use o3dsim_kit::node::{NodeCtx, Publisher};
 use o3dsim_kit::qos;
 use o3dsim_msgs::map::Map;
-use o3dsim_msgs::{
-    CommandStatus, Header, NavigateToPoseFeedback, NavigateToPoseGoal, NavigateToPoseResult, NavigateToPoseResultHumble, PoseStamped,
-    StringMsg, TFMessage,
-};
+use o3dsim_msgs::{CommandStatus, Header, NavigateToPoseGoal, PoseStamped, StringMsg, TFMessage};
 use rgbd_ingest::tf::RobotPose;
-use ros2_client::action::{ActionClient, ActionClientQosPolicies, GoalId, GoalStatusEnum};
-use ros2_client::{ActionTypeName, Name, RmwRequestId};
+use ros2_client::action::GoalStatusEnum;
 use tracing::{debug, error, info, warn};
 
 
@@ -96,75 +92,6 @@ struct Engine {
     exec: ExecConfig,
     /// Frame of the goals.
     map_frame: String,
-}
-
-/// A NavigateToPose client in the configured distro's result layout.
-enum Nav2Client {
-    /// Jazzy and later: result with error code and message.
-    Jazzy(ActionClient<Ros<NavigateToPoseGoal>, Ros<NavigateToPoseResult>, Ros<NavigateToPoseFeedback>>),
-    /// Humble: empty result.
-    Humble(ActionClient<Ros<NavigateToPoseGoal>, Ros<NavigateToPoseResultHumble>, Ros<NavigateToPoseFeedback>>),
-}
-
-impl Nav2Client {
-    /// Sends a goal (request id, goal id).
-    fn send_goal(&self, goal: NavigateToPoseGoal) -> Result<(RmwRequestId, GoalId), String> {
-        let r = match self {
-            Self::Jazzy(c) => c.send_goal(Ros(goal)),
-            Self::Humble(c) => c.send_goal(Ros(goal)),
-        };
-        r.map_err(|e| format!("{e:?}"))
-    }
-    /// The goal response, when it arrived: accepted or not.
-    fn goal_response(&self, req: RmwRequestId) -> Option<bool> {
-        let r = match self {
-            Self::Jazzy(c) => c.receive_goal_response(req),
-            Self::Humble(c) => c.receive_goal_response(req),
-        };
-        r.ok().flatten().map(|r| r.accepted)
-    }
-    /// Asks for the result of `goal`.
-    fn request_result(&self, goal: GoalId) -> Result<RmwRequestId, String> {
-        let r = match self {
-            Self::Jazzy(c) => c.request_result(goal),
-            Self::Humble(c) => c.request_result(goal),
-        };
-        r.map_err(|e| format!("{e:?}"))
-    }
-    /// The result, when it arrived: final status and error text.
-    fn result(&self, req: RmwRequestId) -> Option<(GoalStatusEnum, String)> {
-        match self {
-            Self::Jazzy(c) => c.receive_result(req).ok().flatten().map(|(s, Ros(r))| {
-                (s, if r.error_code == 0 { r.error_msg } else { format!("error {}: {}", r.error_code, r.error_msg) })
-            }),
-            Self::Humble(c) => c.receive_result(req).ok().flatten().map(|(s, _)| (s, String::new())),
-        }
-    }
-    /// The newest feedback of `goal`, if any arrived.
-    fn feedback(&self, goal: GoalId) -> Option<NavigateToPoseFeedback> {
-        let mut last = None;
-        for _ in 0..100 {
-            let r = match self {
-                Self::Jazzy(c) => c.receive_feedback(goal),
-                Self::Humble(c) => c.receive_feedback(goal),
-            };
-            match r {
-                Ok(Some(Ros(f))) => last = Some(f),
-                _ => break,
-            }
-        }
-        last
-    }
-    /// Asks Nav2 to cancel `goal`.
-    fn cancel(&self, goal: GoalId) {
-        let r = match self {
-            Self::Jazzy(c) => c.cancel_goal(goal).map(|_| ()),
-            Self::Humble(c) => c.cancel_goal(goal).map(|_| ()),
-        };
-        if let Err(e) = r {
-            warn!("cancel request not sent: {e:?}");
-        }
-    }
 }
 
 /// The executor's navigator over Nav2: `/goal_pose` and/or the NavigateToPose action.
@@ -418,24 +345,8 @@ fn main() -> anyhow::Result<()> {
     let tf_static_sub = ctx.subscription::<TFMessage>("/tf_static", qos::latched().history(ros2_client::qos::History::KeepLast { depth: 100 }))?;
     let goal_pub = if use_topic { Some(ctx.publisher::<PoseStamped>("/goal_pose", qos::reliable())?) } else { None };
     let action = if use_action {
-        let action_name = ctx.resolve_topic(&nav2_action);
-        let name = Name::parse(&action_name).map_err(|e| anyhow::anyhow!("action name {action_name}: {e:?}"))?;
-        let service_qos = qos::reliable().history(ros2_client::qos::History::KeepLast { depth: 1 });
-        let qos_p = ActionClientQosPolicies {
-            goal_service: service_qos.clone(),
-            result_service: service_qos.clone(),
-            cancel_service: service_qos.clone(),
-            feedback_subscription: service_qos.clone(),
-            status_subscription: qos::latched(),
-        };
-        let ty = ActionTypeName::new("nav2_msgs", "NavigateToPose");
-        let node = ctx.ros_node();
-        let client = match nav2_distro.as_str() {
-            "jazzy" => Nav2Client::Jazzy(node.create_action_client(mapping, &name, &ty, qos_p).map_err(|e| anyhow::anyhow!("{e:?}"))?),
-            "humble" => Nav2Client::Humble(node.create_action_client(mapping, &name, &ty, qos_p).map_err(|e| anyhow::anyhow!("{e:?}"))?),
-            other => anyhow::bail!("nav2_distro {other:?} is not jazzy or humble"),
-        };
-        info!(action = %action_name, distro = %nav2_distro, "NavigateToPose client ready");
+        let client = Nav2Client::create(&mut ctx, &nav2_action, &nav2_distro, mapping).context("NavigateToPose client")?;
+        info!(action = %ctx.resolve_topic(&nav2_action), distro = %nav2_distro, "NavigateToPose client ready");
         Some(client)
     } else {
         None

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context as _};
-use goal_planner::{GoalPlannerNodeParams, Grid, RenderMark};
+use goal_planner::{GoalPlannerNodeParams, Grid};
 use o3dsim_kit::node::{NodeCtx, Subscription};
 use o3dsim_kit::params::RosArgs;
 use o3dsim_kit::qos;
@@ -133,14 +133,7 @@ fn draw(map_path: &std::path::Path, goals: &[PoseStamped], png: &std::path::Path
     let map = Map::load(map_path).with_context(|| format!("loading map {}", map_path.display()))?;
     let gp = GoalPlannerNodeParams::default();
     let grid = Grid::from_map(&map, &gp.grid).context("occupancy grid of the map")?;
-    let marks: Vec<RenderMark> = map
-        .instances
-        .iter()
-        .map(|i| {
-            let c = map_server::instance_color(i.id, 1.0);
-            RenderMark { xy_m: [f64::from(i.centroid_m[0]), f64::from(i.centroid_m[1])], rgb: [c.r, c.g, c.b].map(|v| (v * 255.0) as u8) }
-        })
-        .collect();
+    let marks = crate::cmd_goal::instance_marks(&map);
     let mut img = goal_planner::render_top_down(&grid, None, &marks, scale);
     let s = f64::from(scale.max(1));
     let o = grid.origin_xy_m();

@@ -139,6 +139,18 @@ fn run_query(phrase: &str, map: &Map, space: EmbeddingSpace, enc: &Option<Encode
 }
 
 /// Runs `o3dsim goal`.
+/// The map's instances as marks for the top-down picture: centroid, in the instance's colour
+/// (the one the map server's markers use).
+pub(crate) fn instance_marks(map: &Map) -> Vec<RenderMark> {
+    map.instances
+        .iter()
+        .map(|i| {
+            let c = map_server::instance_color(i.id, 1.0);
+            RenderMark { xy_m: [f64::from(i.centroid_m[0]), f64::from(i.centroid_m[1])], rgb: [c.r, c.g, c.b].map(|v| (v * 255.0) as u8) }
+        })
+        .collect()
+}
+
 pub fn run(args: GoalArgs) -> Result<()> {
     let map = Map::load(&args.map).with_context(|| format!("loading map {}", args.map.display()))?;
     let kind: TargetKind = args.kind.parse()?;
@@ -190,14 +202,7 @@ pub fn run(args: GoalArgs) -> Result<()> {
     });
 
     if let Some(png) = &args.png {
-        let marks: Vec<RenderMark> = map
-            .instances
-            .iter()
-            .map(|i| {
-                let c = map_server::instance_color(i.id, 1.0);
-                RenderMark { xy_m: [f64::from(i.centroid_m[0]), f64::from(i.centroid_m[1])], rgb: [c.r, c.g, c.b].map(|v| (v * 255.0) as u8) }
-            })
-            .collect();
+        let marks = instance_marks(&map);
         let ok_plan = plan.as_ref().and_then(|p| p.as_ref().ok());
         goal_planner::render_top_down(planner.grid(), ok_plan, &marks, args.png_scale)
             .save(png)
