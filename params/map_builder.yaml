@@ -1,13 +1,25 @@
 # 3D instance fusion (O3D-SIM / ConceptGraphs-style), node `map_builder`.
 # Units are in the names. Every key is optional; these are the defaults.
+# `o3dsim map build --params` reads the fusion keys; the online node reads all of them.
 map_builder:
   ros__parameters:
+    # The online node (`map_builder --ros-args --params-file params/map_builder.yaml`):
+    map_path: map.o3dsim         # map file written on SIGINT/SIGTERM, every save_every_frames, and on empty save requests
+    perception_params_file: params/perception.yaml  # perception roles and models (relative: to the working directory)
+    fusion_params_file: ""       # another file's fusion keys instead of this node's own ("" = the keys below)
+    iceoryx_service: o3dsim/rgbd_frames  # iceoryx2 service of posed frames (rgbd_ingest's iceoryx_service)
+    ground_truth: false          # detections from /semantic/instance_ids + /semantic/labels (simulators) instead of the networks
+    save_every_frames: 100       # also save every N fused frames (0 = never)
+    service_mapping: enhanced    # ~/save_map request/reply wire mapping: enhanced (rmw_fastrtps, rmw_cyclonedds), cyclone or basic
+    label_wait_frames: 300       # ground truth: frames held until /semantic/labels arrives (oldest dropped beyond this)
+    # The fusion:
     voxel_size_m: 0.025          # voxel size of instance clouds, m (paper: 0.025)
     min_depth_m: 0.1             # ignore depth closer than this, m
     max_depth_m: 6.0             # ignore depth farther than this, m
     min_mask_area_px: 100        # ignore detections with a smaller mask, pixels
     mask_sample_spacing_frac: 0.5  # sample mask pixels no denser than half a voxel at the median depth (0 = every pixel, as the paper)
     min_score: 0.0               # ignore detections scoring lower (the detector already thresholds)
+    part_box_containment_min: 0.6  # drop a detector box lying this much inside a larger same-label box of its frame (a part; ground truth exempt; 0 = off)
     background_classes: [wall, floor, ceiling]  # structure labels dropped before fusion (case-insensitive)
     dbscan_eps_m: 0.075          # DBSCAN radius, m (paper: 0.075)
     dbscan_min_points: 10        # DBSCAN core-point neighbours incl. self (paper: 10)
@@ -19,7 +31,11 @@ map_builder:
     merge_semantic_min: 0.9      # refinement merge: (1 + cos) / 2 at least this (0.9 = cosine 0.8)
     obj_min_points: 50           # drop instances with fewer points
     obj_min_detections: 2        # drop instances fused from fewer detections
+    obj_min_detection_rate: 0.1  # final filter: drop instances detected in fewer than this share of the frames that had them in view (0 = off)
+    visibility_depth_tolerance_m: 0.05  # an instance point is in view where it projects onto measured depth within this, m
     filter_grace_frames: 25      # periodic filter spares instances seen in the last N frames (final filter spares none)
     scene_voxel_size_m: 0.05     # voxel size of the scene cloud for the occupancy grid, m
     scene_pixel_stride: 4        # scene cloud samples every n-th pixel in u and v
+    floor_clearance_m: 0.025     # drop object points less than this above the estimated floor, m (box masks hold the floor around an object's feet; 0 = keep)
+    floor_min_share: 0.05        # floor = lowest 3 cm slab of scene samples (z up) with at least this share, below the camera
     nn_backend: voxel_hash       # nnratio neighbours: voxel_hash or kd_tree (kiddo); brute_force only to benchmark the paper's way

@@ -10,7 +10,7 @@ use o3dsim_msgs::map::{Aabb3, CreationInfo, DetectionSource, Embedding, Map, Map
 use perception::types::Detection;
 
 use crate::geometry::{
-    aabb_of, aabbs_overlap, backproject_pixels, centroid_of, dbscan_largest_cluster_with, gravity_obb_of, nnratio, voxel_downsample,
+    aabb_of, aabbs_overlap, backproject_uv, centroid_of, dbscan_largest_cluster_with, gravity_obb_of, nnratio, voxel_downsample,
     voxel_key, ColoredCloud, PointIndex, VoxelAccum, VoxelGrid, VoxelMap,
 };
 use crate::params::NnBackend;
@@ -135,7 +135,29 @@ pub struct FusedInstance {
     pub sources: Vec<DetectionSource>,
     /// Index of the last frame that fused a detection into it.
     pub last_seen_frame: usize,
+    /// Frames that fused at least one detection into it.
+    pub detected_frames: FrameSet,
+    /// Frames that had it in view (detected or not; a superset of `detected_frames`).
+    pub view_frames: FrameSet,
     index: Option<PointIndex>,
+}
+
+impl Clone for FusedInstance {
+    /// A copy without the cached nearest-neighbour index (rebuilt on demand).
+    fn clone(&self) -> Self {
+        Self {
+            id: self.id,
+            grid: self.grid.clone(),
+            aabb: self.aabb,
+            label_histogram: self.label_histogram.clone(),
+            embeddings: self.embeddings.clone(),
+            sources: self.sources.clone(),
+            last_seen_frame: self.last_seen_frame,
+            detected_frames: self.detected_frames.clone(),
+            view_frames: self.view_frames.clone(),
+            index: None,
+        }
+    }
 }
 
 impl FusedInstance {
@@ -153,6 +175,45 @@ impl FusedInstance {
     /// Detections fused into it.
     pub fn num_detections(&self) -> u32 {
         self.sources.len() as u32
+    }
+
+    /// Share of the frames that had it in view in which it was detected (1 when never in view).
+    pub fn detection_rate(&self) -> f32 {
+        match self.view_frames.len() {
+            0 => 1.0,
+            n => self.detected_frames.len() as f32 / n as f32,
+        }
+    }
+
+    /// True when at least a quarter of (up to 64 evenly spread of) its points project into
+    /// `frame` onto a measured depth within `tolerance_m` of their own: in view and unoccluded.
+    pub fn in_view(&self, frame: &PosedFrame, camera_from_world: &nalgebra::Isometry3<f64>, tolerance_m: f32) -> bool {
+        const SAMPLES: usize = 64;
+        let pts = self.points_m();
+        if pts.is_empty() {
+            return false;
+        }
+        let intr = &frame.intrinsics;
+        let (w, h) = (intr.width as usize, intr.height as usize);
+        let step = pts.len().div_ceil(SAMPLES).max(1);
+        let (mut tried, mut seen) = (0usize, 0usize);
+        for p in pts.iter().step_by(step) {
+            tried += 1;
+            let c = camera_from_world * nalgebra::Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            if c.z <= 1e-3 {
+                continue;
+            }
+            let u = (intr.fx * c.x / c.z + intr.cx).round();
+            let v = (intr.fy * c.y / c.z + intr.cy).round();
+            if !(u >= 0.0 && v >= 0.0 && u < w as f64 && v < h as f64) {
+                continue;
+            }
+            let Some(&z) = frame.depth_m.get(v as usize * w + u as usize) else { continue };
+            if z.is_finite() && z > 0.0 && (z as f64 - c.z).abs() <= tolerance_m as f64 {
+                seen += 1;
+            }
+        }
+        4 * seen >= tried
     }
 
     /// The instance's points (voxel means).
@@ -187,6 +248,8 @@ impl FusedInstance {
         self.embeddings.absorb(&obs.embeddings);
         self.sources.push(obs.source);
         self.last_seen_frame = self.last_seen_frame.max(frame_index);
+        self.detected_frames.insert(frame_index);
+        self.view_frames.insert(frame_index);
     }
 
     fn absorb_instance(&mut self, other: FusedInstance) {
@@ -199,6 +262,8 @@ impl FusedInstance {
         self.sources.extend(other.sources);
         self.sources.sort_by_key(|s| (s.frame_index, s.detection_index));
         self.last_seen_frame = self.last_seen_frame.max(other.last_seen_frame);
+        self.detected_frames.union_with(&other.detected_frames);
+        self.view_frames.union_with(&other.view_frames);
     }
 
     /// Semantic similarity to something with `embeddings` and `label`: embeddings when both have a
@@ -238,6 +303,8 @@ pub struct FusionStats {
     pub skipped_background: usize,
     /// Dropped: mask too small, wrong size or score too low.
     pub skipped_mask: usize,
+    /// Dropped: a detector box inside a larger box of the same label (a part of that object).
+    pub skipped_part: usize,
     /// Dropped: too few valid 3D points (after DBSCAN).
     pub skipped_points: usize,
     /// Observations merged into an instance.
@@ -272,13 +339,17 @@ impl FusionStats {
 }
 
 /// The incremental fusion state: feed frames with [`Fusion::add_frame`], then [`Fusion::finish`].
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct Fusion {
     params: FusionParams,
     instances: Vec<FusedInstance>,
     next_id: u32,
     frame_index: usize,
     scene: VoxelMap<VoxelAccum>,
+    /// One frame's scene samples per voxel (a buffer reused frame to frame).
+    scene_frame: VoxelMap<VoxelAccum>,
+    floor: FloorEstimate,
+    floor_z_m: Option<f32>,
     stats: FusionStats,
     dbscan_ns: std::cell::Cell<u64>,
     dbscan_points: std::cell::Cell<usize>,
@@ -298,6 +369,9 @@ impl Fusion {
             next_id: 0,
             frame_index: 0,
             scene: VoxelMap::default(),
+            scene_frame: VoxelMap::default(),
+            floor: FloorEstimate::default(),
+            floor_z_m: None,
             stats: FusionStats::default(),
             dbscan_ns: std::cell::Cell::new(0),
             dbscan_points: std::cell::Cell::new(0),
@@ -317,6 +391,11 @@ impl Fusion {
     /// Counters so far.
     pub fn stats(&self) -> &FusionStats {
         &self.stats
+    }
+
+    /// The floor height in use (map frame, z up), once the scene shows a floor.
+    pub fn floor_z_m(&self) -> Option<f32> {
+        self.floor_z_m
     }
 
     fn check_frame(&self, frame: &PosedFrame) -> Result<(), FusionError> {
@@ -342,14 +421,31 @@ impl Fusion {
             tracing::warn!(frame = self.frame_index, detection_index, "mask size differs from the frame; detection dropped");
             return Err(SkipReason::Mask);
         }
-        if det.score < p.min_score || det.mask.count() < p.min_mask_area_px {
+        if det.score < p.min_score {
             return Err(SkipReason::Mask);
         }
-        let stride = self.mask_stride(frame, det);
-        let (w, h) = (intr.width as usize, intr.height as usize);
+        let w = intr.width as usize;
+        let extent = MaskExtent::of(&det.mask.bits, w);
+        if extent.count < p.min_mask_area_px {
+            return Err(SkipReason::Mask);
+        }
+        if extent.count == 0 {
+            return Err(SkipReason::Points);
+        }
+        let stride = self.mask_stride(frame, det, &extent);
         let bits = &det.mask.bits;
-        let pixels = (0..h).step_by(stride).flat_map(move |v| (0..w).step_by(stride).map(move |u| v * w + u)).filter(|&i| bits[i]);
-        let raw = backproject_pixels(pixels, intr, &frame.depth_m, &frame.color_rgb8, &frame.world_from_camera, p.min_depth_m, p.max_depth_m);
+        // Every `stride`-th row and column of the image, as ever, but only inside the mask's
+        // bounding rectangle (nothing is set outside it).
+        let up_to = |a: usize| a.div_ceil(stride) * stride;
+        let (rows, cols) = ((up_to(extent.rows.0), extent.rows.1), (up_to(extent.cols.0), extent.cols.1));
+        let pixels = (rows.0..=rows.1)
+            .step_by(stride)
+            .flat_map(move |v| (cols.0..=cols.1).step_by(stride).map(move |u| (u, v)))
+            .filter(|&(u, v)| bits.get(v * w + u).copied().unwrap_or(false));
+        let mut raw = backproject_uv(pixels, intr, &frame.depth_m, &frame.color_rgb8, &frame.world_from_camera, p.min_depth_m, p.max_depth_m);
+        if let (Some(floor_z), true) = (self.floor_z_m, p.floor_clearance_m > 0.0) {
+            drop_below(&mut raw, floor_z + p.floor_clearance_m);
+        }
         let down = voxel_downsample(&raw, p.voxel_size_m);
         if down.len() < p.detection_min_points {
             return Err(SkipReason::Points);
@@ -379,19 +475,20 @@ impl Fusion {
     /// Pixel stride for back-projecting a mask: the largest that keeps the pixel spacing at the
     /// mask's median depth within `mask_sample_spacing_frac` voxels (1 when that is 0). The
     /// voxel grid averages the samples anyway, so sampling denser only costs time.
-    fn mask_stride(&self, frame: &PosedFrame, det: &Detection) -> usize {
+    fn mask_stride(&self, frame: &PosedFrame, det: &Detection, extent: &MaskExtent) -> usize {
         let p = &self.params;
         if p.mask_sample_spacing_frac <= 0.0 {
             return 1;
         }
-        let mut depths: Vec<f32> = det
-            .mask
-            .bits
-            .iter()
-            .zip(&frame.depth_m)
+        // Every 7th pixel of the image (row-major), from the mask's first row to its last.
+        let w = frame.intrinsics.width as usize;
+        let (first, end) = ((extent.rows.0 * w).div_ceil(7) * 7, ((extent.rows.1 + 1) * w).min(det.mask.bits.len()));
+        let mut depths: Vec<f32> = (first..end)
             .step_by(7)
-            .filter(|(b, z)| **b && crate::geometry::depth_valid(**z, p.min_depth_m, p.max_depth_m))
-            .map(|(_, z)| *z)
+            .filter_map(|i| {
+                let z = *frame.depth_m.get(i)?;
+                (det.mask.bits[i] && crate::geometry::depth_valid(z, p.min_depth_m, p.max_depth_m)).then_some(z)
+            })
             .collect();
         if depths.is_empty() {
             return 1;
@@ -434,9 +531,21 @@ impl Fusion {
         let mut report = FrameReport { frame_index: fi, detections: detections.len(), ..Default::default() };
         self.stats.detections += detections.len();
 
+        // The scene (and with it the floor estimate) first, so the floor of this very frame is
+        // known before its detections are lifted.
+        let t = Instant::now();
+        self.accumulate_scene(frame);
+        self.floor_z_m = self.floor.floor_z_m(self.params.floor_min_share, frame.world_from_camera.translation.vector.z as f32);
+        self.stats.scene_ms += ms_since(t);
+
         let t = Instant::now();
         let mut observations = Vec::with_capacity(detections.len());
+        let parts = part_detections(detections, self.params.part_box_containment_min);
         for (k, det) in detections.iter().enumerate() {
+            if parts[k] {
+                self.stats.skipped_part += 1;
+                continue;
+            }
             match self.lift(frame, det, k) {
                 Ok(o) => observations.push(o),
                 Err(SkipReason::Background) => self.stats.skipped_background += 1,
@@ -472,15 +581,19 @@ impl Fusion {
         }
         self.stats.merged += report.merged;
         self.stats.created += report.created;
+        // Negative evidence: instances in view but not detected in this frame.
+        let camera_from_world = frame.world_from_camera.inverse();
+        let tol = self.params.visibility_depth_tolerance_m;
+        for inst in self.instances.iter_mut().filter(|i| !i.view_frames.contains(fi)) {
+            if inst.in_view(frame, &camera_from_world, tol) {
+                inst.view_frames.insert(fi);
+            }
+        }
         self.stats.associate_ms += ms_since(t);
-
-        let t = Instant::now();
-        self.accumulate_scene(frame);
-        self.stats.scene_ms += ms_since(t);
 
         self.frame_index += 1;
         self.stats.frames += 1;
-        if self.params.refine_every_frames > 0 && self.frame_index % self.params.refine_every_frames == 0 {
+        if self.params.refine_every_frames > 0 && self.frame_index.is_multiple_of(self.params.refine_every_frames) {
             self.refine(false);
         }
         report.instances = self.instances.len();
@@ -500,6 +613,8 @@ impl Fusion {
             embeddings: obs.embeddings,
             sources: vec![obs.source],
             last_seen_frame: frame_index,
+            detected_frames: FrameSet::single(frame_index),
+            view_frames: FrameSet::single(frame_index),
             index: None,
         });
         self.next_id += 1;
@@ -509,12 +624,37 @@ impl Fusion {
         let p = &self.params;
         let intr = &frame.intrinsics;
         let (w, h, s) = (intr.width as usize, intr.height as usize, p.scene_pixel_stride);
-        let pixels = (0..h).step_by(s).flat_map(move |v| (0..w).step_by(s).map(move |u| v * w + u));
-        let cloud = backproject_pixels(pixels, intr, &frame.depth_m, &frame.color_rgb8, &frame.world_from_camera, p.min_depth_m, p.max_depth_m);
+        let pixels = (0..h).step_by(s).flat_map(move |v| (0..w).step_by(s).map(move |u| (u, v)));
+        let cloud = backproject_uv(pixels, intr, &frame.depth_m, &frame.color_rgb8, &frame.world_from_camera, p.min_depth_m, p.max_depth_m);
         let inv = 1.0 / p.scene_voxel_size_m;
+        // Neighbouring samples mostly share a voxel: runs along a row are summed without a
+        // look-up, then the frame's voxels (a small map that stays in cache) once each into the
+        // scene.
+        let mut local = std::mem::take(&mut self.scene_frame);
+        local.clear();
+        let mut run: Option<(u64, VoxelAccum)> = None;
         for (pt, c) in cloud.points_m.iter().zip(&cloud.colors_rgb8) {
-            self.scene.entry(voxel_key(pt, inv)).or_default().add(pt, c);
+            let key = voxel_key(pt, inv);
+            match &mut run {
+                Some((k, acc)) if *k == key => acc.add(pt, c),
+                _ => {
+                    if let Some((k, acc)) = run.take() {
+                        local.entry(k).or_default().merge(&acc);
+                    }
+                    let mut acc = VoxelAccum::default();
+                    acc.add(pt, c);
+                    run = Some((key, acc));
+                }
+            }
+            self.floor.add(pt[2]);
         }
+        if let Some((k, acc)) = run {
+            local.entry(k).or_default().merge(&acc);
+        }
+        for (k, acc) in &local {
+            self.scene.entry(*k).or_default().merge(acc);
+        }
+        self.scene_frame = local;
     }
 
     /// Merges overlapping, semantically similar instances, then drops weak ones. With
@@ -578,7 +718,10 @@ impl Fusion {
             .flatten()
             .filter(|inst| {
                 let spared = !is_final && frame_now.saturating_sub(inst.last_seen_frame + 1) < p.filter_grace_frames;
-                spared || (inst.grid.len() >= p.obj_min_points && inst.num_detections() >= p.obj_min_detections)
+                spared
+                    || (inst.grid.len() >= p.obj_min_points
+                        && inst.num_detections() >= p.obj_min_detections
+                        && (!is_final || inst.detection_rate() >= p.obj_min_detection_rate))
             })
             .collect();
         self.stats.filtered += before - self.instances.len();
@@ -591,6 +734,12 @@ impl Fusion {
         self.refine(true);
         let map = self.snapshot();
         (map, self.stats)
+    }
+
+    /// The map [`Fusion::finish`] would give now (final refinement on a copy), while building
+    /// goes on: what a save request of the online node writes.
+    pub fn finished_snapshot(&self) -> Map {
+        self.clone().finish().0
     }
 
     /// The map as it stands now, without the final refinement (e.g. to publish while building).
@@ -623,6 +772,224 @@ impl Fusion {
             ..Default::default()
         };
         Map { header, instances, scene }
+    }
+}
+
+fn box_area(b: &[f32; 4]) -> f32 {
+    (b[2] - b[0]).max(0.0) * (b[3] - b[1]).max(0.0)
+}
+
+/// Flags the detector detections whose box lies at least `containment_min` (intersection over its
+/// own area) inside a strictly larger box of the same label: parts of that object, e.g. an
+/// armrest reported as a second chair. Ground-truth detections are never flagged; 0 = off.
+pub fn part_detections(detections: &[Detection], containment_min: f32) -> Vec<bool> {
+    let mut flags = vec![false; detections.len()];
+    if containment_min <= 0.0 {
+        return flags;
+    }
+    for (i, small) in detections.iter().enumerate() {
+        let area = box_area(&small.bbox_px);
+        if small.gt_instance_id.is_some() || area <= 0.0 {
+            continue;
+        }
+        let label = small.label.trim();
+        flags[i] = detections.iter().enumerate().any(|(j, big)| {
+            if j == i || big.gt_instance_id.is_some() || !big.label.trim().eq_ignore_ascii_case(label) || box_area(&big.bbox_px) <= area {
+                return false;
+            }
+            let (a, b) = (&small.bbox_px, &big.bbox_px);
+            let inter = [a[0].max(b[0]), a[1].max(b[1]), a[2].min(b[2]), a[3].min(b[3])];
+            box_area(&inter) >= containment_min * area
+        });
+    }
+    flags
+}
+
+/// A set of frame indices (a bitset).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct FrameSet {
+    words: Vec<u64>,
+    len: usize,
+}
+
+impl FrameSet {
+    /// The set holding only `frame`.
+    pub fn single(frame: usize) -> Self {
+        let mut s = Self::default();
+        s.insert(frame);
+        s
+    }
+
+    /// Adds a frame.
+    pub fn insert(&mut self, frame: usize) {
+        let (w, b) = (frame / 64, frame % 64);
+        if self.words.len() <= w {
+            self.words.resize(w + 1, 0);
+        }
+        if self.words[w] & (1 << b) == 0 {
+            self.words[w] |= 1 << b;
+            self.len += 1;
+        }
+    }
+
+    /// True when `frame` is in the set.
+    pub fn contains(&self, frame: usize) -> bool {
+        self.words.get(frame / 64).is_some_and(|w| w & (1 << (frame % 64)) != 0)
+    }
+
+    /// Adds every frame of `other`.
+    pub fn union_with(&mut self, other: &FrameSet) {
+        if self.words.len() < other.words.len() {
+            self.words.resize(other.words.len(), 0);
+        }
+        for (a, b) in self.words.iter_mut().zip(&other.words) {
+            *a |= b;
+        }
+        self.len = self.words.iter().map(|w| w.count_ones() as usize).sum();
+    }
+
+    /// Number of frames.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+}
+
+/// Keeps the points of `cloud` at or above `z_min_m` (in order).
+fn drop_below(cloud: &mut ColoredCloud, z_min_m: f32) {
+    let mut kept = 0;
+    for i in 0..cloud.points_m.len() {
+        if cloud.points_m[i][2] >= z_min_m {
+            cloud.points_m[kept] = cloud.points_m[i];
+            cloud.colors_rgb8[kept] = cloud.colors_rgb8[i];
+            kept += 1;
+        }
+    }
+    cloud.points_m.truncate(kept);
+    cloud.colors_rgb8.truncate(kept);
+}
+
+/// How many pixels of a mask are set and their bounding rectangle (inclusive rows and columns).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MaskExtent {
+    /// Set pixels.
+    pub count: usize,
+    /// First and last row with a set pixel (`(0, 0)` when none).
+    pub rows: (usize, usize),
+    /// First and last column with a set pixel (`(0, 0)` when none).
+    pub cols: (usize, usize),
+}
+
+impl MaskExtent {
+    /// Scans a row-major mask of width `w` once (byte-wise sums, so the scan vectorises).
+    pub fn of(bits: &[bool], w: usize) -> Self {
+        let mut e = MaskExtent { count: 0, rows: (usize::MAX, 0), cols: (usize::MAX, 0) };
+        if w == 0 {
+            return MaskExtent { count: 0, rows: (0, 0), cols: (0, 0) };
+        }
+        for (v, row) in bits.chunks(w).enumerate() {
+            let n: usize = row.chunks(255).map(|c| c.iter().fold(0u8, |a, &b| a.wrapping_add(b as u8)) as usize).sum();
+            if n == 0 {
+                continue;
+            }
+            e.count += n;
+            e.rows = (e.rows.0.min(v), v);
+            // Whole 32-pixel blocks first (a vectorised test), then the pixel within.
+            let any = |c: &[bool]| c.iter().fold(0u8, |a, &b| a | b as u8) != 0;
+            let first = row.chunks(32).position(any).and_then(|k| row[32 * k..].iter().position(|&b| b).map(|i| 32 * k + i));
+            let last_block = row.chunks(32).rposition(any);
+            let last = last_block.and_then(|k| row[32 * k..(32 * k + 32).min(row.len())].iter().rposition(|&b| b).map(|i| 32 * k + i));
+            if let (Some(a), Some(b)) = (first, last) {
+                e.cols = (e.cols.0.min(a), e.cols.1.max(b));
+            }
+        }
+        if e.count == 0 {
+            e.rows = (0, 0);
+            e.cols = (0, 0);
+        }
+        e
+    }
+}
+
+/// Height histogram (1 cm bins) of every scene sample so far, for the floor height: in a z-up
+/// map the floor is the lowest horizontal surface that holds a large share of what the camera
+/// sees; walls spread over many bins, clutter below the floor (noise, reflections) is sparse.
+#[derive(Debug, Default, Clone)]
+pub struct FloorEstimate {
+    /// Bin `first_bin + i` (z in cm, floored) -> (samples, sum of z).
+    bins: Vec<(u64, f64)>,
+    first_bin: i64,
+    total: u64,
+}
+
+impl FloorEstimate {
+    /// Heights beyond this many metres from the first sample are ignored (a bad pose).
+    const RANGE_M: f32 = 1000.0;
+
+    /// Adds one scene sample's height, m.
+    pub fn add(&mut self, z_m: f32) {
+        if !z_m.is_finite() {
+            return;
+        }
+        let bin = crate::geometry::floor_i64(z_m * 100.0);
+        if self.bins.is_empty() {
+            self.first_bin = bin;
+        }
+        if (bin - self.first_bin).unsigned_abs() > (Self::RANGE_M * 100.0) as u64 {
+            return;
+        }
+        if bin < self.first_bin {
+            let grow = (self.first_bin - bin) as usize;
+            self.bins.splice(0..0, std::iter::repeat_n((0, 0.0), grow));
+            self.first_bin = bin;
+        }
+        let i = (bin - self.first_bin) as usize;
+        if i >= self.bins.len() {
+            self.bins.resize(i + 1, (0, 0.0));
+        }
+        let b = &mut self.bins[i];
+        b.0 += 1;
+        b.1 += z_m as f64;
+        self.total += 1;
+    }
+
+    /// Samples added.
+    pub fn len(&self) -> u64 {
+        self.total
+    }
+
+    /// True when no sample was added.
+    pub fn is_empty(&self) -> bool {
+        self.total == 0
+    }
+
+    /// The floor height: the mean height of the lowest 3 cm slab (three adjacent bins) holding
+    /// at least `min_share` of all samples, centred on its fullest bin, below `camera_z_m`;
+    /// `None` when no slab qualifies.
+    pub fn floor_z_m(&self, min_share: f32, camera_z_m: f32) -> Option<f32> {
+        if self.total == 0 {
+            return None;
+        }
+        let get = |i: i64| if i < 0 { (0, 0.0) } else { self.bins.get(i as usize).copied().unwrap_or((0, 0.0)) };
+        let need = (min_share as f64 * self.total as f64).ceil().max(1.0) as u64;
+        for k in 0..self.bins.len() as i64 {
+            if get(k).0 == 0 {
+                continue;
+            }
+            if ((self.first_bin + k) as f32) / 100.0 >= camera_z_m {
+                break;
+            }
+            // Slabs [k-1, k+1] centred on k; the first (lowest) whose centre is a local peak.
+            let (a, b, c) = (get(k - 1), get(k), get(k + 1));
+            if a.0 + b.0 + c.0 >= need && b.0 >= a.0 && b.0 >= c.0 {
+                return Some(((a.1 + b.1 + c.1) / (a.0 + b.0 + c.0).max(1) as f64) as f32);
+            }
+        }
+        None
     }
 }
 
@@ -705,4 +1072,171 @@ where
         progress(&Progress { report, stats: fusion.stats().clone() });
     }
     Ok(fusion.finish())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::SynthScene;
+    use o3dsim_msgs::frame::Intrinsics;
+    use perception::types::Mask;
+
+    fn intr() -> Intrinsics {
+        Intrinsics { width: 160, height: 120, fx: 130.0, fy: 130.0, cx: 80.0, cy: 60.0 }
+    }
+
+    fn det(label: &str, bbox_px: [f32; 4], gt: Option<u32>) -> Detection {
+        Detection {
+            label: label.into(),
+            score: 0.5,
+            bbox_px,
+            mask: Mask { width: 1, height: 1, bits: vec![true] },
+            clip: None,
+            dino: None,
+            text: None,
+            gt_instance_id: gt,
+        }
+    }
+
+    #[test]
+    fn part_boxes_inside_a_same_label_box_are_flagged() {
+        let dets = [
+            det("chair", [100.0, 100.0, 400.0, 300.0], None),
+            det("chair", [110.0, 90.0, 200.0, 150.0], None), // 5/6 inside the big chair box: a part
+            det("tv", [120.0, 120.0, 160.0, 160.0], None),   // inside, other label: kept
+            det("chair", [380.0, 100.0, 480.0, 200.0], None), // 1/5 inside: kept
+        ];
+        assert_eq!(part_detections(&dets, 0.6), vec![false, true, false, false]);
+        assert_eq!(part_detections(&dets, 0.0), vec![false; 4], "0 switches the rule off");
+        let gt = [det("chair", [100.0, 100.0, 400.0, 300.0], Some(1)), det("chair", [110.0, 110.0, 200.0, 150.0], Some(2))];
+        assert_eq!(part_detections(&gt, 0.6), vec![false, false], "ground truth is never a part");
+    }
+
+    #[test]
+    fn frame_set_counts_distinct_frames() {
+        let mut a = FrameSet::single(3);
+        a.insert(3);
+        a.insert(200);
+        assert_eq!(a.len(), 2);
+        assert!(a.contains(200) && !a.contains(199) && !a.contains(100_000));
+        let mut b = FrameSet::single(4);
+        b.union_with(&a);
+        assert_eq!(b.len(), 3);
+        assert!(b.contains(3) && b.contains(4));
+    }
+
+    #[test]
+    fn mask_extent_matches_a_plain_scan() {
+        let (w, h) = (70usize, 9usize);
+        let mut bits = vec![false; w * h];
+        for &(u, v) in &[(3, 2), (66, 2), (40, 5), (33, 7)] {
+            bits[v * w + u] = true;
+        }
+        let e = MaskExtent::of(&bits, w);
+        assert_eq!((e.count, e.rows, e.cols), (4, (2, 7), (3, 66)));
+        assert_eq!(MaskExtent::of(&vec![false; w * h], w).count, 0);
+    }
+
+    #[test]
+    fn floor_is_the_lowest_large_slab_below_the_camera() {
+        let mut f = FloorEstimate::default();
+        assert_eq!(f.floor_z_m(0.05, 2.0), None);
+        // A few noisy samples below the floor, a floor at 0.13 m, a wall from 0.1 to 2.5 m, a
+        // table top at 0.75 m.
+        for i in 0..30 {
+            f.add(-0.4 + 0.01 * i as f32);
+        }
+        for i in 0..2000 {
+            f.add(0.125 + 0.01 * ((i % 10) as f32 / 10.0));
+        }
+        for i in 0..2400 {
+            f.add(0.1 + 2.4 * i as f32 / 2400.0);
+        }
+        for _ in 0..900 {
+            f.add(0.752);
+        }
+        let z = f.floor_z_m(0.05, 1.3).expect("a floor");
+        assert!((z - 0.13).abs() < 0.01, "floor at {z}");
+        // A camera below every slab sees no floor; an impossible share finds none.
+        assert_eq!(f.floor_z_m(0.05, -1.0), None);
+        assert_eq!(f.floor_z_m(0.9, 1.3), None);
+    }
+
+    /// The box of `det`'s mask as a full box mask: what a detector without a segmenter gives.
+    fn box_mask(d: &Detection, w: u32, h: u32) -> Detection {
+        let mut out = d.clone();
+        let [x0, y0, x1, y1] = d.bbox_px;
+        out.mask.bits = (0..(w * h) as usize)
+            .map(|i| {
+                let (u, v) = ((i % w as usize) as f32, (i / w as usize) as f32);
+                u >= x0 && u <= x1 && v >= y0 && v <= y1
+            })
+            .collect();
+        out.gt_instance_id = None;
+        out
+    }
+
+    #[test]
+    fn floor_points_of_a_box_mask_are_dropped() {
+        let scene = SynthScene::living_room(3);
+        let intr = intr();
+        // From a corner: the whole table, and the floor around its feet, inside the image.
+        let pose = crate::synth::look_at(&nalgebra::Vector3::new(2.7, 2.2, 1.5), &nalgebra::Vector3::new(0.0, 0.0, 0.3));
+        let frame = scene.render(&intr, &pose, 0, 0.0);
+        let table = scene.gt_detections(&frame, 200).into_iter().find(|d| d.label == "table").expect("the table in view");
+        let b = table.bbox_px;
+        assert!(b[0] > 1.0 && b[1] > 1.0 && b[2] < intr.width as f32 - 2.0 && b[3] < intr.height as f32 - 2.0, "table cut off: {b:?}");
+        let boxed = box_mask(&table, intr.width, intr.height);
+        let lowest = |params: FusionParams| {
+            let mut f = Fusion::new(params).expect("params");
+            f.add_frame(&frame, &[]).expect("frame");
+            let obs = f.lift(&frame, &boxed, 0).expect("observation");
+            (f.floor_z_m(), obs.cloud.points_m.iter().map(|p| p[2]).fold(f32::INFINITY, f32::min))
+        };
+        let (floor, low) = lowest(FusionParams { floor_clearance_m: 0.0, ..Default::default() });
+        assert!(floor.is_some_and(|z| z.abs() < 0.01), "synthetic floor at z = 0, estimated {floor:?}");
+        assert!(low < 0.02, "without clearance the box mask keeps floor points (lowest {low})");
+        let (_, low) = lowest(FusionParams::default());
+        assert!(low >= 0.025, "floor points kept: lowest {low}");
+    }
+
+    #[test]
+    fn rarely_detected_instances_are_dropped_at_the_end() {
+        let scene = SynthScene::living_room(2); // sofa, table
+        let intr = intr();
+        // The table is detected in 2 of 12 frames, yet in view in (nearly) all of them.
+        let run = |rate: f32| {
+            let params = FusionParams { obj_min_detection_rate: rate, refine_every_frames: 0, ..Default::default() };
+            let mut f = Fusion::new(params).expect("params");
+            for (i, frame) in scene.frames(12, intr, 0.0).enumerate() {
+                let dets: Vec<Detection> = scene.gt_detections(&frame, 50).into_iter().filter(|d| d.label != "table" || i < 2).collect();
+                f.add_frame(&frame, &dets).expect("frame");
+            }
+            let table_rate = f.instances().iter().find(|i| i.label() == "table").map(|i| i.detection_rate());
+            let (map, _) = f.finish();
+            (table_rate, map.instances.iter().map(|i| i.label.clone()).collect::<Vec<_>>())
+        };
+        let (rate, labels) = run(0.0);
+        let rate = rate.expect("table instance");
+        assert!(rate <= 0.25, "table detected in 2 frames of about 12 in view: rate {rate}");
+        assert!(labels.contains(&"table".to_string()) && labels.contains(&"sofa".to_string()), "{labels:?}");
+        let (_, labels) = run(0.3);
+        assert!(!labels.contains(&"table".to_string()), "{labels:?}");
+        assert!(labels.contains(&"sofa".to_string()), "the always-detected sofa stays: {labels:?}");
+    }
+
+    #[test]
+    fn finished_snapshot_is_the_final_map_and_leaves_the_fusion_going() {
+        let scene = SynthScene::living_room(3);
+        let mut f = Fusion::new(FusionParams::default()).expect("params");
+        for frame in scene.frames(6, intr(), 0.0) {
+            let dets = scene.gt_detections(&frame, 50);
+            f.add_frame(&frame, &dets).expect("frame");
+        }
+        let snap = f.finished_snapshot();
+        assert_eq!(f.stats().frames, 6, "the fusion itself is untouched");
+        let (map, _) = f.finish();
+        assert_eq!(snap.instances, map.instances);
+        assert_eq!(snap.scene, map.scene);
+    }
 }

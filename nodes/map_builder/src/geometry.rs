@@ -65,19 +65,53 @@ pub fn backproject_pixels(
     max_depth_m: f32,
 ) -> ColoredCloud {
     let w = intr.width as usize;
+    if w == 0 {
+        return ColoredCloud::default();
+    }
+    backproject_uv(pixels.map(|i| (i % w, i / w)), intr, depth_m, color_rgb8, world_from_camera, min_depth_m, max_depth_m)
+}
+
+/// [`backproject_pixels`] for pixels given as `(u, v)` (column, row): no index division.
+pub fn backproject_uv(
+    pixels: impl Iterator<Item = (usize, usize)>,
+    intr: &Intrinsics,
+    depth_m: &[f32],
+    color_rgb8: &[u8],
+    world_from_camera: &Isometry3<f64>,
+    min_depth_m: f32,
+    max_depth_m: f32,
+) -> ColoredCloud {
+    let (w, h) = (intr.width as usize, intr.height as usize);
     let mut out = ColoredCloud::default();
     if w == 0 {
         return out;
     }
-    for idx in pixels {
+    let hint = pixels.size_hint();
+    let n = hint.1.unwrap_or(hint.0).min(w * h);
+    out.points_m.reserve(n);
+    out.colors_rgb8.reserve(n);
+    // The rotation as a matrix once (the quaternion product per point costs twice as much).
+    let r = world_from_camera.rotation.to_rotation_matrix();
+    let (r, t) = (r.matrix(), world_from_camera.translation.vector);
+    let (fx, fy, cx, cy) = (intr.fx, intr.fy, intr.cx, intr.cy);
+    for (u, v) in pixels {
+        if u >= w || v >= h {
+            continue;
+        }
+        let idx = v * w + u;
         let Some(&z) = depth_m.get(idx) else { continue };
         if !depth_valid(z, min_depth_m, max_depth_m) {
             continue;
         }
-        let (u, v) = ((idx % w) as f64, (idx / w) as f64);
-        let p = world_from_camera * pixel_to_camera(intr, u, v, z as f64);
+        let z = z as f64;
+        let (x, y) = ((u as f64 - cx) * z / fx, (v as f64 - cy) * z / fy);
+        let p = [
+            r[(0, 0)] * x + r[(0, 1)] * y + r[(0, 2)] * z + t.x,
+            r[(1, 0)] * x + r[(1, 1)] * y + r[(1, 2)] * z + t.y,
+            r[(2, 0)] * x + r[(2, 1)] * y + r[(2, 2)] * z + t.z,
+        ];
         let c = color_rgb8.get(3 * idx..3 * idx + 3).map(|c| [c[0], c[1], c[2]]).unwrap_or([128, 128, 128]);
-        out.points_m.push([p.x as f32, p.y as f32, p.z as f32]);
+        out.points_m.push([p[0] as f32, p[1] as f32, p[2] as f32]);
         out.colors_rgb8.push(c);
     }
     out
@@ -89,7 +123,15 @@ const KEY_MASK: u64 = (1 << KEY_BITS) - 1;
 
 /// Integer voxel coordinates of `p` for voxels of `1 / inv_voxel` metres.
 pub fn voxel_coords(p: &[f32; 3], inv_voxel: f32) -> [i64; 3] {
-    p.map(|c| (c * inv_voxel).floor() as i64)
+    p.map(|c| floor_i64(c * inv_voxel))
+}
+
+/// `x.floor() as i64` without the libm call (x86-64 has no SSE4.1 `roundss` by default): the
+/// same value for every input, NaN (0) and infinities (saturated) included.
+#[inline]
+pub fn floor_i64(x: f32) -> i64 {
+    let t = x as i64;
+    t.saturating_sub(((t as f32) > x) as i64)
 }
 
 /// Packs integer voxel coordinates into one key (21 bits per axis: ±26 km at 2.5 cm voxels).
@@ -171,18 +213,29 @@ pub struct VoxelGrid {
     slots: VoxelMap<u32>,
     accum: Vec<VoxelAccum>,
     cloud: ColoredCloud,
+    /// Box of every point inserted (holds every voxel mean).
+    lo: [f32; 3],
+    hi: [f32; 3],
 }
 
 impl VoxelGrid {
     /// An empty grid of `voxel_size_m` voxels.
     pub fn new(voxel_size_m: f32) -> Self {
-        Self { voxel_size_m, inv: 1.0 / voxel_size_m, slots: VoxelMap::default(), accum: Vec::new(), cloud: ColoredCloud::default() }
+        Self {
+            voxel_size_m,
+            inv: 1.0 / voxel_size_m,
+            slots: VoxelMap::default(),
+            accum: Vec::new(),
+            cloud: ColoredCloud::default(),
+            lo: [f32::INFINITY; 3],
+            hi: [f32::NEG_INFINITY; 3],
+        }
     }
 
     /// The grid of a cloud.
     pub fn from_cloud(cloud: &ColoredCloud, voxel_size_m: f32) -> Self {
         let mut g = Self::new(voxel_size_m);
-        g.slots.reserve(cloud.len() / 4);
+        g.slots.reserve(cloud.len() / 2);
         g.extend(cloud);
         g
     }
@@ -229,26 +282,56 @@ impl VoxelGrid {
         self.cloud.colors_rgb8[slot] = c;
     }
 
+    fn grow(&mut self, p: &[f32; 3]) {
+        self.lo = std::array::from_fn(|k| self.lo[k].min(p[k]));
+        self.hi = std::array::from_fn(|k| self.hi[k].max(p[k]));
+    }
+
     /// Adds one point.
     pub fn insert(&mut self, p: &[f32; 3], c: &[u8; 3]) {
+        self.grow(p);
         let slot = self.slot(voxel_key(p, self.inv));
         self.accum[slot].add(p, c);
         self.refresh(slot);
     }
 
-    /// Adds every point of a cloud.
+    /// Adds every point of a cloud (consecutive points in one voxel share one look-up; only
+    /// the voxels touched are re-averaged).
     pub fn extend(&mut self, cloud: &ColoredCloud) {
+        let fresh = self.accum.len();
+        let mut touched: Vec<u32> = Vec::new();
+        let mut last: Option<(u64, usize)> = None;
         for (p, c) in cloud.points_m.iter().zip(&cloud.colors_rgb8) {
-            let slot = self.slot(voxel_key(p, self.inv));
+            self.grow(p);
+            let key = voxel_key(p, self.inv);
+            let slot = match last {
+                Some((k, s)) if k == key => s,
+                _ => {
+                    let s = self.slot(key);
+                    if s < fresh {
+                        touched.push(s as u32);
+                    }
+                    last = Some((key, s));
+                    s
+                }
+            };
             self.accum[slot].add(p, c);
         }
-        for slot in 0..self.accum.len() {
+        // A slot touched twice is just re-averaged twice (cheaper than sorting them out).
+        for slot in touched {
+            self.refresh(slot as usize);
+        }
+        for slot in fresh..self.accum.len() {
             self.refresh(slot);
         }
     }
 
     /// Adds everything of another grid of the same voxel size (sums, so means stay exact).
     pub fn absorb(&mut self, other: &VoxelGrid) {
+        for k in 0..3 {
+            self.lo[k] = self.lo[k].min(other.lo[k]);
+            self.hi[k] = self.hi[k].max(other.hi[k]);
+        }
         for (key, &oslot) in &other.slots {
             let slot = self.slot(*key);
             self.accum[slot].merge(&other.accum[oslot as usize]);
@@ -267,7 +350,38 @@ impl VoxelGrid {
         if near(c) {
             return true;
         }
-        let r = ((radius_m * self.inv) - 1e-4).ceil().max(1.0) as i64;
+        let r_vox = radius_m * self.inv;
+        if r_vox <= 1.0 {
+            // Only the neighbour cells whose box comes within the radius of `q` can hold a
+            // mean that near (means lie inside their cells): usually a handful of the 26.
+            let o: [f32; 3] = std::array::from_fn(|k| q[k] * self.inv - c[k] as f32);
+            let gap = |k: usize, d: i64| match d {
+                -1 => o[k].max(0.0),
+                1 => (1.0 - o[k]).max(0.0),
+                _ => 0.0,
+            };
+            let r2_vox = r_vox * r_vox * (1.0 + 1e-4);
+            for dx in -1..=1i64 {
+                let gx = gap(0, dx);
+                if gx * gx > r2_vox {
+                    continue;
+                }
+                for dy in -1..=1i64 {
+                    let gy = gap(1, dy);
+                    if gx * gx + gy * gy > r2_vox {
+                        continue;
+                    }
+                    for dz in -1..=1i64 {
+                        let gz = gap(2, dz);
+                        if (dx, dy, dz) != (0, 0, 0) && gx * gx + gy * gy + gz * gz <= r2_vox && near([c[0] + dx, c[1] + dy, c[2] + dz]) {
+                            return true;
+                        }
+                    }
+                }
+            }
+            return false;
+        }
+        let r = (r_vox - 1e-4).ceil().max(1.0) as i64;
         for dx in -r..=r {
             for dy in -r..=r {
                 for dz in -r..=r {
@@ -280,12 +394,15 @@ impl VoxelGrid {
         false
     }
 
-    /// nnratio of `points` against this grid: the share with a voxel mean within `delta_nn_m`.
+    /// nnratio of `points` against this grid: the share with a voxel mean within `delta_nn_m`
+    /// (points outside the grid's box grown by `delta_nn_m` are rejected without a look-up).
     pub fn nnratio_of(&self, points: &[[f32; 3]], delta_nn_m: f32) -> f32 {
-        if points.is_empty() {
+        if points.is_empty() || self.cloud.is_empty() {
             return 0.0;
         }
-        points.iter().filter(|p| self.has_neighbour(p, delta_nn_m)).count() as f32 / points.len() as f32
+        let (lo, hi) = (self.lo, self.hi);
+        let inside = |p: &[f32; 3]| (0..3).all(|k| p[k] >= lo[k] - delta_nn_m && p[k] <= hi[k] + delta_nn_m);
+        points.iter().filter(|p| inside(p) && self.has_neighbour(p, delta_nn_m)).count() as f32 / points.len() as f32
     }
 }
 
@@ -372,23 +489,30 @@ pub fn nnratio(points_i: &[[f32; 3]], index_j: &PointIndex, delta_nn_m: f32) -> 
     near as f32 / points_i.len() as f32
 }
 
-/// Fixed-radius neighbour search over a static cloud: points bucketed into a hash of cubic
-/// cells (one sort), each cell knowing the index ranges of its 27 neighbour cells, so a query
-/// from one of the cloud's own points needs no hashing at all. For radii up to the cell size
-/// this beats a kd-tree on dense voxelised clouds (no tree descent, cache-friendly scans).
+/// Fixed-radius neighbour search over a static cloud: points sorted by cubic cell (one sort),
+/// each cell knowing the index ranges of its 27 neighbour cells, so a query from one of the
+/// cloud's own points needs no hashing at all. Cells are keyed x, then y, then z, so the three
+/// cells `(x', y', z-1..=z+1)` of one neighbour column are adjacent in the sorted order: a query
+/// scans at most 9 contiguous ranges. For radii up to the cell size this beats a kd-tree on dense
+/// voxelised clouds (no tree descent, cache-friendly scans).
 #[derive(Debug)]
 pub struct CellGrid {
     inv: f32,
     /// Points sorted by cell, with their original index.
     sorted: Vec<([f32; 3], u32)>,
-    /// Cell of each original point (index into `neighbour_spans`).
+    /// Cell of each original point.
     cell_of: Vec<u32>,
     /// Position of each original point in `sorted`.
     slot_of: Vec<u32>,
-    /// Per cell: range into `spans` of the (start, len) runs of its neighbour cells.
+    /// Per cell: range into `ranges` of its neighbour columns' `(start, end)` in `sorted`.
+    range_spans: Vec<(u32, u32)>,
+    ranges: Vec<(u32, u32)>,
+    /// Per cell: range into `neighbours` of its existing neighbour cells (itself included).
     neighbour_spans: Vec<(u32, u32)>,
-    spans: Vec<(u32, u32)>,
-    cells: VoxelMap<u32>,
+    neighbours: Vec<u32>,
+    /// Occupied cells' keys, ascending.
+    cell_keys: Vec<u64>,
+    /// Per cell: `(start, len)` in `sorted`.
     runs: Vec<(u32, u32)>,
 }
 
@@ -396,46 +520,116 @@ impl CellGrid {
     /// Buckets `points` into cells of `cell_m`.
     pub fn new(points: &[[f32; 3]], cell_m: f32) -> Self {
         let inv = 1.0 / cell_m;
-        let mut keyed: Vec<(u64, u32)> = points.iter().enumerate().map(|(i, p)| (voxel_key(p, inv), i as u32)).collect();
-        keyed.sort_unstable();
-        let mut cells = VoxelMap::default();
-        let mut runs: Vec<(u32, u32)> = Vec::new();
-        let mut cell_coords: Vec<[i64; 3]> = Vec::new();
-        let mut cell_of = vec![0u32; points.len()];
-        let mut start = 0usize;
-        while start < keyed.len() {
-            let key = keyed[start].0;
-            let mut end = start;
-            while end < keyed.len() && keyed[end].0 == key {
-                cell_of[keyed[end].1 as usize] = runs.len() as u32;
-                end += 1;
+        // Cells numbered as first seen (a small hash map), then ranked by key; points placed by a
+        // counting sort in index order: the order of sorting (key, index) pairs, in O(n).
+        let mut ids: VoxelMap<u32> = VoxelMap::default();
+        ids.reserve(points.len() / 4 + 1);
+        let mut first_keys: Vec<(u64, [i64; 3])> = Vec::new();
+        let mut id_of = Vec::with_capacity(points.len());
+        for p in points {
+            let c = voxel_coords(p, inv);
+            let key = pack_voxel(c);
+            let next = first_keys.len() as u32;
+            let id = *ids.entry(key).or_insert(next);
+            if id == next {
+                first_keys.push((key, c));
             }
-            cells.insert(key, runs.len() as u32);
-            runs.push((start as u32, (end - start) as u32));
-            cell_coords.push(voxel_coords(&points[keyed[start].1 as usize], inv));
-            start = end;
+            id_of.push(id);
         }
-        let mut neighbour_spans = Vec::with_capacity(runs.len());
-        let mut spans = Vec::with_capacity(runs.len() * 9);
-        for c in &cell_coords {
-            let first = spans.len() as u32;
-            for dx in -1..=1 {
-                for dy in -1..=1 {
-                    for dz in -1..=1 {
-                        if let Some(&k) = cells.get(&pack_voxel([c[0] + dx, c[1] + dy, c[2] + dz])) {
-                            spans.push(runs[k as usize]);
-                        }
-                    }
+        let n_cells = first_keys.len();
+        let mut order: Vec<u32> = (0..n_cells as u32).collect();
+        order.sort_unstable_by_key(|&c| first_keys[c as usize].0);
+        let mut rank = vec![0u32; n_cells];
+        for (r, &c) in order.iter().enumerate() {
+            rank[c as usize] = r as u32;
+        }
+        let cell_keys: Vec<u64> = order.iter().map(|&c| first_keys[c as usize].0).collect();
+        let cell_coords: Vec<[i64; 3]> = order.iter().map(|&c| first_keys[c as usize].1).collect();
+        let mut counts = vec![0u32; n_cells];
+        let cell_of: Vec<u32> = id_of.iter().map(|&id| rank[id as usize]).collect();
+        for &c in &cell_of {
+            counts[c as usize] += 1;
+        }
+        let mut runs: Vec<(u32, u32)> = Vec::with_capacity(n_cells);
+        let mut next_slot: Vec<u32> = Vec::with_capacity(n_cells);
+        let mut acc = 0u32;
+        for &n in &counts {
+            runs.push((acc, n));
+            next_slot.push(acc);
+            acc += n;
+        }
+        let mut sorted: Vec<([f32; 3], u32)> = vec![([0.0; 3], 0); points.len()];
+        let mut slot_of = vec![0u32; points.len()];
+        for (i, &c) in cell_of.iter().enumerate() {
+            let slot = next_slot[c as usize];
+            next_slot[c as usize] += 1;
+            sorted[slot as usize] = (points[i], i as u32);
+            slot_of[i] = slot;
+        }
+        // The cells (x+dx, y+dy, z-1..=z+1) of each neighbour column (dx, dy) of every cell, by
+        // one merge-like sweep with a cursor per column: the cells are sorted by key, and so are
+        // their columns' keys (packing is linear away from the clamped edges; a cursor that
+        // would move back restarts with a binary search).
+        const COLUMNS: [(i64, i64); 9] = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 0), (0, 1), (1, -1), (1, 0), (1, 1)];
+        let mut cursor = [0usize; 9];
+        let mut range_spans = Vec::with_capacity(n_cells);
+        let mut ranges = Vec::with_capacity(n_cells * 6);
+        let mut neighbour_spans = Vec::with_capacity(n_cells);
+        let mut neighbours = Vec::with_capacity(n_cells * 12);
+        for xyz in &cell_coords {
+            let (first_range, first_neighbour) = (ranges.len() as u32, neighbours.len() as u32);
+            for (col, &(dx, dy)) in COLUMNS.iter().enumerate() {
+                let lo = pack_voxel([xyz[0] + dx, xyz[1] + dy, xyz[2] - 1]);
+                let hi = pack_voxel([xyz[0] + dx, xyz[1] + dy, xyz[2] + 1]);
+                let mut j = cursor[col];
+                if j > 0 && cell_keys[j - 1] >= lo {
+                    j = cell_keys.partition_point(|&k| k < lo);
+                }
+                while j < n_cells && cell_keys[j] < lo {
+                    j += 1;
+                }
+                cursor[col] = j;
+                let mut k = j;
+                while k < n_cells && cell_keys[k] <= hi {
+                    neighbours.push(k as u32);
+                    k += 1;
+                }
+                if k > j {
+                    let (s0, _) = runs[j];
+                    let (s1, n1) = runs[k - 1];
+                    ranges.push((s0, s1 + n1));
                 }
             }
-            neighbour_spans.push((first, spans.len() as u32 - first));
+            range_spans.push((first_range, ranges.len() as u32 - first_range));
+            neighbour_spans.push((first_neighbour, neighbours.len() as u32 - first_neighbour));
         }
-        let mut slot_of = vec![0u32; points.len()];
-        for (slot, &(_, i)) in keyed.iter().enumerate() {
-            slot_of[i as usize] = slot as u32;
-        }
-        let sorted = keyed.iter().map(|&(_, i)| (points[i as usize], i)).collect();
-        Self { inv, sorted, cell_of, slot_of, neighbour_spans, spans, cells, runs }
+        Self { inv, sorted, cell_of, slot_of, range_spans, ranges, neighbour_spans, neighbours, cell_keys, runs }
+    }
+
+    /// The cell with `key`, if occupied (binary search).
+    fn cell_with_key(&self, key: u64) -> Option<usize> {
+        self.cell_keys.binary_search(&key).ok()
+    }
+
+    /// Number of occupied cells.
+    pub fn num_cells(&self) -> usize {
+        self.runs.len()
+    }
+
+    /// The cell of point `i` of the cloud.
+    pub fn cell_of(&self, i: usize) -> Option<usize> {
+        self.cell_of.get(i).map(|&c| c as usize)
+    }
+
+    /// The occupied cells next to `cell` (itself included).
+    pub fn neighbour_cells(&self, cell: usize) -> &[u32] {
+        let (first, n) = self.neighbour_spans[cell];
+        &self.neighbours[first as usize..(first + n) as usize]
+    }
+
+    /// Points in `cell`.
+    pub fn cell_len(&self, cell: usize) -> usize {
+        self.runs[cell].1 as usize
     }
 
     /// Indices of the points within `radius_m` (at most the cell size) of point `i` of the
@@ -447,9 +641,9 @@ impl CellGrid {
         };
         let q = self.sorted[slot as usize].0;
         let r2 = radius_m * radius_m;
-        let (first, n) = self.neighbour_spans[cell as usize];
-        for &(start, len) in &self.spans[first as usize..(first + n) as usize] {
-            for (p, j) in &self.sorted[start as usize..(start + len) as usize] {
+        let (first, n) = self.range_spans[cell as usize];
+        for &(start, end) in &self.ranges[first as usize..(first + n) as usize] {
+            for (p, j) in &self.sorted[start as usize..end as usize] {
                 if dist_sq(p, &q) <= r2 {
                     out.push(*j as usize);
                 }
@@ -466,8 +660,8 @@ impl CellGrid {
         for dx in -r..=r {
             for dy in -r..=r {
                 for dz in -r..=r {
-                    if let Some(&k) = self.cells.get(&pack_voxel([c[0] + dx, c[1] + dy, c[2] + dz])) {
-                        let (start, len) = self.runs[k as usize];
+                    if let Some(k) = self.cell_with_key(pack_voxel([c[0] + dx, c[1] + dy, c[2] + dz])) {
+                        let (start, len) = self.runs[k];
                         for (p, j) in &self.sorted[start as usize..(start + len) as usize] {
                             if dist_sq(p, q) <= r2 {
                                 out.push(*j as usize);
@@ -489,6 +683,11 @@ pub fn dbscan_largest_cluster(points: &[[f32; 3]], eps_m: f32, min_points: usize
 }
 
 /// [`dbscan_largest_cluster`] with an explicit neighbour backend.
+///
+/// With the cell grid, a point taken from the expansion stack is not queried at all when every
+/// point of its 27 neighbour cells already belongs to a cluster: the query could claim nothing
+/// (the clusters are exactly those of the plain algorithm). On dense surfaces most points are
+/// such interior points once their surroundings are claimed.
 pub fn dbscan_largest_cluster_with(points: &[[f32; 3]], eps_m: f32, min_points: usize, backend: NnBackend) -> Vec<usize> {
     const UNVISITED: u32 = u32::MAX;
     const NOISE: u32 = u32::MAX - 1;
@@ -508,6 +707,19 @@ pub fn dbscan_largest_cluster_with(points: &[[f32; 3]], eps_m: f32, min_points: 
         Neighbours::Grid(g) => g.within_point(i, eps_m, out),
         Neighbours::Tree(t) => t.within(&points[i], eps_m, out),
     };
+    // Per cell: points not yet in a cluster (unvisited or noise); grid backend only.
+    let mut unclaimed: Vec<u32> = match &index {
+        Neighbours::Grid(g) => (0..g.num_cells()).map(|c| g.cell_len(c) as u32).collect(),
+        Neighbours::Tree(_) => Vec::new(),
+    };
+    let cell_of = |i: usize| match &index {
+        Neighbours::Grid(g) => g.cell_of(i),
+        Neighbours::Tree(_) => None,
+    };
+    let all_claimed_around = |i: usize, unclaimed: &[u32]| match (&index, cell_of(i)) {
+        (Neighbours::Grid(g), Some(c)) => g.neighbour_cells(c).iter().all(|&k| unclaimed[k as usize] == 0),
+        _ => false,
+    };
     let mut label = vec![UNVISITED; n];
     let mut sizes: Vec<usize> = Vec::new();
     let mut neigh = Vec::new();
@@ -523,25 +735,35 @@ pub fn dbscan_largest_cluster_with(points: &[[f32; 3]], eps_m: f32, min_points: 
         }
         let cluster = sizes.len() as u32;
         sizes.push(0);
-        label[start] = cluster;
         // Every point is claimed when first reached, so it is queued at most once.
-        let claim = |neigh: &[usize], label: &mut [u32], stack: &mut Vec<usize>| {
-            for &r in neigh {
-                match label[r] {
-                    UNVISITED => {
-                        label[r] = cluster;
-                        stack.push(r);
-                    }
-                    NOISE => label[r] = cluster, // border point: joins, does not expand
-                    _ => {}
-                }
+        let claim = |r: usize, label: &mut [u32], unclaimed: &mut [u32], stack: &mut Vec<usize>| {
+            match label[r] {
+                UNVISITED => stack.push(r),
+                NOISE => {} // border point: joins, does not expand
+                _ => return,
+            }
+            label[r] = cluster;
+            if let Some(c) = cell_of(r) {
+                unclaimed[c] -= 1;
             }
         };
-        claim(&neigh, &mut label, &mut stack);
+        // The start point itself: claimed, not queued (its neighbours are known).
+        if let Some(c) = cell_of(start) {
+            unclaimed[c] -= 1;
+        }
+        label[start] = cluster;
+        for &r in &neigh {
+            claim(r, &mut label, &mut unclaimed, &mut stack);
+        }
         while let Some(q) = stack.pop() {
+            if all_claimed_around(q, &unclaimed) {
+                continue;
+            }
             within(q, &mut neigh);
             if neigh.len() >= min_points {
-                claim(&neigh, &mut label, &mut stack);
+                for &r in &neigh {
+                    claim(r, &mut label, &mut unclaimed, &mut stack);
+                }
             }
         }
     }
@@ -781,6 +1003,77 @@ mod tests {
         // Radius larger than a voxel: neighbours two cells away are found.
         assert!(ga.has_neighbour(&[a[0][0] - 0.045, a[0][1], a[0][2]], 0.05));
         assert!(!ga.has_neighbour(&[a[0][0] - 0.06, a[0][1], a[0][2]], 0.05));
+    }
+
+    /// A deterministic pseudo-random cloud: two noisy surfaces (a floor patch and a curved
+    /// wall), a separate small blob, and scattered noise.
+    fn irregular_cloud(seed: u64) -> Vec<[f32; 3]> {
+        let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        let mut rnd = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((state >> 33) as f32) / (1u64 << 31) as f32
+        };
+        let mut pts = Vec::new();
+        for _ in 0..1500 {
+            pts.push([rnd() * 0.8, rnd() * 0.6, 0.01 * rnd()]);
+        }
+        for _ in 0..1200 {
+            let a = rnd() * 1.5;
+            pts.push([0.9 + 0.3 * a.cos(), 0.3 * a.sin(), rnd() * 0.7]);
+        }
+        for _ in 0..80 {
+            pts.push([2.0 + 0.05 * rnd(), 2.0 + 0.05 * rnd(), 0.05 * rnd()]);
+        }
+        for _ in 0..60 {
+            pts.push([-1.0 + 4.0 * rnd(), -1.0 + 4.0 * rnd(), 2.0 * rnd()]);
+        }
+        pts
+    }
+
+    #[test]
+    fn grid_dbscan_and_neighbours_equal_the_kd_tree_on_irregular_clouds() {
+        for seed in 1..4 {
+            let pts = irregular_cloud(seed);
+            for (eps, min_pts) in [(0.075, 10), (0.04, 5), (0.12, 25)] {
+                let grid = dbscan_largest_cluster_with(&pts, eps, min_pts, NnBackend::VoxelHash);
+                let tree = dbscan_largest_cluster_with(&pts, eps, min_pts, NnBackend::KdTree);
+                assert!(!grid.is_empty(), "seed {seed} eps {eps}");
+                assert_eq!(grid, tree, "seed {seed} eps {eps} min {min_pts}");
+            }
+            let cells = CellGrid::new(&pts, 0.075);
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            for i in (0..pts.len()).step_by(13) {
+                cells.within_point(i, 0.075, &mut a);
+                a.sort_unstable();
+                b.clear();
+                b.extend((0..pts.len()).filter(|&j| dist_sq(&pts[i], &pts[j]) <= 0.075 * 0.075));
+                assert_eq!(a, b, "seed {seed} point {i}");
+            }
+        }
+    }
+
+    #[test]
+    fn voxel_grid_neighbour_test_equals_brute_force() {
+        let pts = irregular_cloud(7);
+        let cloud = ColoredCloud { points_m: pts.clone(), colors_rgb8: vec![[0; 3]; pts.len()] };
+        let g = VoxelGrid::from_cloud(&cloud, 0.025);
+        let means = &g.cloud().points_m;
+        let queries = irregular_cloud(8);
+        for r in [0.01f32, 0.025, 0.04] {
+            for q in queries.iter().step_by(3) {
+                let brute = means.iter().any(|m| dist_sq(m, q) <= r * r);
+                assert_eq!(g.has_neighbour(q, r), brute, "r {r} q {q:?}");
+            }
+            let brute = queries.iter().filter(|q| means.iter().any(|m| dist_sq(m, q) <= r * r)).count() as f32 / queries.len() as f32;
+            assert!((g.nnratio_of(&queries, r) - brute).abs() < 1e-6, "r {r}");
+        }
+    }
+
+    #[test]
+    fn fast_floor_equals_floor() {
+        for x in [-2.5f32, -2.0, -1e-7, -0.0, 0.0, 1e-7, 0.999_999_9, 1.0, 3.5, 1e10, -1e10, f32::INFINITY, f32::NEG_INFINITY, f32::NAN] {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+        }
     }
 
     #[test]

@@ -19,6 +19,19 @@ pub enum NnBackend {
     BruteForce,
 }
 
+/// Parameters of the online `map_builder` node itself (not of the fusion), which share the
+/// `map_builder: ros__parameters:` block of `params/map_builder.yaml` with [`FusionParams`].
+pub const NODE_PARAMS: &[&str] = &[
+    "map_path",
+    "perception_params_file",
+    "fusion_params_file",
+    "iceoryx_service",
+    "ground_truth",
+    "save_every_frames",
+    "service_mapping",
+    "label_wait_frames",
+];
+
 /// Every threshold of the 3D instance fusion; units are in the names.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -36,6 +49,10 @@ pub struct FusionParams {
     pub mask_sample_spacing_frac: f32,
     /// Detections with a lower score are ignored.
     pub min_score: f32,
+    /// A detector box lying at least this share inside a larger box of the same label in the same
+    /// frame is a part of that object (box-in-box, which IoU-based NMS keeps) and is dropped;
+    /// ground-truth detections are never dropped (0 = off; 0..1).
+    pub part_box_containment_min: f32,
     /// Labels that are scene structure, not objects; their detections are dropped (case-insensitive).
     pub background_classes: Vec<String>,
     /// DBSCAN neighbourhood radius, m.
@@ -58,6 +75,13 @@ pub struct FusionParams {
     pub obj_min_points: usize,
     /// Instances fused from fewer detections are dropped at refinement.
     pub obj_min_detections: u32,
+    /// Instances detected in fewer than this share of the frames that had them in view (since
+    /// their first detection) are dropped by the final refinement: a detector's consistent false
+    /// positive is seen often and detected rarely (0 = off; 0..1).
+    pub obj_min_detection_rate: f32,
+    /// A point of an instance is in view in a frame when it projects into the image onto a
+    /// measured depth within this of its own, m (a quarter of its points: the instance is in view).
+    pub visibility_depth_tolerance_m: f32,
     /// Periodic refinement spares instances seen within this many frames (the final one spares none).
     pub filter_grace_frames: usize,
     /// Voxel size of the scene cloud kept for the occupancy grid, m.
@@ -66,6 +90,12 @@ pub struct FusionParams {
     pub scene_pixel_stride: usize,
     /// Nearest-neighbour backend of nnratio (`voxel_hash`, `kd_tree`; `brute_force` only for benchmarks).
     pub nn_backend: NnBackend,
+    /// Object points less than this above the estimated floor are dropped before voxelisation, m
+    /// (box-and-depth masks hold the floor around an object's feet; 0 = keep them).
+    pub floor_clearance_m: f32,
+    /// The floor is the lowest 3 cm slab of the scene samples (map frame, z up) holding at least
+    /// this share of them and lying below the camera (0..1).
+    pub floor_min_share: f32,
 }
 
 impl Default for FusionParams {
@@ -77,6 +107,7 @@ impl Default for FusionParams {
             min_mask_area_px: 100,
             mask_sample_spacing_frac: 0.5,
             min_score: 0.0,
+            part_box_containment_min: 0.6,
             background_classes: ["wall", "floor", "ceiling"].map(String::from).to_vec(),
             dbscan_eps_m: 0.075,
             dbscan_min_points: 10,
@@ -88,10 +119,14 @@ impl Default for FusionParams {
             merge_semantic_min: 0.9,
             obj_min_points: 50,
             obj_min_detections: 2,
+            obj_min_detection_rate: 0.1,
+            visibility_depth_tolerance_m: 0.05,
             filter_grace_frames: 25,
             scene_voxel_size_m: 0.05,
             scene_pixel_stride: 4,
             nn_backend: NnBackend::VoxelHash,
+            floor_clearance_m: 0.025,
+            floor_min_share: 0.05,
         }
     }
 }
@@ -137,11 +172,20 @@ impl FusionParams {
             .and_then(|n| n.get("ros__parameters"))
             .cloned()
             .unwrap_or(serde_yaml::Value::Mapping(Default::default()));
+        Self::from_block(block, path_for_errors)
+    }
+
+    /// Parses the contents of a `ros__parameters:` block (a mapping; e.g. a node's merged
+    /// parameters): missing keys keep their defaults, unknown keys other than [`NODE_PARAMS`]
+    /// are logged and ignored.
+    pub fn from_block(block: serde_yaml::Value, path_for_errors: &str) -> Result<Self, ParamsError> {
+        let yaml_err = |reason: String| ParamsError::Yaml { path: path_for_errors.to_string(), reason };
         if let (serde_yaml::Value::Mapping(given), Ok(serde_yaml::Value::Mapping(known))) =
             (&block, serde_yaml::to_value(Self::default()))
         {
             for key in given.keys() {
-                if !known.contains_key(key) {
+                let node_key = key.as_str().is_some_and(|k| NODE_PARAMS.contains(&k));
+                if !known.contains_key(key) && !node_key {
                     tracing::warn!(?key, file = path_for_errors, "unknown map_builder parameter ignored");
                 }
             }
@@ -189,6 +233,21 @@ impl FusionParams {
         if !(0.0..=1.0).contains(&self.mask_sample_spacing_frac) {
             return bad("mask_sample_spacing_frac", "must be in 0..1");
         }
+        if !(0.0..=1.0).contains(&self.part_box_containment_min) {
+            return bad("part_box_containment_min", "must be in 0..1");
+        }
+        if !(0.0..=1.0).contains(&self.obj_min_detection_rate) {
+            return bad("obj_min_detection_rate", "must be in 0..1");
+        }
+        if !positive(self.visibility_depth_tolerance_m) {
+            return bad("visibility_depth_tolerance_m", "must be > 0");
+        }
+        if !(self.floor_clearance_m.is_finite() && self.floor_clearance_m >= 0.0) {
+            return bad("floor_clearance_m", "must be >= 0");
+        }
+        if !(self.floor_min_share > 0.0 && self.floor_min_share <= 1.0) {
+            return bad("floor_min_share", "must be in (0, 1]");
+        }
         if self.scene_pixel_stride == 0 {
             return bad("scene_pixel_stride", "must be >= 1");
         }
@@ -213,6 +272,26 @@ mod tests {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../params/map_builder.yaml");
         let loaded = FusionParams::load(&path).unwrap();
         assert_eq!(loaded, FusionParams::default());
+    }
+
+    #[test]
+    fn shipped_params_file_lists_every_node_key_and_nothing_unknown() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../params/map_builder.yaml");
+        let root: serde_yaml::Value = serde_yaml::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        let block = root["map_builder"]["ros__parameters"].as_mapping().unwrap().clone();
+        let serde_yaml::Value::Mapping(fusion) = serde_yaml::to_value(FusionParams::default()).unwrap() else { panic!("not a mapping") };
+        for key in block.keys() {
+            let k = key.as_str().unwrap();
+            assert!(fusion.contains_key(key) || NODE_PARAMS.contains(&k), "{k} is neither a fusion nor a node parameter");
+        }
+        for k in NODE_PARAMS {
+            assert!(block.contains_key(*k), "node parameter {k} missing from params/map_builder.yaml");
+        }
+        for key in fusion.keys() {
+            assert!(block.contains_key(key), "fusion parameter {key:?} missing from params/map_builder.yaml");
+        }
+        // The node's block parses as the fusion's (node keys are not fusion parameters).
+        assert_eq!(FusionParams::from_block(serde_yaml::Value::Mapping(block), "x").unwrap(), FusionParams::default());
     }
 
     #[test]
