@@ -24,7 +24,8 @@ use o3dsim_kit::nav2::Nav2Client;
 use o3dsim_kit::node::NodeCtx;
 use o3dsim_kit::qos;
 use o3dsim_msgs::map::Map;
-use o3dsim_msgs::{NavigateToPoseGoal, PoseStamped, StringMsg, TFMessage};
+use o3dsim_msgs::{NavigateToPoseGoal, PoseStamped, StringMsg};
+use rgbd_ingest::node::TfListener;
 use rgbd_ingest::tf::RobotPose;
 use ros2_client::action::{GoalId, GoalStatusEnum};
 use ros2_client::RmwRequestId;
@@ -146,8 +147,7 @@ fn main() -> anyhow::Result<()> {
 
     let mut robot = RobotPose::new(&params.map_frame, &params.robot_frame, (!params.use_tf_start).then_some(params.start_pose));
     let requests = ctx.subscription::<StringMsg>("/o3dsim/goal_request", qos::reliable())?;
-    let tf_sub = ctx.subscription::<TFMessage>("/tf", qos::reliable_depth(100))?;
-    let tf_static_sub = ctx.subscription::<TFMessage>("/tf_static", qos::latched().history(ros2_client::qos::History::KeepLast { depth: 100 }))?;
+    let tf = TfListener::new(&mut ctx)?;
     let goal_pub = if use_topic { Some(ctx.publisher::<PoseStamped>("/goal_pose", qos::reliable())?) } else { None };
     let nav2 = if use_action {
         let client = Nav2Client::create(&mut ctx, &nav2_action, &nav2_distro, mapping).context("NavigateToPose client")?;
@@ -161,12 +161,7 @@ fn main() -> anyhow::Result<()> {
     let mut active: Option<ActiveGoal> = None;
     while !ctx.shutdown().requested() {
         let mut idle = true;
-        while let Ok(Some((m, _))) = tf_static_sub.take() {
-            robot.insert(&m, true);
-        }
-        while let Ok(Some((m, _))) = tf_sub.take() {
-            robot.insert(&m, false);
-        }
+        tf.drain_into(&mut robot);
         match requests.take() {
             Ok(Some((msg, _))) => {
                 idle = false;

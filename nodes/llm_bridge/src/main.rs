@@ -40,7 +40,8 @@ use o3dsim_kit::nav2::Nav2Client;
 use o3dsim_kit::node::{NodeCtx, Publisher};
 use o3dsim_kit::qos;
 use o3dsim_msgs::map::Map;
-use o3dsim_msgs::{CommandStatus, Header, NavigateToPoseGoal, PoseStamped, StringMsg, TFMessage};
+use o3dsim_msgs::{CommandStatus, Header, NavigateToPoseGoal, PoseStamped, StringMsg};
+use rgbd_ingest::node::TfListener;
 use rgbd_ingest::tf::RobotPose;
 use ros2_client::action::GoalStatusEnum;
 use tracing::{debug, error, info, warn};
@@ -341,8 +342,7 @@ fn main() -> anyhow::Result<()> {
 
     let commands = ctx.subscription::<StringMsg>("/o3dsim/command", qos::reliable())?;
     let status_pub = ctx.publisher::<CommandStatus>("/o3dsim/command_status", qos::reliable())?;
-    let tf_sub = ctx.subscription::<TFMessage>("/tf", qos::reliable_depth(100))?;
-    let tf_static_sub = ctx.subscription::<TFMessage>("/tf_static", qos::latched().history(ros2_client::qos::History::KeepLast { depth: 100 }))?;
+    let tf = TfListener::new(&mut ctx)?;
     let goal_pub = if use_topic { Some(ctx.publisher::<PoseStamped>("/goal_pose", qos::reliable())?) } else { None };
     let action = if use_action {
         let client = Nav2Client::create(&mut ctx, &nav2_action, &nav2_distro, mapping).context("NavigateToPose client")?;
@@ -365,12 +365,7 @@ fn main() -> anyhow::Result<()> {
     let mut next_id: u64 = 1;
     while !ctx.shutdown().requested() {
         let mut idle = true;
-        while let Ok(Some((m, _))) = tf_static_sub.take() {
-            robot.insert(&m, true);
-        }
-        while let Ok(Some((m, _))) = tf_sub.take() {
-            robot.insert(&m, false);
-        }
+        tf.drain_into(&mut robot);
         match commands.take() {
             Ok(Some((msg, _))) => {
                 idle = false;
