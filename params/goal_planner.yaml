@@ -26,6 +26,7 @@ goal_planner:
       hole_fill_iterations: 1      # [passes] unknown cells surrounded by free cells become free
       hole_fill_min_free_neighbors: 5  # [cells, of 8] free neighbours needed to fill a hole
       max_cells: 50000000          # [cells] refuse larger grids (far outlier points)
+      max_extent_m: 200.0          # [m] grid side at most this around the cloud's median (outlier points skipped, not stretching it)
     planner:
       standoff_m: 0.0              # [m] go_to: minimum goal distance from the object's footprint
       near_standoff_m: 0.5         # [m] go_near: minimum goal distance from the object's footprint

@@ -5,6 +5,7 @@ map_builder:
   ros__parameters:
     # The online node (`map_builder --ros-args --params-file params/map_builder.yaml`):
     map_path: map.o3dsim         # map file written on SIGINT/SIGTERM, every save_every_frames, and on empty save requests
+    maps_dir: ""                 # the only folder ~/save and ~/save_map may name files in ("" = folder of map_path); no '..', no symlinks
     perception_params_file: params/perception.yaml  # perception roles and models (relative: to the working directory)
     fusion_params_file: ""       # another file's fusion keys instead of this node's own ("" = the keys below)
     iceoryx_service: o3dsim/rgbd_frames  # iceoryx2 service of posed frames (rgbd_ingest's iceoryx_service)

@@ -4,6 +4,8 @@ map_server:
   ros__parameters:
     service_mapping: enhanced      # [enhanced|cyclone|basic] request/reply wire mapping of ~/load_map (enhanced = rmw_fastrtps/rmw_cyclonedds)
     map_path: ""                   # [path] .o3dsim file to load at start (reloaded on request; a corrupt file keeps the old map)
+    maps_dir: ""                   # [path] the only folder ~/load_map may name files in ("" = folder of map_path, else the working dir)
+    max_map_bytes: 1073741824      # [bytes] largest map file a load request reads (a wrong name cannot exhaust memory)
     frame_id: map                  # [frame] frame of every published message
     publish_inflated_grid: false   # [bool] publish the robot-radius-inflated grid (false: raw grid for Nav2)
     markers:
@@ -26,3 +28,4 @@ map_server:
       hole_fill_iterations: 1      # [passes] unknown cells surrounded by free cells become free
       hole_fill_min_free_neighbors: 5  # [cells, of 8] free neighbours needed to fill a hole
       max_cells: 50000000          # [cells] refuse larger grids
+      max_extent_m: 200.0          # [m] grid side at most this around the cloud's median (outlier points skipped, not stretching it)

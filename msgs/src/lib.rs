@@ -5,6 +5,7 @@
 //! bag writers can emit `ros2msg` schemas that Foxglove and `ros2 bag` decode.
 
 pub mod cdr;
+pub mod files;
 pub mod frame;
 pub mod map;
 pub mod ros;

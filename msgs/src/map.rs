@@ -111,6 +111,45 @@ pub enum MapFileError {
         /// Encoder message.
         reason: String,
     },
+    /// The target or source was refused by the file rules (not a regular file, an input, too
+    /// large, outside the maps folder).
+    #[error(transparent)]
+    File(crate::files::FileError),
+}
+
+impl From<crate::files::FileError> for MapFileError {
+    fn from(e: crate::files::FileError) -> Self {
+        match e {
+            crate::files::FileError::Io { path, source } => MapFileError::Io { path, source },
+            other => MapFileError::File(other),
+        }
+    }
+}
+
+/// Largest map file [`MapFile::load`] reads (bytes): far above any room map, small enough that a
+/// wrong path cannot exhaust memory.
+pub const MAX_MAP_FILE_BYTES: u64 = 1 << 30;
+
+impl MapFileError {
+    /// What went wrong in a few words, without paths or file content: for replies to remote
+    /// requesters (a DDS `load_map` call must not learn the bytes of a file it named).
+    pub fn reply_reason(&self, name: &str) -> String {
+        match self {
+            MapFileError::Io { source, .. } => {
+                crate::files::FileError::Io { path: PathBuf::new(), source: std::io::Error::new(source.kind(), "") }
+                    .reply_reason(name)
+            }
+            MapFileError::BadMagic { .. } => format!("'{name}' is not an o3dsim map file"),
+            MapFileError::UnsupportedVersion { major, minor, .. } => {
+                format!("'{name}' has map format {major}.{minor}, this reader supports {FORMAT_MAJOR}.x")
+            }
+            MapFileError::Truncated { .. } => format!("'{name}' is a truncated map file"),
+            MapFileError::ChecksumMismatch { .. } => format!("'{name}' is corrupt (checksum mismatch)"),
+            MapFileError::Malformed { section, .. } => format!("'{name}' is corrupt (section {section})"),
+            MapFileError::Encode { section, .. } => format!("map section {section} could not be encoded"),
+            MapFileError::File(e) => e.reply_reason(name),
+        }
+    }
 }
 
 /// A model whose outputs went into the map (detector, embedders), so consumers can check that
@@ -490,30 +529,27 @@ impl Map {
     /// Reads and fully validates a map file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, MapFileError> {
         let path = path.as_ref();
-        let bytes = std::fs::read(path).map_err(io_err(path))?;
+        let bytes = crate::files::read_regular(path, MAX_MAP_FILE_BYTES)?;
         Self::from_bytes(&bytes, path)
     }
 
     /// Writes the map atomically: a temporary file in the same directory, fsync, rename over
-    /// `path`, then fsync of the directory, so readers never see a half-written map.
+    /// `path`, then fsync of the directory, so readers never see a half-written map. The target
+    /// must be absent or a regular file (a symlink, device or FIFO is refused, not replaced).
     pub fn save_atomic(&self, path: impl AsRef<Path>) -> Result<(), MapFileError> {
+        self.save_atomic_checked(path, &[])
+    }
+
+    /// [`save_atomic`](Self::save_atomic), also refusing a target that is one of `inputs`
+    /// (`map build X -o X` must not replace the bag it reads).
+    pub fn save_atomic_checked(&self, path: impl AsRef<Path>, inputs: &[&Path]) -> Result<(), MapFileError> {
         let path = path.as_ref();
         let bytes = self.to_bytes(path)?;
-        let dir = match path.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
-        let mut tmp = tempfile::Builder::new().prefix(".o3dsim-").suffix(".tmp").tempfile_in(&dir).map_err(io_err(path))?;
-        tmp.write_all(&bytes).map_err(io_err(path))?;
-        tmp.as_file().sync_all().map_err(io_err(path))?;
-        // tempfile creates 0600; a map is shared data: 0644.
-        let mode = <std::fs::Permissions as std::os::unix::fs::PermissionsExt>::from_mode(0o644);
-        std::fs::set_permissions(tmp.path(), mode).map_err(io_err(path))?;
-        tmp.persist(path).map_err(|e| MapFileError::Io { path: path.to_path_buf(), source: e.error })?;
-        // Make the rename durable; directories cannot be synced on every platform, so best effort.
-        if let Ok(d) = std::fs::File::open(&dir) {
-            let _ = d.sync_all();
-        }
+        let tmp = crate::files::AtomicFile::create(path, inputs, ".o3dsim-", ".tmp")?;
+        let mut file = tmp.reopen()?;
+        file.write_all(&bytes).map_err(io_err(path))?;
+        // A map is shared data: 0644.
+        tmp.commit(0o644)?;
         Ok(())
     }
 

@@ -38,6 +38,8 @@ pub struct GridStats {
     pub points_total: usize,
     /// Points skipped because a coordinate was NaN or infinite.
     pub points_non_finite: usize,
+    /// Finite points skipped because they lie beyond `max_extent_m / 2` of the cloud's median.
+    pub points_outlier: usize,
     /// Points classified as floor.
     pub points_floor: usize,
     /// Points in the obstacle height band.
@@ -72,6 +74,19 @@ pub struct Grid {
     stats: GridStats,
 }
 
+/// Median x and y of the points (None when there are none): the centre the grid's extent is
+/// bounded around.
+fn median_xy<'a>(points_m: impl Iterator<Item = &'a [f32; 3]>) -> Option<[f64; 2]> {
+    let (mut xs, mut ys): (Vec<f32>, Vec<f32>) = points_m.map(|p| (p[0], p[1])).unzip();
+    if xs.is_empty() {
+        return None;
+    }
+    let mid = xs.len() / 2;
+    let (_, x, _) = xs.select_nth_unstable_by(mid, f32::total_cmp);
+    let (_, y, _) = ys.select_nth_unstable_by(mid, f32::total_cmp);
+    Some([f64::from(*x), f64::from(*y)])
+}
+
 impl Grid {
     /// Builds the grid from the scene cloud (map frame, z up): floor-band points make cells free,
     /// obstacle-band points make them occupied, NaN points are skipped and counted.
@@ -82,12 +97,23 @@ impl Grid {
         }
         let finite = |p: &[f32; 3]| p.iter().all(|v| v.is_finite());
         let mut stats = GridStats { points_total: points_m.len(), ..GridStats::default() };
+        stats.points_non_finite = points_m.iter().filter(|p| !finite(p)).count();
+        // The grid spans at most max_extent_m around the median of the cloud, so one outlier
+        // (a bad pose at x = 1e30) cannot stretch it; every cast below is of a bounded value.
+        let centre_xy = median_xy(points_m.iter().filter(|p| finite(p)));
+        let half_m = params.max_extent_m / 2.0;
+        let inside = |p: &[f32; 3]| {
+            finite(p) && centre_xy.is_some_and(|c| (0..2).all(|k| (f64::from(p[k]) - c[k]).abs() <= half_m))
+        };
         let mut min_xy = [f64::INFINITY; 2];
         let mut max_xy = [f64::NEG_INFINITY; 2];
         let mut zs: Vec<f32> = Vec::with_capacity(if params.estimate_floor { points_m.len() } else { 0 });
         for p in points_m {
             if !finite(p) {
-                stats.points_non_finite += 1;
+                continue;
+            }
+            if !inside(p) {
+                stats.points_outlier += 1;
                 continue;
             }
             for k in 0..2 {
@@ -105,6 +131,14 @@ impl Grid {
         if stats.points_non_finite > 0 {
             warn!(skipped = stats.points_non_finite, total = stats.points_total, "skipping non-finite map points");
         }
+        if stats.points_outlier > 0 {
+            warn!(
+                skipped = stats.points_outlier,
+                total = stats.points_total,
+                max_extent_m = params.max_extent_m,
+                "skipping map points far outside the room (beyond max_extent_m / 2 of the median)"
+            );
+        }
         let floor_z_m = if params.estimate_floor {
             let idx = ((params.floor_percentile / 100.0) * (zs.len() - 1) as f64).round() as usize;
             let idx = idx.min(zs.len() - 1);
@@ -120,18 +154,23 @@ impl Grid {
         // the YAML origin reads -0.6 rather than -0.6000000000000001.
         let snap = |v: f64| ((v / res).floor() * res * 1e6).round() / 1e6;
         let origin_xy_m = [snap(min_xy[0] - params.padding_m), snap(min_xy[1] - params.padding_m)];
-        let w = (((max_xy[0] + params.padding_m - origin_xy_m[0]) / res).floor() as u64 + 1).max(1);
-        let h = (((max_xy[1] + params.padding_m - origin_xy_m[1]) / res).floor() as u64 + 1).max(1);
-        if w.saturating_mul(h) > params.max_cells || w > u64::from(u32::MAX) || h > u64::from(u32::MAX) {
+        // Bounded by (max_extent_m + 2 padding_m) / res + 2, finite: the casts cannot saturate.
+        let cells_along = |k: usize| ((max_xy[k] + params.padding_m - origin_xy_m[k]) / res).floor().max(0.0) + 1.0;
+        let (w_f, h_f) = (cells_along(0), cells_along(1));
+        if !(w_f.is_finite() && h_f.is_finite()) || w_f > f64::from(u32::MAX) || h_f > f64::from(u32::MAX) {
+            return Err(PlanError::GridTooLarge { width_cells: u64::MAX, height_cells: u64::MAX, max_cells: params.max_cells });
+        }
+        let (w, h) = (w_f as u64, h_f as u64);
+        if w.saturating_mul(h) > params.max_cells {
             return Err(PlanError::GridTooLarge { width_cells: w, height_cells: h, max_cells: params.max_cells });
         }
         let (wu, hu) = (w as usize, h as usize);
         let mut floor_count = vec![0u16; wu * hu];
         let mut obstacle_count = vec![0u16; wu * hu];
         let (band_lo, band_hi) = (floor_z_m + params.obstacle_min_height_m, floor_z_m + params.obstacle_max_height_m);
-        for p in points_m.iter().filter(|p| finite(p)) {
-            let col = (((f64::from(p[0]) - origin_xy_m[0]) / res).floor() as usize).min(wu - 1);
-            let row = (((f64::from(p[1]) - origin_xy_m[1]) / res).floor() as usize).min(hu - 1);
+        for p in points_m.iter().filter(|p| inside(p)) {
+            let col = (((f64::from(p[0]) - origin_xy_m[0]) / res).floor().max(0.0) as usize).min(wu - 1);
+            let row = (((f64::from(p[1]) - origin_xy_m[1]) / res).floor().max(0.0) as usize).min(hu - 1);
             let i = row * wu + col;
             let z = f64::from(p[2]);
             if (z - floor_z_m).abs() <= params.floor_tolerance_m {

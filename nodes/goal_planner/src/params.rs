@@ -34,6 +34,9 @@ pub struct GridParams {
     pub hole_fill_min_free_neighbors: u32,
     /// Upper bound on width x height (guards against far outlier points).
     pub max_cells: u64,
+    /// Largest side of the grid, m: points farther than half of it from the cloud's median
+    /// (a bad pose, a depth outlier) are left out of the grid instead of stretching it.
+    pub max_extent_m: f64,
 }
 
 impl Default for GridParams {
@@ -52,6 +55,7 @@ impl Default for GridParams {
             hole_fill_iterations: 1,
             hole_fill_min_free_neighbors: 5,
             max_cells: 50_000_000,
+            max_extent_m: 200.0,
         }
     }
 }
@@ -62,6 +66,12 @@ impl GridParams {
         let bad = |m: &str| Err(PlanError::InvalidParam(m.to_string()));
         if !(self.resolution_m.is_finite() && self.resolution_m > 0.0) {
             return bad("resolution_m must be > 0");
+        }
+        if !(self.max_extent_m.is_finite() && self.max_extent_m >= self.resolution_m) {
+            return bad("max_extent_m must be finite and at least resolution_m");
+        }
+        if !(self.padding_m.is_finite() && self.padding_m >= 0.0 && self.padding_m <= self.max_extent_m) {
+            return bad("padding_m must be in 0..=max_extent_m");
         }
         if !(0.0..=100.0).contains(&self.floor_percentile) {
             return bad("floor_percentile must be in 0..100");

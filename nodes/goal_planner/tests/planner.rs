@@ -259,8 +259,25 @@ fn nan_points_are_skipped_or_rejected() {
         Grid::from_points(&pts, &GridParams { resolution_m: 0.0, ..GridParams::default() }),
         Err(PlanError::InvalidParam(_))
     ));
-    let far = vec![[0.0f32, 0.0, 0.0], [1.0e5, 1.0e5, 0.0]];
-    assert!(matches!(Grid::from_points(&far, &GridParams::default()), Err(PlanError::GridTooLarge { .. })));
+    let far = vec![[0.0f32, 0.0, 0.0], [1.0e5, 1.0e5, 0.0], [1.0e5, 0.0, 0.0]];
+    let wide = GridParams { max_extent_m: 1.0e6, ..GridParams::default() };
+    assert!(matches!(Grid::from_points(&far, &wide), Err(PlanError::GridTooLarge { .. })));
+}
+
+#[test]
+fn an_outlier_point_does_not_stretch_or_collapse_the_grid() {
+    // One bad pose (x = 1e30) used to saturate the cell count, wrap to 0 and give a 1-cell grid.
+    let clean = Grid::from_points(&floor(2.0, 2.0), &exact_params(0.0)).unwrap();
+    for outlier in [[1.0e30f32, 0.0, 0.5], [-1.0e30, 1.0e30, 0.0], [3.0e38, -3.0e38, 1.0], [500.0, 1.0, 0.5]] {
+        let mut pts = floor(2.0, 2.0);
+        pts.push(outlier);
+        let g = Grid::from_points(&pts, &exact_params(0.0)).unwrap();
+        assert_eq!((g.width_cells(), g.height_cells()), (clean.width_cells(), clean.height_cells()), "{outlier:?}");
+        assert_eq!(g.origin_xy_m(), clean.origin_xy_m(), "{outlier:?}");
+        assert_eq!(g.stats().points_outlier, 1, "{outlier:?}");
+    }
+    let bad = GridParams { max_extent_m: f64::INFINITY, ..GridParams::default() };
+    assert!(matches!(Grid::from_points(&floor(2.0, 2.0), &bad), Err(PlanError::InvalidParam(_))));
 }
 
 #[test]

@@ -10,7 +10,11 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
+use o3dsim_msgs::files::{AtomicFile, FileError};
 use o3dsim_msgs::RosMessage;
+
+mod scan;
+pub use scan::{Damage, ReadLimits};
 
 /// Why a bag could not be read or written.
 #[derive(Debug, thiserror::Error)]
@@ -30,6 +34,19 @@ pub enum BagError {
         path: PathBuf,
         /// The parser's error.
         source: mcap::McapError,
+    },
+    /// A record is damaged (CRC mismatch, length past the end of the file or record) or declares
+    /// more than [`ReadLimits`] allow. Names the record and the byte offset where it starts.
+    #[error("{path}: {record} at offset {offset_bytes}: {damage}")]
+    Corrupt {
+        /// The bag.
+        path: PathBuf,
+        /// Kind of record (`chunk`, `data end`, ...).
+        record: &'static str,
+        /// Where the record starts in the file, bytes.
+        offset_bytes: u64,
+        /// What is wrong with it.
+        damage: Damage,
     },
     /// A message's CDR payload did not decode as its type.
     #[error("{path}: message {index} on {topic}: {source}")]
@@ -55,6 +72,9 @@ pub enum BagError {
         /// Type asked for.
         expected: &'static str,
     },
+    /// The output was refused (not a regular file, one of the inputs) or its temporary file failed.
+    #[error(transparent)]
+    File(FileError),
     /// A value could not be encoded.
     #[error("encoding a {type_name} for {topic}: {source}")]
     Encode {
@@ -65,6 +85,12 @@ pub enum BagError {
         /// Encoder's error.
         source: o3dsim_msgs::CdrError,
     },
+}
+
+impl From<FileError> for BagError {
+    fn from(e: FileError) -> Self {
+        BagError::File(e)
+    }
 }
 
 /// One message of a bag, still CDR-encoded.
@@ -139,10 +165,19 @@ pub struct BagInfo {
     pub profile: String,
 }
 
-/// A memory-mapped rosbag2 MCAP file.
+/// Where a [`BagReader`]'s bytes live.
+enum BagBytes {
+    /// A file, memory-mapped.
+    Mapped(memmap2::Mmap),
+    /// Bytes handed over by the caller (fuzzing, tests, bags already in memory).
+    Owned(Vec<u8>),
+}
+
+/// A rosbag2 MCAP file, memory-mapped (or in memory), read within [`ReadLimits`].
 pub struct BagReader {
     path: PathBuf,
-    map: memmap2::Mmap,
+    bytes: BagBytes,
+    limits: ReadLimits,
 }
 
 impl BagReader {
@@ -153,10 +188,33 @@ impl BagReader {
         // SAFETY: the mapping is read-only; a file truncated under us while mapped is the one
         // case mmap cannot guard, as for every mmap-based MCAP reader.
         let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|source| BagError::Io { path: path.clone(), source })?;
-        if map.len() < 8 || &map[..8] != mcap::MAGIC {
-            return Err(BagError::Mcap { path, source: mcap::McapError::BadMagic });
+        Self::checked(path, BagBytes::Mapped(map))
+    }
+
+    /// A reader over a bag already in memory, for fuzzing and tests: reads exactly as
+    /// [`open`](Self::open) would read a file holding `bytes`; `path` only names it in errors.
+    pub fn from_bytes(path: impl Into<PathBuf>, bytes: Vec<u8>) -> Result<Self, BagError> {
+        Self::checked(path.into(), BagBytes::Owned(bytes))
+    }
+
+    fn checked(path: PathBuf, bytes: BagBytes) -> Result<Self, BagError> {
+        let reader = Self { path, bytes, limits: ReadLimits::default() };
+        let data = reader.bytes();
+        if data.len() < mcap::MAGIC.len() || &data[..mcap::MAGIC.len()] != mcap::MAGIC {
+            return Err(BagError::Mcap { path: reader.path, source: mcap::McapError::BadMagic });
         }
-        Ok(Self { path, map })
+        Ok(reader)
+    }
+
+    /// The same reader with other limits (the defaults suit every valid bag).
+    pub fn with_limits(mut self, limits: ReadLimits) -> Self {
+        self.limits = limits;
+        self
+    }
+
+    /// The limits this reader reads within.
+    pub fn limits(&self) -> ReadLimits {
+        self.limits
     }
 
     /// Path of the bag.
@@ -164,34 +222,20 @@ impl BagReader {
         &self.path
     }
 
+    fn bytes(&self) -> &[u8] {
+        match &self.bytes {
+            BagBytes::Mapped(map) => map,
+            BagBytes::Owned(bytes) => bytes,
+        }
+    }
+
     /// Every message in file order, CDR-encoded. A truncated or corrupt file yields an error
-    /// item where it breaks (after every intact message before it).
+    /// item where it breaks (after every intact message before it): record lengths are checked
+    /// against the file, chunk sizes against [`ReadLimits`], CRCs where the writer stored them;
+    /// no message of a chunk that fails its CRC is yielded, and a data section CRC mismatch
+    /// with no damaged record to point at is reported before any message.
     pub fn messages(&self) -> impl Iterator<Item = Result<RawMessage, BagError>> + '_ {
-        let stream = mcap::MessageStream::new(&self.map);
-        let path = self.path.clone();
-        let mut inner = match stream {
-            Ok(s) => Some(s),
-            Err(source) => {
-                return Box::new(std::iter::once(Err(BagError::Mcap { path, source })))
-                    as Box<dyn Iterator<Item = Result<RawMessage, BagError>>>;
-            }
-        };
-        Box::new(std::iter::from_fn(move || {
-            let next = inner.as_mut()?.next()?;
-            Some(match next {
-                Ok(m) => Ok(RawMessage {
-                    topic: m.channel.topic.clone(),
-                    type_name: m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
-                    log_time_ns: m.log_time,
-                    publish_time_ns: m.publish_time,
-                    data: m.data.into_owned(),
-                }),
-                Err(source) => {
-                    inner = None;
-                    Err(BagError::Mcap { path: path.clone(), source })
-                }
-            })
-        }))
+        scan::Scan::new(self.bytes(), self.path.clone(), self.limits)
     }
 
     /// The messages of one topic, decoded as `T`.
@@ -235,18 +279,12 @@ impl BagReader {
             let span_s = (t.last_ns - t.first_ns) as f64 * 1e-9;
             t.rate_hz = if t.count > 1 && span_s > 0.0 { (t.count - 1) as f64 / span_s } else { 0.0 };
         }
-        let profile = mcap::read::LinearReader::new(&self.map)
-            .ok()
-            .and_then(|mut r| r.next())
-            .and_then(|r| match r {
-                Ok(mcap::records::Record::Header(h)) => Some(h.profile),
-                _ => None,
-            })
-            .unwrap_or_default();
+        let profile = scan::header_profile(self.bytes()).unwrap_or_default();
         if count == 0 {
             start = 0;
         }
-        Ok(BagInfo { topics, start_ns: start, end_ns: end, message_count: count, size_bytes: self.map.len() as u64, profile })
+        let size_bytes = self.bytes().len() as u64;
+        Ok(BagInfo { topics, start_ns: start, end_ns: end, message_count: count, size_bytes, profile })
     }
 }
 
@@ -278,7 +316,7 @@ impl RecordedQos {
 /// Writes a rosbag2 MCAP file atomically.
 pub struct BagWriter {
     final_path: PathBuf,
-    tmp: Option<tempfile::NamedTempFile>,
+    tmp: Option<AtomicFile>,
     writer: Option<mcap::Writer<BufWriter<File>>>,
     schemas: HashMap<&'static str, u16>,
     channels: HashMap<String, (u16, &'static str)>,
@@ -286,13 +324,18 @@ pub struct BagWriter {
 }
 
 impl BagWriter {
-    /// Starts a bag that appears at `path` only when [`finish`](Self::finish) succeeds.
+    /// Starts a bag that appears at `path` only when [`finish`](Self::finish) succeeds; refused
+    /// when `path` exists and is not a regular file (a device, symlink, FIFO or folder).
     pub fn create(path: impl AsRef<Path>) -> Result<Self, BagError> {
+        Self::create_checked(path, &[])
+    }
+
+    /// [`create`](Self::create), also refusing a `path` that is one of `inputs` (the recording
+    /// being imported), before any work is done.
+    pub fn create_checked(path: impl AsRef<Path>, inputs: &[&Path]) -> Result<Self, BagError> {
         let final_path = path.as_ref().to_owned();
-        let dir = final_path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        let io = |source| BagError::Io { path: final_path.clone(), source };
-        let tmp = tempfile::Builder::new().prefix(".o3dsim-bag-").suffix(".part").tempfile_in(dir).map_err(io)?;
-        let file = tmp.reopen().map_err(io)?;
+        let tmp = AtomicFile::create(&final_path, inputs, ".o3dsim-bag-", ".part")?;
+        let file = tmp.reopen()?;
         let opts = mcap::WriteOptions::new()
             .profile("ros2")
             .library(concat!("o3dsim ", env!("CARGO_PKG_VERSION")))
@@ -376,10 +419,8 @@ impl BagWriter {
             file.sync_all().map_err(|e| io(&self.final_path, e))?;
         }
         if let Some(tmp) = self.tmp.take() {
-            // tempfile creates 0600; a bag is data others read (ros2 bag, Foxglove): 0644.
-            let mode = <std::fs::Permissions as std::os::unix::fs::PermissionsExt>::from_mode(0o644);
-            std::fs::set_permissions(tmp.path(), mode).map_err(|e| io(&self.final_path, e))?;
-            tmp.persist(&self.final_path).map_err(|e| io(&self.final_path, e.error))?;
+            // A bag is data others read (ros2 bag, Foxglove): 0644.
+            tmp.commit(0o644)?;
         }
         Ok(self.final_path.clone())
     }
@@ -387,7 +428,7 @@ impl BagWriter {
 
 impl Drop for BagWriter {
     fn drop(&mut self) {
-        // An unfinished bag is abandoned: the temporary file is removed by NamedTempFile's drop.
+        // An unfinished bag is abandoned: the temporary file is removed by AtomicFile's drop.
         if let Some(writer) = self.writer.as_mut() {
             let _ = writer.flush();
         }

@@ -25,6 +25,8 @@ use o3dsim_kit::frames::FrameSubscriber;
 use o3dsim_kit::node::{NodeCtx, Ros};
 use o3dsim_kit::qos;
 use o3dsim_msgs::frame::PosedFrame;
+use o3dsim_msgs::files::MapsDir;
+use o3dsim_msgs::map::MapFileError;
 use o3dsim_msgs::srv::{SaveMapRequest, SaveMapResponse};
 use o3dsim_msgs::{LabelTable, StringMsg};
 use perception::{DetectorKind, PerceptionParams, Perceiver};
@@ -35,6 +37,8 @@ use ros2_client::{Name, ServiceTypeName};
 struct NodeParams {
     /// Where the map is written (final save, periodic saves, empty save requests).
     map_path: PathBuf,
+    /// The only folder save requests may name files in ("" = the folder of `map_path`).
+    maps_dir: String,
     /// Perception parameters (`perception: ros__parameters:`).
     perception_params_file: PathBuf,
     /// A separate fusion parameter file; empty = the node's own parameters.
@@ -55,6 +59,7 @@ impl NodeParams {
     fn from_ctx(ctx: &NodeCtx) -> anyhow::Result<Self> {
         Ok(Self {
             map_path: PathBuf::from(ctx.param::<String>("map_path", "map.o3dsim".into())?),
+            maps_dir: ctx.param("maps_dir", String::new())?,
             perception_params_file: PathBuf::from(ctx.param::<String>("perception_params_file", "params/perception.yaml".into())?),
             fusion_params_file: ctx.param("fusion_params_file", String::new())?,
             iceoryx_service: ctx.param("iceoryx_service", o3dsim_kit::frames::DEFAULT_SERVICE.to_string())?,
@@ -125,27 +130,24 @@ impl Builder {
         }
     }
 
-    /// Writes what the final map would be now; the reply message says what happened.
-    fn save(&self, path: &Path) -> SaveMapResponse {
+    /// Writes what the final map would be now to the file a save request names (empty = the
+    /// node's `map_path`; anything else must lie inside the maps folder); the reply names the
+    /// file as requested and never the folder layout or temporary names.
+    fn save(&self, maps: &MapsDir, requested: &str, default: &Path) -> SaveMapResponse {
+        let requested = requested.trim();
+        let shown = if requested.is_empty() { maps.display_name(default) } else { requested.to_string() };
+        let path = if requested.is_empty() { Ok(default.to_path_buf()) } else { maps.resolve(requested) };
         let map = self.fusion.finished_snapshot();
-        match map.save_atomic(path) {
+        match path.map_err(MapFileError::from).and_then(|p| map.save_atomic(&p)) {
             Ok(()) => {
-                tracing::info!(path = %path.display(), instances = map.instances.len(), frames = self.fused, "map saved");
-                SaveMapResponse { success: true, message: format!("saved {} ({} instances, {} frames)", path.display(), map.instances.len(), self.fused) }
+                tracing::info!(path = %shown, instances = map.instances.len(), frames = self.fused, "map saved");
+                SaveMapResponse { success: true, message: format!("saved '{shown}' ({} instances, {} frames)", map.instances.len(), self.fused) }
             }
             Err(e) => {
-                tracing::error!("saving the map failed (previous file kept): {e}");
-                SaveMapResponse { success: false, message: format!("{}: {e}", path.display()) }
+                tracing::error!("saving the map refused or failed (previous file kept): {e}");
+                SaveMapResponse { success: false, message: e.reply_reason(&shown) }
             }
         }
-    }
-}
-
-/// An empty or blank request path means `map_path`.
-fn request_path(requested: &str, default: &Path) -> PathBuf {
-    match requested.trim() {
-        "" => default.to_path_buf(),
-        p => PathBuf::from(p),
     }
 }
 
@@ -153,6 +155,7 @@ fn main() -> anyhow::Result<()> {
     o3dsim_kit::logging::init("info");
     let (mut ctx, _rest) = NodeCtx::from_env("map_builder")?;
     let np = NodeParams::from_ctx(&ctx)?;
+    let maps = MapsDir::for_node(&np.maps_dir, &np.map_path).context("maps_dir (the folder save requests may write in)")?;
     let fusion_params = if np.fusion_params_file.is_empty() {
         FusionParams::from_block(ctx.params().nested(), "map_builder parameters")?
     } else {
@@ -214,12 +217,12 @@ fn main() -> anyhow::Result<()> {
             builder.flush_pending();
         }
         while let Ok(Some((req, _))) = save_sub.take() {
-            builder.save(&request_path(&req.data, &np.map_path));
+            builder.save(&maps, &req.data, &np.map_path);
         }
         loop {
             match server.receive_request() {
                 Ok(Some((id, Ros(req)))) => {
-                    let resp = builder.save(&request_path(&req.path, &np.map_path));
+                    let resp = builder.save(&maps, &req.path, &np.map_path);
                     if let Err(e) = server.send_response(id, Ros(resp)) {
                         tracing::warn!("save_map response not sent: {e:?}");
                     }
@@ -251,7 +254,7 @@ fn main() -> anyhow::Result<()> {
         let before = builder.fused;
         builder.take(rf.frame);
         if np.save_every_frames > 0 && builder.fused > before && builder.fused.is_multiple_of(np.save_every_frames) {
-            builder.save(&np.map_path);
+            builder.save(&maps, "", &np.map_path);
         }
     }
     builder.flush_pending();

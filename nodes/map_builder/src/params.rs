@@ -23,6 +23,7 @@ pub enum NnBackend {
 /// `map_builder: ros__parameters:` block of `params/map_builder.yaml` with [`FusionParams`].
 pub const NODE_PARAMS: &[&str] = &[
     "map_path",
+    "maps_dir",
     "perception_params_file",
     "fusion_params_file",
     "iceoryx_service",

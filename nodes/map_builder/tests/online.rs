@@ -230,6 +230,21 @@ fn online_map_equals_offline_map_of_the_same_bag() {
     // A bad target is refused with the reason, and the node keeps running.
     let r = save_map(&client, &dir.path().join("no/such/dir/x.o3dsim"), Duration::from_secs(30), &mut builder);
     assert!(!r.success && r.message.contains("no/such/dir"), "{r:?}");
+    // Outside the maps folder (the folder of map_path), through a symlink, or with '..':
+    // refused, nothing created or replaced, no temporary-file name in the reply.
+    let outside = tempfile::tempdir().expect("temp dir");
+    let victim = outside.path().join("victim.txt");
+    std::fs::write(&victim, "keep").expect("victim");
+    let link = dir.path().join("link.o3dsim");
+    std::os::unix::fs::symlink(&victim, &link).expect("symlink");
+    let dotdot = dir.path().join("..").join("escaped.o3dsim");
+    for bad in [victim.clone(), link.clone(), dotdot.clone(), outside.path().join("new.o3dsim")] {
+        let r = save_map(&client, &bad, Duration::from_secs(30), &mut builder);
+        assert!(!r.success && !r.message.contains(".o3dsim-"), "{}: {r:?}", bad.display());
+    }
+    assert_eq!(std::fs::read_to_string(&victim).expect("victim"), "keep");
+    assert!(std::fs::symlink_metadata(&link).expect("link").file_type().is_symlink());
+    assert!(!outside.path().join("new.o3dsim").exists() && !dir.path().parent().expect("parent").join("escaped.o3dsim").exists());
 
     // The ~/save topic (std_msgs/String path).
     let topic_path = dir.path().join("topic.o3dsim");

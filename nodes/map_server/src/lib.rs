@@ -27,6 +27,31 @@ pub enum MapServerError {
     /// `reload` was called before any successful `load`.
     #[error("no map file loaded yet")]
     NoMapLoaded,
+    /// A requested file name was refused (outside the maps folder, not a regular file, too large).
+    #[error(transparent)]
+    Refused(#[from] o3dsim_msgs::files::FileError),
+}
+
+impl MapServerError {
+    /// The reason for a reply to a remote requester: no absolute paths, no file content.
+    pub fn reply_reason(&self, name: &str) -> String {
+        match self {
+            MapServerError::MapFile(e) => e.reply_reason(name),
+            MapServerError::NoMapLoaded => "no map loaded yet: name a map file".into(),
+            MapServerError::Refused(e) => e.reply_reason(name),
+        }
+    }
+}
+
+/// The answer to a `~/load_map` request.
+#[derive(Debug, Clone)]
+pub struct LoadReply {
+    /// The newly served map, when the load succeeded (the node publishes it).
+    pub served: Option<Arc<ServedMap>>,
+    /// Whether the load succeeded.
+    pub success: bool,
+    /// What happened, in terms of the requested name.
+    pub message: String,
 }
 
 /// How markers look (part of `params/map_server.yaml`).
@@ -57,6 +82,11 @@ impl Default for MarkerParams {
 pub struct MapServerParams {
     /// Map file loaded at start (empty = none).
     pub map_path: String,
+    /// The only folder `~/load_map` requests may name files in (empty = the folder of
+    /// `map_path`, or the working directory when that is empty too).
+    pub maps_dir: String,
+    /// Largest map file a load request reads, bytes.
+    pub max_map_bytes: u64,
     /// Frame of every published message (REP 105 `map`, z up).
     pub frame_id: String,
     /// Publish the inflated grid (true) or the raw one Nav2 expects (false).
@@ -69,7 +99,11 @@ pub struct MapServerParams {
 
 impl Default for MapServerParams {
     fn default() -> Self {
-        Self { map_path: String::new(), frame_id: "map".into(), publish_inflated_grid: false, markers: MarkerParams::default(), grid: GridParams::default() }
+        Self {
+            map_path: String::new(),
+            maps_dir: String::new(),
+            max_map_bytes: o3dsim_msgs::map::MAX_MAP_FILE_BYTES,
+            frame_id: "map".into(), publish_inflated_grid: false, markers: MarkerParams::default(), grid: GridParams::default() }
     }
 }
 
@@ -285,10 +319,11 @@ impl MapState {
     pub fn current(&self) -> Option<&Arc<ServedMap>> {
         self.current.as_ref()
     }
-    /// Loads `path` (remembered for `reload`). On error the previous map stays in service.
+    /// Loads `path` (remembered for `reload` once it is served). On error the previous map
+    /// stays in service and `reload` still means the served map.
     pub fn load(&mut self, path: &Path, stamp_ns: i64) -> Result<Arc<ServedMap>, MapServerError> {
-        self.path = Some(path.to_path_buf());
-        let map = match Map::load(path) {
+        let bytes = o3dsim_msgs::files::read_regular(path, self.params.max_map_bytes).map_err(MapFileError::from);
+        let map = match bytes.and_then(|b| Map::from_bytes(&b, path)) {
             Ok(m) => m,
             Err(e) => {
                 if self.current.is_some() {
@@ -304,10 +339,44 @@ impl MapState {
             scene_points = served.map.scene.points_m.len(),
             "map loaded"
         );
+        self.path = Some(path.to_path_buf());
         self.current = Some(served.clone());
         Ok(served)
     }
-    /// Reloads the last path given to `load`.
+
+    /// Serves a DDS `load_map` request: an empty name reloads the served map, any other name
+    /// must name a regular file inside `maps` ([`MapsDir::resolve`](o3dsim_msgs::files::MapsDir::resolve)).
+    /// The reply names files relative to the maps folder and never quotes file content.
+    pub fn handle_request(&mut self, maps: &o3dsim_msgs::files::MapsDir, name: &str, stamp_ns: i64) -> LoadReply {
+        let shown = if name.is_empty() {
+            self.path.as_deref().map(|p| maps.display_name(p)).unwrap_or_default()
+        } else {
+            name.to_string()
+        };
+        let result = if name.is_empty() {
+            self.reload(stamp_ns)
+        } else {
+            maps.resolve(name).map_err(MapServerError::from).and_then(|p| self.load(&p, stamp_ns))
+        };
+        match result {
+            Ok(served) => LoadReply {
+                message: format!(
+                    "loaded '{shown}' ({} instances, {} scene points)",
+                    served.map.instances.len(),
+                    served.map.scene.points_m.len()
+                ),
+                served: Some(served),
+                success: true,
+            },
+            Err(e) => {
+                let kept = self.current().map(|c| format!("; still serving '{}'", maps.display_name(&c.path))).unwrap_or_default();
+                warn!(request = %name, error = %e, "load_map refused{kept}");
+                LoadReply { served: None, success: false, message: format!("{}{kept}", e.reply_reason(&shown)) }
+            }
+        }
+    }
+
+    /// Reloads the path of the map being served.
     pub fn reload(&mut self, stamp_ns: i64) -> Result<Arc<ServedMap>, MapServerError> {
         let path = self.path.clone().ok_or(MapServerError::NoMapLoaded)?;
         self.load(&path, stamp_ns)
@@ -410,6 +479,43 @@ mod tests {
         m.save_atomic(&path).unwrap();
         state.reload(4).unwrap();
         assert_eq!(state.current().unwrap().map.instances.len(), 1);
+    }
+
+    #[test]
+    fn load_requests_stay_inside_the_maps_folder_and_leak_nothing() {
+        let outer = tempfile::tempdir().unwrap();
+        let maps_path = outer.path().join("maps");
+        std::fs::create_dir(&maps_path).unwrap();
+        let good = maps_path.join("room.o3dsim");
+        toy_map().save_atomic(&good).unwrap();
+        let secret = outer.path().join("secret.o3dsim");
+        std::fs::write(&secret, b"TOP-SECRET-BYTES").unwrap();
+        std::fs::set_permissions(&secret, std::os::unix::fs::PermissionsExt::from_mode(0o600)).unwrap();
+        std::fs::write(maps_path.join("junk.o3dsim"), b"TOP-SECRET-BYTES").unwrap();
+        assert!(std::process::Command::new("mkfifo").arg(maps_path.join("fifo.o3dsim")).status().unwrap().success());
+        let maps = o3dsim_msgs::files::MapsDir::new(&maps_path).unwrap();
+        let mut state = MapState::new(MapServerParams { max_map_bytes: 1 << 20, ..MapServerParams::default() });
+        assert!(state.handle_request(&maps, "room.o3dsim", 1).success);
+        let outer_s = outer.path().to_str().unwrap();
+        for bad in [secret.to_str().unwrap(), "../secret.o3dsim", "/dev/zero", "junk.o3dsim", "fifo.o3dsim", "none.o3dsim"] {
+            let r = state.handle_request(&maps, bad, 2);
+            assert!(!r.success, "{bad}");
+            assert!(!r.message.contains("TOP-SECRET") && !r.message.contains("54 4f 50"), "{bad}: {}", r.message);
+            assert!(!r.message.contains(&format!("{outer_s}/maps")), "{bad} leaks the layout: {}", r.message);
+            assert!(r.message.contains("still serving 'room.o3dsim'"), "{}", r.message);
+        }
+        // After failed loads an empty request reloads the served map, not the last failed name.
+        let mut m = toy_map();
+        m.instances.pop();
+        m.save_atomic(&good).unwrap();
+        let r = state.handle_request(&maps, "", 3);
+        assert!(r.success, "{}", r.message);
+        assert_eq!(state.current().unwrap().map.instances.len(), 1);
+        // Too large for the cap.
+        let big = maps_path.join("big.o3dsim");
+        std::fs::write(&big, vec![0u8; 2 << 20]).unwrap();
+        let r = state.handle_request(&maps, "big.o3dsim", 4);
+        assert!(!r.success && r.message.contains("larger than"), "{}", r.message);
     }
 
     #[test]

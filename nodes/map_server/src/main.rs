@@ -23,6 +23,7 @@ use map_server::{MapServerParams, MapState, ServedMap};
 use o3dsim_kit::node::Ros;
 use o3dsim_kit::node::{NodeCtx, Publisher};
 use o3dsim_kit::qos;
+use o3dsim_msgs::files::MapsDir;
 use o3dsim_msgs::srv::{LoadMapRequest, LoadMapResponse};
 use o3dsim_msgs::{InstanceArray, MarkerArray, OccupancyGrid, PointCloud2};
 use ros2_client::{Name, ServiceTypeName};
@@ -69,31 +70,6 @@ impl MapPublishers {
     }
 }
 
-/// Loads (`path` non-empty) or reloads the map; publishes it on success.
-fn load(state: &mut MapState, pubs: &MapPublishers, path: &str) -> LoadMapResponse {
-    let stamp = o3dsim_kit::frames::wall_ns();
-    let result = if path.is_empty() { state.reload(stamp) } else { state.load(Path::new(path), stamp) };
-    match result {
-        Ok(served) => {
-            pubs.publish(&served);
-            LoadMapResponse {
-                success: true,
-                message: format!(
-                    "loaded {} ({} instances, {} scene points)",
-                    served.path.display(),
-                    served.map.instances.len(),
-                    served.map.scene.points_m.len()
-                ),
-            }
-        }
-        Err(e) => {
-            let kept = state.current().map(|c| format!("; still serving {}", c.path.display())).unwrap_or_default();
-            error!(error = %e, "map rejected{kept}");
-            LoadMapResponse { success: false, message: format!("{e}{kept}") }
-        }
-    }
-}
-
 fn main() -> anyhow::Result<()> {
     o3dsim_kit::logging::init("info");
     let (mut ctx, _rest) = NodeCtx::from_env("map_server")?;
@@ -122,13 +98,15 @@ fn main() -> anyhow::Result<()> {
     info!(service = %service_name, "load_map service ready");
 
     let map_path = params.map_path.clone();
+    let maps = MapsDir::for_node(&params.maps_dir, Path::new(&map_path)).context("maps_dir")?;
+    info!(maps_dir = %maps.root().display(), "load_map requests are confined to this folder");
     let mut state = MapState::new(params);
     if map_path.is_empty() {
         warn!("map_path is empty: nothing served until {service_name} is called with a path");
     } else {
-        let r = load(&mut state, &pubs, &map_path);
-        if !r.success {
-            error!("initial map {map_path} not loaded: {}", r.message);
+        match state.load(Path::new(&map_path), o3dsim_kit::frames::wall_ns()) {
+            Ok(served) => pubs.publish(&served),
+            Err(e) => error!("initial map {map_path} not loaded: {e}"),
         }
     }
 
@@ -137,7 +115,11 @@ fn main() -> anyhow::Result<()> {
             match server.receive_request() {
                 Ok(Some((id, Ros(req)))) => {
                     info!(path = %req.path, "load_map request");
-                    let resp = load(&mut state, &pubs, req.path.trim());
+                    let reply = state.handle_request(&maps, req.path.trim(), o3dsim_kit::frames::wall_ns());
+                    if let Some(served) = &reply.served {
+                        pubs.publish(served);
+                    }
+                    let resp = LoadMapResponse { success: reply.success, message: reply.message };
                     if let Err(e) = server.send_response(id, Ros(resp)) {
                         warn!("load_map response not sent: {e:?}");
                     }

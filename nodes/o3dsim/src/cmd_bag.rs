@@ -64,6 +64,8 @@ pub fn run(cmd: BagCmd) -> anyhow::Result<()> {
 }
 
 fn run_import(a: ImportArgs) -> anyhow::Result<()> {
+    // Refuse an output that is the recording itself, a device, a symlink or a folder up front.
+    o3dsim_msgs::files::check_output(&a.output, &[&a.source])?;
     let opts = ImportOptions { intrinsics: a.intrinsics, depth_scale: a.depth_scale, raw_color: a.raw_color, max_frames: a.max_frames };
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(

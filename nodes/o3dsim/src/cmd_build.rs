@@ -37,6 +37,8 @@ pub struct BuildArgs {
 
 /// Builds and saves a map, printing a summary.
 pub fn run_build(a: BuildArgs) -> anyhow::Result<()> {
+    // Refuse a target that is the bag itself, a device, a symlink or a folder before any work.
+    o3dsim_msgs::files::check_output(&a.output, &[&a.bag])?;
     let cfg = BuildConfig {
         perception_params: a.perception.clone(),
         map_params: Some(a.params.clone()),
@@ -58,7 +60,7 @@ pub fn run_build(a: BuildArgs) -> anyhow::Result<()> {
         }
     })?;
     bar.finish_and_clear();
-    map.save_atomic(&a.output).with_context(|| format!("saving {}", a.output.display()))?;
+    map.save_atomic_checked(&a.output, &[&a.bag]).with_context(|| format!("saving {}", a.output.display()))?;
     let size = std::fs::metadata(&a.output).map(|m| m.len()).unwrap_or(0);
     println!(
         "{}: {} instances from {} frames ({} detections) in {:.1} s; fusion {:.1} ms/frame; {:.1} MiB",
@@ -129,7 +131,7 @@ pub fn run_perceive(a: PerceiveArgs) -> anyhow::Result<()> {
         }
         if let Some(dir) = &a.overlay {
             let path = dir.join(format!("{i:05}.png"));
-            perception::draw_overlay(&f.color_rgb8, w, h, &dets).save(&path).with_context(|| format!("writing {}", path.display()))?;
+            crate::out::save_image(&perception::draw_overlay(&f.color_rgb8, w, h, &dets), &path)?;
         }
     }
     Ok(())

@@ -154,7 +154,7 @@ fn draw(map_path: &std::path::Path, goals: &[PoseStamped], png: &std::path::Path
         imageproc::drawing::draw_line_segment_mut(&mut img, (x, y), tip, red);
         map_builder::render::draw_label(&mut img, x as i32 + radius as i32 + 2, y as i32 + 2, &format!("{}", k + 1), red, 2);
     }
-    img.save(png).with_context(|| format!("writing {}", png.display()))?;
+    crate::out::save_image(&img, png)?;
     Ok(())
 }
 

@@ -316,7 +316,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     }
     if let Some(path) = &args.report {
         let text = serde_json::to_string_pretty(&report)?;
-        std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))?;
+        crate::out::save_text(path, &(text + "\n"))?;
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);

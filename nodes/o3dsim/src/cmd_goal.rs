@@ -204,9 +204,7 @@ pub fn run(args: GoalArgs) -> Result<()> {
     if let Some(png) = &args.png {
         let marks = instance_marks(&map);
         let ok_plan = plan.as_ref().and_then(|p| p.as_ref().ok());
-        goal_planner::render_top_down(planner.grid(), ok_plan, &marks, args.png_scale)
-            .save(png)
-            .with_context(|| format!("writing {}", png.display()))?;
+        crate::out::save_image(&goal_planner::render_top_down(planner.grid(), ok_plan, &marks, args.png_scale), png)?;
     }
 
     let g = planner.grid();

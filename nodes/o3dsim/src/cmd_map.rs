@@ -133,7 +133,7 @@ fn render(path: &Path, output: &Path, px_per_m: f32) -> anyhow::Result<()> {
     let map = load(path)?;
     let opts = map_builder::render::RenderOptions { px_per_m, ..Default::default() };
     let img = map_builder::render::render_top_down(&map, &opts);
-    img.save(output).with_context(|| format!("cannot write {}", output.display()))?;
+    crate::out::save_image(&img, output)?;
     println!("wrote {} ({}x{} px, {} instances)", output.display(), img.width(), img.height(), map.instances.len());
     Ok(())
 }

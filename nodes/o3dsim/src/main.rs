@@ -11,6 +11,7 @@ mod cmd_launch;
 mod cmd_map;
 mod cmd_play;
 mod cmd_synth;
+mod out;
 mod pipeline;
 
 use clap::Parser;
@@ -61,6 +62,20 @@ fn main() -> std::process::ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
+    // Commands that only read and write files: SIGINT/SIGTERM removes the temporary files of
+    // unfinished atomic writes (a bag being imported, a map being saved) and exits. The DDS
+    // commands (launch, command, bag play) install their own handlers for a clean stop.
+    let dds = matches!(cli.cmd, Cmd::Launch(_) | Cmd::Command(_) | Cmd::Bag(cmd_bag::BagCmd::Play(_)));
+    if !dds {
+        let handler = ctrlc::set_handler(|| {
+            let removed = o3dsim_msgs::files::remove_temp_files();
+            eprintln!("interrupted: removed {removed} unfinished output file(s)");
+            std::process::exit(130);
+        });
+        if let Err(e) = handler {
+            eprintln!("warning: no interrupt handler ({e}); an interrupted write may leave a temporary file");
+        }
+    }
     let result = match cli.cmd {
         Cmd::Bag(c) => cmd_bag::run(c),
         Cmd::Map(MapTop::Build(a)) => cmd_build::run_build(a),

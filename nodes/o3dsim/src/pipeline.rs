@@ -69,7 +69,9 @@ pub fn build_map_from_bag(bag_path: &Path, cfg: &BuildConfig, mut progress: impl
         None => FusionParams::default(),
     };
     let mut failures = 0usize;
-    let frames = rgbd_ingest::frames_from_bag(&bag, &SyncConfig::default()).take(cfg.max_frames.unwrap_or(usize::MAX));
+    let sync = SyncConfig::default();
+    let mut frame_iter = rgbd_ingest::frames_from_bag(&bag, &sync);
+    let frames = frame_iter.by_ref().take(cfg.max_frames.unwrap_or(usize::MAX));
     let perceive = |f: &o3dsim_msgs::frame::PosedFrame| {
         let (w, h) = (f.intrinsics.width, f.intrinsics.height);
         let result = match (&f.instance_ids, ground_truth) {
@@ -84,6 +86,11 @@ pub fn build_map_from_bag(bag_path: &Path, cfg: &BuildConfig, mut progress: impl
         })
     };
     let (mut map, stats) = map_builder::try_build_map(frames, perceive, &params, |p| progress(p)).with_context(|| format!("building a map from {}", bag_path.display()))?;
+    if stats.frames == 0 {
+        // An empty map with exit 0 would look like success: say what the bag lacks.
+        let topics: Vec<String> = bag.info().map(|i| i.topics.into_iter().map(|t| t.name).collect()).unwrap_or_default();
+        anyhow::bail!("{}: nothing to fuse: {}", bag_path.display(), rgbd_ingest::bag::no_frames_reason(frame_iter.stats(), &sync, &topics));
+    }
     map.header.created.source = bag_path.display().to_string();
     map.header.created.tool = concat!("o3dsim ", env!("CARGO_PKG_VERSION")).into();
     let pp = perceiver.params();

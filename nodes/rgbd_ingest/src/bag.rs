@@ -93,3 +93,48 @@ pub fn collect_frames(bag: &BagReader, cfg: &SyncConfig) -> Result<(Vec<PosedFra
     }
     Ok((out, it.stats().clone()))
 }
+
+/// Why a bag gave no posed frame, in words a user can act on: the RGB-D topics looked for and
+/// the topics the bag has when images are missing, else each reason frames were dropped (no
+/// pose from TF, no calibration, empty depth, sizes) with its count.
+pub fn no_frames_reason(stats: &SyncStats, cfg: &SyncConfig, bag_topics: &[String]) -> String {
+    let t = &cfg.topics;
+    if stats.color_in == 0 || stats.depth_in == 0 {
+        let missing = match (stats.color_in, stats.depth_in) {
+            (0, 0) => "no colour and no depth images",
+            (0, _) => "no colour images",
+            _ => "no depth images",
+        };
+        let found = if bag_topics.is_empty() { "none".to_string() } else { bag_topics.join(", ") };
+        return format!(
+            "{missing}: looked for colour on {} or {}, depth on {}; the bag has: {found}",
+            t.color, t.color_compressed, t.depth
+        );
+    }
+    let mut reasons: Vec<String> = stats
+        .warnings
+        .iter()
+        .map(|(kind, n)| {
+            let why = match kind {
+                WarningKind::TfMissing => format!("no camera pose from TF ({} → camera frame on {} / {})", cfg.world_frame, t.tf, t.tf_static),
+                WarningKind::InvalidTransform => "TF transforms with NaN or a zero quaternion".into(),
+                WarningKind::MissingCameraInfo => format!("no calibration on {}", t.camera_info),
+                WarningKind::BadCameraInfo => "calibration with zero or non-finite focal length".into(),
+                WarningKind::EmptyDepth => "depth with no valid pixel (all zero or NaN)".into(),
+                WarningKind::SizeMismatch => "image, depth and calibration sizes disagree".into(),
+                WarningKind::Unpaired => "colour without depth within the stamp tolerance (or the converse)".into(),
+                other => format!("{other:?}"),
+            };
+            format!("{n} x {why}")
+        })
+        .collect();
+    if reasons.is_empty() {
+        reasons.push("no colour/depth pair completed".into());
+    }
+    format!(
+        "{} colour and {} depth images but no usable frame: {}",
+        stats.color_in,
+        stats.depth_in,
+        reasons.join("; ")
+    )
+}
