@@ -7,7 +7,7 @@ o3dsim_launch:
     initial_backoff_s: 0.5
     max_backoff_s: 5.0
     stable_after_s: 30.0
-    max_restarts: 3
+    max_restarts: 3           # then the node's on_exhausted (default stop) ends the launch, exit status 1
     stop_timeout_s: 5.0
   nodes:
     - name: map_server        # map as latched PointCloud2 / MarkerArray / InstanceArray / OccupancyGrid (RViz, Foxglove, Nav2)

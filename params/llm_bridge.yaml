@@ -23,9 +23,10 @@ llm_bridge:
       max_depth: 3                  # deepest anchor nesting ("the chair by the table under the window" = 2)
       max_ordinal: 20               # largest "n-th from the left"
     llm:
-      base_url: "http://127.0.0.1:8080/v1"   # OpenAI-compatible endpoint; https needs the crate feature `tls`
+      base_url: "http://127.0.0.1:8080/v1"   # OpenAI-compatible endpoint; https built in (feature `tls`)
       model: "gpt-4o-mini"          # model name sent in the request
-      api_key_env: "OPENAI_API_KEY" # env var holding the key; "" sends none (local servers)
+      api_key_env: "OPENAI_API_KEY" # env var holding the key; "" sends none. With a key, http:// is
+                                    # refused unless the host is loopback (127.0.0.0/8, ::1, localhost)
       timeout_s: 10.0               # whole-request timeout per attempt, seconds
       max_retries: 2                # extra attempts on timeout, HTTP 5xx/429, garbage replies
       retry_backoff_ms: 200         # pause before retry n is n x this

@@ -2,12 +2,16 @@
 # Each node runs as its own process with its own params file; a crashed node is restarted with
 # exponential backoff; Ctrl-C stops all. Paths are relative to this file: the map built on the
 # GPU server goes to maps/map.o3dsim (docker/compose.yaml mounts maps/). The demo: params/demo.yaml.
+# The nodes die with the launcher (even on SIGKILL), and a second launch of this file is refused
+# while one runs. Per node: name, executable, params_file, parameters, remappings, args, enabled,
+# respawn, and on_exhausted: `stop` (default: a node that used up max_restarts stops the launch,
+# exit status 1) or `continue` (give up on that node, keep the others).
 o3dsim_launch:
   restart:
     initial_backoff_s: 0.5    # first restart delay
     max_backoff_s: 10.0       # largest restart delay
     stable_after_s: 30.0      # a run this long resets the backoff
-    max_restarts: 0           # 0 = keep restarting
+    max_restarts: 0           # restarts in a row before a node is given up on (see on_exhausted); 0 = never
     stop_timeout_s: 5.0       # SIGTERM grace period before SIGKILL on shutdown
   nodes:
     - name: rgbd_ingest

@@ -4,6 +4,7 @@
 use crate::parser::{check_input, ParseError};
 use crate::program::{program_from_value, Program, ProgramError, ProgramLimits};
 use serde::{Deserialize, Serialize};
+use std::net::{IpAddr, Ipv6Addr};
 use std::time::Duration;
 use thiserror::Error;
 
@@ -12,11 +13,14 @@ use thiserror::Error;
 #[serde(default, deny_unknown_fields)]
 pub struct LlmConfig {
     /// Base URL up to and including the API version, e.g. `http://127.0.0.1:8080/v1`
-    /// (`/chat/completions` is appended). `https://` needs the crate feature `tls`.
+    /// (`/chat/completions` is appended). `https://` uses the crate feature `tls` (on by
+    /// default). With an API key, plain `http://` is accepted only for loopback hosts
+    /// (127.0.0.0/8, ::1, localhost): the key must not travel in clear.
     pub base_url: String,
     /// Model name sent in the request.
     pub model: String,
-    /// Name of the environment variable holding the API key; empty = send no key (local servers).
+    /// Name of the environment variable holding the API key; empty = send no key (local servers;
+    /// then plain `http://` is accepted for any host).
     pub api_key_env: String,
     /// Whole-request timeout (connect + send + receive), seconds.
     pub timeout_s: f64,
@@ -57,6 +61,20 @@ pub enum LlmError {
     /// The command itself was rejected before sending (empty, too long).
     #[error(transparent)]
     Input(#[from] ParseError),
+    /// `base_url` is not a usable `http://` or `https://` URL (or `https` without the `tls`
+    /// feature); found before any connection.
+    #[error("llm.base_url: {0}")]
+    BadEndpoint(String),
+    /// An API key is configured and `base_url` is plain `http://` to a host that is not
+    /// loopback: the key would travel in clear, so no request is made.
+    #[error(
+        "refusing to send the API key over plain http to host {host}; use https or a loopback \
+         endpoint (or set api_key_env to \"\" for a server that needs no key)"
+    )]
+    InsecureEndpoint {
+        /// The host of `base_url`.
+        host: String,
+    },
     /// `api_key_env` names a variable that is not set.
     #[error("API key variable {env} is not set")]
     MissingApiKey {
@@ -103,7 +121,8 @@ pub enum LlmError {
 }
 
 impl LlmError {
-    /// Worth another attempt: timeouts, 5xx/429, transport, malformed replies.
+    /// Worth another attempt: timeouts, 5xx/429, transport, malformed replies (never a refused
+    /// endpoint).
     fn retryable(&self) -> bool {
         match self {
             LlmError::Http { status, .. } => *status >= 500 || *status == 429,
@@ -193,6 +212,92 @@ pub fn system_prompt() -> String {
     s
 }
 
+/// True for a host that names this machine: `localhost`, 127.0.0.0/8, `::1` (also as an
+/// IPv4-mapped address). Names other than `localhost` are not resolved: they count as remote.
+pub fn is_loopback_host(host: &str) -> bool {
+    let host = host
+        .strip_prefix('[')
+        .and_then(|h| h.strip_suffix(']'))
+        .unwrap_or(host);
+    let host = host.strip_suffix('.').unwrap_or(host);
+    if host.eq_ignore_ascii_case("localhost") {
+        return true;
+    }
+    match host.parse::<IpAddr>() {
+        Ok(IpAddr::V4(v4)) => v4.is_loopback(),
+        Ok(IpAddr::V6(v6)) => {
+            v6 == Ipv6Addr::LOCALHOST || v6.to_ipv4_mapped().is_some_and(|v4| v4.is_loopback())
+        }
+        Err(_) => false,
+    }
+}
+
+/// Where `base_url` points, once checked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Endpoint {
+    /// `https://` (the `tls` feature).
+    Https,
+    /// `http://` to this machine.
+    LoopbackHttp,
+    /// `http://` elsewhere; only without an API key.
+    RemoteHttp,
+}
+
+impl LlmConfig {
+    /// True when requests carry an API key (`api_key_env` is not empty; a variable that is
+    /// unset then fails the request with [`LlmError::MissingApiKey`], it never goes keyless).
+    pub fn sends_api_key(&self) -> bool {
+        !self.api_key_env.is_empty()
+    }
+
+    /// Checks `base_url` without connecting: an `http://` or `https://` URL with a host;
+    /// `https` needs the `tls` feature; with an API key ([`LlmConfig::sends_api_key`]) plain
+    /// `http://` is refused unless the host is loopback ([`is_loopback_host`]).
+    pub fn check_endpoint(&self) -> Result<(), LlmError> {
+        self.endpoint().map(|_| ())
+    }
+
+    fn endpoint(&self) -> Result<Endpoint, LlmError> {
+        // The same parser ureq uses, so the host checked is the host connected to.
+        let uri: ureq::http::Uri = self
+            .base_url
+            .trim()
+            .parse()
+            .map_err(|e| LlmError::BadEndpoint(format!("not a URL ({e})")))?;
+        let host = uri.host().filter(|h| !h.is_empty()).ok_or_else(|| {
+            LlmError::BadEndpoint("no host: give e.g. http://127.0.0.1:8080/v1".into())
+        })?;
+        match uri.scheme_str().map(str::to_ascii_lowercase).as_deref() {
+            Some("https") if cfg!(feature = "tls") => Ok(Endpoint::Https),
+            Some("https") => Err(LlmError::BadEndpoint(
+                "https needs llm_bridge built with the crate feature `tls`".into(),
+            )),
+            Some("http") if is_loopback_host(host) => Ok(Endpoint::LoopbackHttp),
+            Some("http") if self.sends_api_key() => Err(LlmError::InsecureEndpoint {
+                host: host.to_string(),
+            }),
+            Some("http") => Ok(Endpoint::RemoteHttp),
+            _ => Err(LlmError::BadEndpoint(
+                "the scheme must be http:// or https://".into(),
+            )),
+        }
+    }
+}
+
+#[cfg(feature = "tls")]
+// rustls 0.23.48 deprecates the ring provider only because it lacks post-quantum key exchange
+// (X25519MLKEM768); aws-lc-rs has it but needs a long C/cmake build. Classical TLS 1.2/1.3
+// (X25519, P-256, AES-GCM, ChaCha20) is what ring gives, and what API endpoints accept.
+#[allow(deprecated)]
+fn tls_config() -> ureq::tls::TlsConfig {
+    let ring = std::sync::Arc::new(rustls::crypto::ring::default_provider());
+    ureq::tls::TlsConfig::builder()
+        .provider(ureq::tls::TlsProvider::Rustls)
+        .root_certs(ureq::tls::RootCerts::WebPki)
+        .unversioned_rustls_crypto_provider(ring)
+        .build()
+}
+
 /// Blocking OpenAI-compatible client.
 pub struct LlmClient {
     /// Endpoint and behaviour.
@@ -203,19 +308,37 @@ pub struct LlmClient {
 }
 
 impl LlmClient {
-    /// A client for `config`; no request is made until [`LlmClient::parse`].
-    pub fn new(config: LlmConfig, limits: ProgramLimits) -> Self {
-        let timeout = Duration::from_secs_f64(config.timeout_s.clamp(0.05, 600.0));
-        let agent: ureq::Agent = ureq::Agent::config_builder()
+    /// A client for `config`; no request is made until [`LlmClient::parse`]. Refuses an
+    /// endpoint that fails [`LlmConfig::check_endpoint`] (the API key over plain http to a
+    /// remote host, a URL that is not http(s)).
+    pub fn new(config: LlmConfig, limits: ProgramLimits) -> Result<Self, LlmError> {
+        let endpoint = config.endpoint()?;
+        let timeout_s = if config.timeout_s.is_nan() {
+            10.0
+        } else {
+            config.timeout_s
+        };
+        let timeout = Duration::from_secs_f64(timeout_s.clamp(0.05, 600.0));
+        let builder = ureq::Agent::config_builder()
             .timeout_global(Some(timeout))
             .http_status_as_error(false)
-            .build()
-            .into();
-        LlmClient {
+            // An API endpoint does not redirect; following one could leave https.
+            .max_redirects(0);
+        // A proxy from the environment cannot reach this machine's loopback, and would see
+        // the key of a loopback request in clear.
+        let builder = if endpoint == Endpoint::LoopbackHttp {
+            builder.proxy(None)
+        } else {
+            builder
+        };
+        #[cfg(feature = "tls")]
+        let builder = builder.tls_config(tls_config());
+        let agent: ureq::Agent = builder.build().into();
+        Ok(LlmClient {
             config,
             limits,
             agent,
-        }
+        })
     }
 
     /// Send the command, retrying as configured, and return the validated program.
@@ -225,6 +348,8 @@ impl LlmClient {
             ParseError::NotEnglish => Ok(text.trim()),
             other => Err(other),
         })?;
+        // `config` is public and may have changed since `new`: check again, before the key.
+        self.config.check_endpoint()?;
         let key = if self.config.api_key_env.is_empty() {
             None
         } else {
@@ -234,12 +359,14 @@ impl LlmClient {
                 })?,
             )
         };
-        let attempts = self.config.max_retries + 1;
+        let attempts = self.config.max_retries.saturating_add(1);
         let mut last = None;
         for attempt in 1..=attempts {
             if attempt > 1 {
                 std::thread::sleep(Duration::from_millis(
-                    self.config.retry_backoff_ms * u64::from(attempt - 1),
+                    self.config
+                        .retry_backoff_ms
+                        .saturating_mul(u64::from(attempt - 1)),
                 ));
             }
             match self.attempt(text, key.as_deref()) {

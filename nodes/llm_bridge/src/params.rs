@@ -3,7 +3,7 @@
 
 use crate::backend::{Backend, BackendKind};
 use crate::executor::{ExecConfig, GeometricGoalPlanner};
-use crate::llm::{LlmClient, LlmConfig};
+use crate::llm::{LlmClient, LlmConfig, LlmError};
 use crate::matcher::LabelMatcher;
 use crate::parser::RuleParser;
 use crate::program::ProgramLimits;
@@ -77,19 +77,21 @@ impl BridgeParams {
         serde_yaml::from_value(params)
     }
 
-    /// The backend these parameters describe (the LLM client is built only when used).
-    pub fn backend(&self) -> Backend {
+    /// The backend these parameters describe (the LLM client is built only when used); an LLM
+    /// endpoint that would leak the API key (plain http to a remote host) is refused here.
+    pub fn backend(&self) -> Result<Backend, LlmError> {
         let rules = RuleParser {
             limits: self.limits.clone(),
             max_input_chars: self.max_input_chars,
         };
         let llm = (self.backend != BackendKind::Rules)
-            .then(|| LlmClient::new(self.llm.clone(), self.limits.clone()));
-        Backend {
+            .then(|| LlmClient::new(self.llm.clone(), self.limits.clone()))
+            .transpose()?;
+        Ok(Backend {
             kind: self.backend,
             rules,
             llm,
-        }
+        })
     }
 
     /// The label-matching resolver these parameters describe.

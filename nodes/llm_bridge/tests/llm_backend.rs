@@ -20,43 +20,64 @@ enum Reply {
     Garbage,
     /// Wait this long, then answer the content.
     Slow(Duration, String),
+    /// 302 to this location.
+    Redirect(String),
 }
 
 /// Serves `script` one reply per request (the last one repeats); returns the base URL and the
 /// request bodies seen.
 fn serve(script: Vec<Reply>) -> (String, Arc<Mutex<Vec<String>>>) {
+    let (url, seen, _) = serve_recording_heads(script);
+    (url, seen)
+}
+
+/// [`serve`], also returning the request heads (request line and headers, lower-cased).
+fn serve_recording_heads(
+    script: Vec<Reply>,
+) -> (String, Arc<Mutex<Vec<String>>>, Arc<Mutex<Vec<String>>>) {
     let listener = TcpListener::bind("127.0.0.1:0").expect("bind");
     let url = format!("http://{}/v1", listener.local_addr().expect("addr"));
     let seen = Arc::new(Mutex::new(Vec::new()));
-    let seen2 = seen.clone();
+    let heads = Arc::new(Mutex::new(Vec::new()));
+    let (seen2, heads2) = (seen.clone(), heads.clone());
     std::thread::spawn(move || {
         let mut n = 0usize;
         for stream in listener.incoming() {
             let Ok(stream) = stream else { continue };
             let reply = script[n.min(script.len() - 1)].clone();
             n += 1;
-            let seen = seen2.clone();
+            let (seen, heads) = (seen2.clone(), heads2.clone());
             // One thread per connection, so a slow reply does not hold up the retry.
-            std::thread::spawn(move || answer(stream, reply, &seen));
+            std::thread::spawn(move || answer(stream, reply, &seen, &heads));
         }
     });
-    (url, seen)
+    (url, seen, heads)
 }
 
-fn answer(mut stream: std::net::TcpStream, reply: Reply, seen: &Mutex<Vec<String>>) {
+fn answer(
+    mut stream: std::net::TcpStream,
+    reply: Reply,
+    seen: &Mutex<Vec<String>>,
+    heads: &Mutex<Vec<String>>,
+) {
     let Ok(clone) = stream.try_clone() else {
         return;
     };
     let mut reader = BufReader::new(clone);
     let mut len = 0usize;
+    let mut head = String::new();
     loop {
         let mut line = String::new();
         if reader.read_line(&mut line).unwrap_or(0) == 0 || line == "\r\n" {
             break;
         }
+        head.push_str(&line.to_ascii_lowercase());
         if let Some(v) = line.to_ascii_lowercase().strip_prefix("content-length:") {
             len = v.trim().parse().unwrap_or(0);
         }
+    }
+    if let Ok(mut h) = heads.lock() {
+        h.push(head);
     }
     let mut body = vec![0u8; len];
     let _ = reader.read_exact(&mut body);
@@ -71,10 +92,18 @@ fn answer(mut stream: std::net::TcpStream, reply: Reply, seen: &Mutex<Vec<String
             std::thread::sleep(d);
             (200, completion(&c))
         }
+        Reply::Redirect(to) => {
+            let _ = write!(
+                stream,
+                "HTTP/1.1 302 Found\r\nLocation: {to}\r\nContent-Length: 0\r\nConnection: close\r\n\r\n"
+            );
+            return;
+        }
     };
     let _ = write!(
         stream,
-        "HTTP/1.1 {status} X\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{text}",
+        "HTTP/1.1 {status} X\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\
+         Connection: close\r\n\r\n{text}",
         text.len()
     );
 }
@@ -87,19 +116,35 @@ fn completion(content: &str) -> String {
     .to_string()
 }
 
+fn config(url: &str, timeout_s: f64, max_retries: u32) -> LlmConfig {
+    LlmConfig {
+        base_url: url.to_string(),
+        api_key_env: String::new(),
+        timeout_s,
+        max_retries,
+        retry_backoff_ms: 10,
+        ..LlmConfig::default()
+    }
+}
+
 fn client(url: &str, timeout_s: f64, max_retries: u32) -> LlmClient {
     LlmClient::new(
-        LlmConfig {
-            base_url: url.to_string(),
-            api_key_env: String::new(),
-            timeout_s,
-            max_retries,
-            retry_backoff_ms: 10,
-            ..LlmConfig::default()
-        },
+        config(url, timeout_s, max_retries),
         ProgramLimits::default(),
     )
+    .expect("a loopback endpoint without a key is accepted")
 }
+
+/// A config that sends an API key: `CARGO_PKG_NAME` is set by cargo for every test run, so its
+/// value ("llm_bridge") is the key, without touching the environment of the test process.
+fn keyed(url: &str) -> LlmConfig {
+    LlmConfig {
+        api_key_env: "CARGO_PKG_NAME".into(),
+        ..config(url, 5.0, 0)
+    }
+}
+
+const SOFA: &str = r#"{"program":[{"op":"go_to","target":{"description":"sofa"}}]}"#;
 
 #[test]
 fn both_backends_agree_on_the_examples() {
@@ -254,5 +299,179 @@ fn client_errors_are_not_retried_and_input_is_checked_first() {
     assert_eq!(
         e.to_string(),
         "API key variable LLM_BRIDGE_TEST_SURELY_UNSET_KEY is not set"
+    );
+}
+
+#[test]
+fn api_key_over_plain_http_to_a_remote_host_is_refused_before_connecting() {
+    // 0.0.0.0 is not loopback by name, yet on Linux a connection to it would reach this
+    // machine's listener: so `seen` proves that nothing was sent, not just that nothing arrived.
+    let (url, seen) = serve(vec![Reply::Content(SOFA.into())]);
+    let port = url
+        .rsplit(':')
+        .next()
+        .and_then(|p| p.strip_suffix("/v1"))
+        .expect("port");
+    let remote = format!("http://0.0.0.0:{port}/v1");
+    let e = LlmClient::new(keyed(&remote), ProgramLimits::default())
+        .err()
+        .expect("refused at configuration time");
+    assert!(
+        matches!(&e, LlmError::InsecureEndpoint { host } if host == "0.0.0.0"),
+        "{e}"
+    );
+    assert_eq!(
+        e.to_string(),
+        "refusing to send the API key over plain http to host 0.0.0.0; use https or a loopback \
+         endpoint (or set api_key_env to \"\" for a server that needs no key)"
+    );
+    for bad in [
+        "http://192.0.2.7:8080/v1",
+        "HTTP://api.example.com/v1",
+        "http://127.0.0.1@api.example.com/v1", // the host is api.example.com
+        "http://127.0.0.1.example.com/v1",
+        "http://[2001:db8::1]:8080/v1",
+    ] {
+        let e = LlmClient::new(keyed(bad), ProgramLimits::default())
+            .err()
+            .unwrap_or_else(|| panic!("{bad} accepted with a key"));
+        assert!(
+            matches!(&e, LlmError::InsecureEndpoint { .. }),
+            "{bad}: {e}"
+        );
+        assert!(!e.to_string().contains("127.0.0.1@"), "{bad}: {e}");
+    }
+    // `config` is public: a client switched to a remote http endpoint refuses at parse time,
+    // before reading the key or connecting, and does not retry.
+    let mut c = LlmClient::new(keyed(&url), ProgramLimits::default()).expect("loopback");
+    c.config.base_url = remote.clone();
+    c.config.max_retries = 3;
+    let e = c.parse("go to the sofa").unwrap_err();
+    assert!(matches!(&e, LlmError::InsecureEndpoint { .. }), "{e}");
+    assert!(seen.lock().expect("lock").is_empty(), "a request went out");
+    // Without a key, plain http to any host is allowed (and 0.0.0.0 does reach the server).
+    let p = client(&remote, 5.0, 0)
+        .parse("go to the sofa")
+        .expect("keyless http");
+    assert_eq!(p.len(), 1);
+    assert_eq!(seen.lock().expect("lock").len(), 1);
+}
+
+#[test]
+fn api_key_over_loopback_http_is_sent() {
+    let (url, _, heads) = serve_recording_heads(vec![Reply::Content(SOFA.into())]);
+    let c = LlmClient::new(keyed(&url), ProgramLimits::default()).expect("loopback accepted");
+    assert_eq!(c.parse("go to the sofa").expect("program").len(), 1);
+    let heads = heads.lock().expect("lock");
+    assert!(
+        heads[0].starts_with("post /v1/chat/completions "),
+        "{}",
+        heads[0]
+    );
+    assert!(
+        heads[0].contains("authorization: bearer llm_bridge\r\n"),
+        "{}",
+        heads[0]
+    );
+    for ok in [
+        "http://localhost:8080/v1",
+        "http://LOCALHOST./v1",
+        "http://127.0.0.1/v1",
+        "http://127.200.3.4:1/v1",
+        "http://[::1]:8080/v1",
+        "http://[::ffff:127.0.0.1]:8080/v1",
+    ] {
+        if let Err(e) = LlmClient::new(keyed(ok), ProgramLimits::default()) {
+            panic!("{ok}: {e}");
+        }
+    }
+    for (host, loopback) in [
+        ("::1", true),
+        ("[::1]", true),
+        ("0.0.0.0", false),
+        ("128.0.0.1", false),
+    ] {
+        assert_eq!(llm_bridge::llm::is_loopback_host(host), loopback, "{host}");
+    }
+}
+
+#[test]
+fn https_endpoint_is_accepted_and_uses_tls() {
+    for ok in ["https://api.openai.com/v1", "HTTPS://10.0.0.5:8443/v1"] {
+        let cfg = keyed(ok);
+        assert!(cfg.sends_api_key());
+        cfg.check_endpoint().unwrap_or_else(|e| panic!("{ok}: {e}"));
+        if let Err(e) = LlmClient::new(cfg, ProgramLimits::default()) {
+            panic!("{ok}: {e}");
+        }
+    }
+    // TLS is really built in: https to a server that answers plain http fails in the TLS
+    // handshake (a transport error), not with a missing crypto provider; and what the server
+    // received is a TLS record (0x16 = handshake), never the key in clear.
+    let listener = TcpListener::bind("127.0.0.1:0").expect("bind");
+    let url = format!("https://{}/v1", listener.local_addr().expect("addr"));
+    let server = std::thread::spawn(move || {
+        let (mut stream, _) = listener.accept().expect("accept");
+        let mut first = vec![0u8; 4096];
+        let n = stream.read(&mut first).unwrap_or(0);
+        first.truncate(n);
+        let _ = stream
+            .write_all(b"HTTP/1.1 200 OK\r\nContent-Length: 2\r\nConnection: close\r\n\r\n{}");
+        first
+    });
+    let c = LlmClient::new(keyed(&url), ProgramLimits::default()).expect("https accepted");
+    let e = c.parse("go to the sofa").unwrap_err();
+    let LlmError::Exhausted { last, .. } = &e else {
+        panic!("expected a failed attempt, got {e}");
+    };
+    assert!(matches!(**last, LlmError::Transport(_)), "{e}");
+    let first = server.join().expect("server thread");
+    assert_eq!(
+        first.first(),
+        Some(&0x16),
+        "not a TLS handshake: {:?}",
+        String::from_utf8_lossy(&first)
+    );
+    let text = String::from_utf8_lossy(&first).to_ascii_lowercase();
+    assert!(
+        !text.contains("bearer") && !text.contains("sofa"),
+        "sent in clear: {text}"
+    );
+}
+
+#[test]
+fn bad_endpoints_are_refused_with_a_clear_error() {
+    for (bad, needle) in [
+        ("ftp://example.com/v1", "http:// or https://"),
+        ("127.0.0.1:8080/v1", "not a URL"),
+        ("ws://127.0.0.1:8080/v1", "http:// or https://"),
+        ("not a url", "not a URL"),
+        ("", "not a URL"),
+        ("/v1", "no host"),
+    ] {
+        let e = LlmClient::new(config(bad, 5.0, 0), ProgramLimits::default())
+            .err()
+            .unwrap_or_else(|| panic!("{bad:?} accepted"));
+        assert!(matches!(&e, LlmError::BadEndpoint(_)), "{bad:?}: {e}");
+        assert!(
+            e.to_string().starts_with("llm.base_url: ") && e.to_string().contains(needle),
+            "{bad:?}: {e}"
+        );
+    }
+    // A NaN timeout does not panic.
+    let (url, _) = serve(vec![Reply::Content(SOFA.into())]);
+    assert!(LlmClient::new(config(&url, f64::NAN, 0), ProgramLimits::default()).is_ok());
+}
+
+#[test]
+fn redirects_are_not_followed() {
+    let (target, target_seen) = serve(vec![Reply::Content(SOFA.into())]);
+    let (url, seen) = serve(vec![Reply::Redirect(format!("{target}/chat/completions"))]);
+    let e = client(&url, 5.0, 0).parse("go to the sofa").unwrap_err();
+    assert!(matches!(&e, LlmError::Http { status: 302, .. }), "{e}");
+    assert_eq!(seen.lock().expect("lock").len(), 1);
+    assert!(
+        target_seen.lock().expect("lock").is_empty(),
+        "the redirect was followed"
     );
 }
