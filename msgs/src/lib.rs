@@ -9,6 +9,7 @@ pub mod files;
 pub mod frame;
 pub mod map;
 pub mod ros;
+pub mod snapshot;
 pub mod srv;
 
 pub use cdr::{decode, encode, CdrError};

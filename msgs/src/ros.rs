@@ -61,6 +61,7 @@ pub struct Header {
     /// Acquisition time.
     pub stamp: Time,
     /// Coordinate frame (`map`, `rgb_camera_link`, ...).
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub frame_id: String,
 }
 ros_message!(Header, "std_msgs/msg/Header", "std_msgs__msg__Header");
@@ -76,6 +77,7 @@ impl Header {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct StringMsg {
     /// The text.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub data: String,
 }
 ros_message!(StringMsg, "std_msgs/msg/String", "std_msgs__msg__String");
@@ -182,6 +184,7 @@ pub struct TransformStamped {
     /// Stamp and parent frame.
     pub header: Header,
     /// Child frame.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub child_frame_id: String,
     /// parent_from_child.
     pub transform: Transform,
@@ -240,6 +243,7 @@ pub struct Image {
     /// Columns.
     pub width: u32,
     /// `rgb8`, `bgra8`, `16UC1`, `32FC1`, ...
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub encoding: String,
     /// 1 when multi-byte pixels are big-endian.
     pub is_bigendian: u8,
@@ -257,6 +261,7 @@ pub struct CompressedImage {
     /// Stamp and optical frame.
     pub header: Header,
     /// Codec name.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub format: String,
     /// Encoded bytes.
     #[serde(with = "serde_bytes")]
@@ -289,6 +294,7 @@ pub struct CameraInfo {
     /// Columns.
     pub width: u32,
     /// `plumb_bob`, `rational_polynomial`, ...
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub distortion_model: String,
     /// Distortion coefficients.
     pub d: Vec<f64>,
@@ -349,6 +355,7 @@ impl CameraInfo {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct PointField {
     /// `x`, `y`, `z`, `rgb`, ...
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub name: String,
     /// Byte offset within the point.
     pub offset: u32,
@@ -472,6 +479,7 @@ pub struct Odometry {
     /// Stamp and pose frame (`odom`).
     pub header: Header,
     /// Twist frame (`base_link`).
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub child_frame_id: String,
     /// Pose in header.frame_id.
     pub pose: PoseWithCovariance,
@@ -493,6 +501,7 @@ pub struct UVCoordinate {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct MeshFile {
     /// File name (extension gives the format).
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub filename: String,
     /// File contents.
     #[serde(with = "serde_bytes")]
@@ -505,6 +514,7 @@ pub struct Marker {
     /// Stamp and frame.
     pub header: Header,
     /// Namespace.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub ns: String,
     /// Id within the namespace.
     pub id: i32,
@@ -528,14 +538,17 @@ pub struct Marker {
     /// Per-point colours.
     pub colors: Vec<ColorRGBA>,
     /// Texture resource.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub texture_resource: String,
     /// Texture image.
     pub texture: CompressedImage,
     /// Texture coordinates.
     pub uv_coordinates: Vec<UVCoordinate>,
     /// Text of TEXT_VIEW_FACING markers.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub text: String,
     /// Mesh resource.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub mesh_resource: String,
     /// Embedded mesh file.
     pub mesh_file: MeshFile,
@@ -579,6 +592,7 @@ pub struct NavigateToPoseGoal {
     /// Where to go.
     pub pose: PoseStamped,
     /// Behaviour tree XML path (empty = Nav2's default).
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub behavior_tree: String,
 }
 ros_message!(NavigateToPoseGoal, "nav2_msgs/action/NavigateToPose_Goal", "nav2_msgs__action__NavigateToPose_Goal");
@@ -589,6 +603,7 @@ pub struct NavigateToPoseResult {
     /// 0 = none, 9000.. = Nav2 error codes.
     pub error_code: u16,
     /// Error text.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub error_msg: String,
 }
 ros_message!(
@@ -630,6 +645,7 @@ pub struct Instance {
     /// Instance id, stable within a map file.
     pub id: u32,
     /// Most voted label.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub label: String,
     /// Share of detections that voted for `label`.
     pub label_confidence: f32,
@@ -666,18 +682,22 @@ pub struct QueryResult {
     /// Stamp and frame.
     pub header: Header,
     /// The query text.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub query: String,
     /// `clip` or `text`.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub embedding_space: String,
     /// Ranked ids.
     pub ids: Vec<u32>,
     /// Their scores.
     pub scores: Vec<f32>,
     /// Their labels.
+    #[serde(deserialize_with = "crate::cdr::ros_strings")]
     pub labels: Vec<String>,
     /// False when nothing passed the absolute threshold.
     pub matched: bool,
     /// Explanation.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub message: String,
 }
 ros_message!(QueryResult, "o3dsim_msgs/msg/QueryResult", "o3dsim_msgs__msg__QueryResult");
@@ -690,10 +710,12 @@ pub struct CommandStatus {
     /// Sequence number of the command.
     pub command_id: u64,
     /// The command text.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub command: String,
     /// One of the `CommandStatus::*` states.
     pub state: u8,
     /// The typed program as JSON.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub program: String,
     /// 1-based running step.
     pub step: u32,
@@ -702,10 +724,12 @@ pub struct CommandStatus {
     /// Chosen instance or -1.
     pub instance_id: i64,
     /// Its label.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub instance_label: String,
     /// The goal sent.
     pub goal: PoseStamped,
     /// What happened, in words.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub message: String,
 }
 ros_message!(CommandStatus, "o3dsim_msgs/msg/CommandStatus", "o3dsim_msgs__msg__CommandStatus");
@@ -741,6 +765,7 @@ pub struct RgbdFrame {
     /// Colour calibration.
     pub camera_info: CameraInfo,
     /// World frame (`map`).
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub world_frame_id: String,
     /// world_from_camera.
     pub world_from_camera: Transform,
@@ -755,6 +780,29 @@ pub struct LabelTable {
     /// Instance ids.
     pub ids: Vec<u32>,
     /// Their labels.
+    #[serde(deserialize_with = "crate::cdr::ros_strings")]
     pub labels: Vec<String>,
 }
 ros_message!(LabelTable, "o3dsim_msgs/msg/LabelTable", "o3dsim_msgs__msg__LabelTable");
+
+/// o3dsim_msgs/MapSnapshot: one version of the whole map as its owner serves it (latched), so
+/// every query node follows the served map instead of loading a file of its own.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MapSnapshot {
+    /// Stamp and frame (`map`).
+    pub header: Header,
+    /// Increases with every map served (0 in map_builder's updates).
+    pub version: u64,
+    /// Lower-case hex sha256 of `data`.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
+    pub sha256: String,
+    /// Where the map came from (a name in the maps folder, or `map_builder`).
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
+    pub source: String,
+    /// Instances in the map.
+    pub num_instances: u32,
+    /// The `.o3dsim` file bytes.
+    #[serde(with = "serde_bytes")]
+    pub data: Vec<u8>,
+}
+ros_message!(MapSnapshot, "o3dsim_msgs/msg/MapSnapshot", "o3dsim_msgs__msg__MapSnapshot");

@@ -13,6 +13,7 @@ pub const PACKAGE: &str = "o3dsim_msgs";
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct QueryRequest {
     /// The query text ("the red chair").
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub text: String,
     /// Longest ranked list wanted (0 = the node's `max_results`).
     pub top_k: u32,
@@ -26,10 +27,12 @@ pub struct QueryResponse {
     /// Their scores.
     pub scores: Vec<f32>,
     /// Their labels.
+    #[serde(deserialize_with = "crate::cdr::ros_strings")]
     pub labels: Vec<String>,
     /// False when nothing passed the absolute threshold (or the query failed).
     pub matched: bool,
     /// Explanation or error.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub message: String,
 }
 
@@ -37,6 +40,7 @@ pub struct QueryResponse {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct LoadMapRequest {
     /// Map file; empty = reload the current one.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub path: String,
 }
 
@@ -46,6 +50,7 @@ pub struct LoadMapResponse {
     /// True when the new map is now served; false keeps the previous map.
     pub success: bool,
     /// What happened.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub message: String,
 }
 
@@ -53,6 +58,7 @@ pub struct LoadMapResponse {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct SaveMapRequest {
     /// Target file; empty = the node's path parameter.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub path: String,
 }
 
@@ -62,6 +68,7 @@ pub struct SaveMapResponse {
     /// True when written.
     pub success: bool,
     /// What happened.
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
     pub message: String,
 }
 

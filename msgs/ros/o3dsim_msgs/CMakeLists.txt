@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/CommandStatus.msg"
   "msg/RgbdFrame.msg"
   "msg/LabelTable.msg"
+  "msg/MapSnapshot.msg"
   "srv/Query.srv"
   "srv/LoadMap.srv"
   "srv/SaveMap.srv"

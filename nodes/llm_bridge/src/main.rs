@@ -330,7 +330,7 @@ fn main() -> anyhow::Result<()> {
     };
     info!(map = %map_path, objects = objects.len(), goal_source = %goal_source, backend = ?params.backend, "map loaded");
     let engine = Arc::new(Engine {
-        backend: params.backend(),
+        backend: params.backend().context("llm_bridge backend")?,
         resolver,
         map,
         planner,
@@ -445,7 +445,23 @@ fn main() -> anyhow::Result<()> {
                 }
             }
             Ok(None) => {}
-            Err(e) => warn!("command unreadable: {e:?}"),
+            Err(e) => {
+                // Issue 13: a command that does not decode (a string without its terminator or
+                // with a NUL inside) is answered, not dropped in silence.
+                warn!(command_id = next_id, "command unreadable: {e:?}");
+                let s = CommandStatus {
+                    header: Header::new(o3dsim_kit::frames::wall_ns(), map_frame.clone()),
+                    command_id: next_id,
+                    state: CommandStatus::REJECTED,
+                    instance_id: -1,
+                    message: format!("command message does not decode: {e}"),
+                    ..CommandStatus::default()
+                };
+                next_id += 1;
+                if let Err(e) = status_pub.publish(s) {
+                    warn!("status not published: {e:?}");
+                }
+            }
         }
         while let Ok(s) = status_rx.try_recv() {
             idle = false;

@@ -30,8 +30,8 @@ pub struct GroundArgs {
     /// Folder of `<scan_id>.json` scenes, picked per CSV row by its `scan_id`.
     #[arg(long, conflicts_with = "scene", requires = "csv")]
     pub scenes: Option<PathBuf>,
-    /// One utterance to ground.
-    #[arg(long, conflicts_with = "csv", required_unless_present = "csv")]
+    /// One utterance to ground; it may start with "-" ("-3rd chair" is an utterance, not a flag).
+    #[arg(long, conflicts_with = "csv", required_unless_present = "csv", allow_hyphen_values = true)]
     pub utterance: Option<String>,
     /// Sr3D/Nr3D-style CSV (columns utterance, and scan_id, target_id, stimulus_id,
     /// reference_type when present).
@@ -136,4 +136,45 @@ pub fn run(args: GroundArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    /// `o3dsim ground`'s arguments on their own.
+    #[derive(Debug, clap::Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: GroundArgs,
+    }
+
+    fn parse(argv: &[&str]) -> Result<GroundArgs, clap::Error> {
+        Cli::try_parse_from(std::iter::once("ground").chain(argv.iter().copied())).map(|c| c.args)
+    }
+
+    #[test]
+    fn utterance_starting_with_a_hyphen_is_an_utterance() {
+        let a = parse(&["--scene", "s.json", "--utterance", "-3rd chair"]).unwrap();
+        assert_eq!(a.utterance.as_deref(), Some("-3rd chair"));
+        assert!(!a.json && !a.verbose);
+        // Even one that looks exactly like a flag of this command.
+        let a = parse(&["--scene", "s.json", "--utterance", "--json"]).unwrap();
+        assert_eq!(a.utterance.as_deref(), Some("--json"));
+        assert!(!a.json);
+        let a = parse(&["--scene", "s.json", "--utterance=-the chair", "--verbose"]).unwrap();
+        assert_eq!(a.utterance.as_deref(), Some("-the chair"));
+        assert!(a.verbose);
+    }
+
+    #[test]
+    fn other_arguments_still_parse_and_fail_as_before() {
+        let a = parse(&["--scene", "s.json", "--utterance", "the chair", "--json"]).unwrap();
+        assert_eq!((a.utterance.as_deref(), a.json), (Some("the chair"), true));
+        // --utterance still needs a value, and an unknown flag is still an error.
+        assert!(parse(&["--scene", "s.json", "--utterance"]).is_err());
+        assert!(parse(&["--scene", "s.json", "--utterance", "x", "--bogus"]).is_err());
+        assert!(parse(&["--scene", "s.json"]).is_err());
+    }
 }

@@ -239,7 +239,9 @@ fn warn(stats: &mut SyncStats, kind: WarningKind, detail: &dyn std::fmt::Display
 fn decode_warning(e: &DecodeError) -> WarningKind {
     match e {
         DecodeError::UnknownEncoding(_) => WarningKind::UnknownEncoding,
-        DecodeError::BadSize { .. } => WarningKind::SizeMismatch,
+        DecodeError::BadSize { .. } | DecodeError::UnexpectedSize { .. } | DecodeError::TooLarge { .. } => {
+            WarningKind::SizeMismatch
+        }
         DecodeError::Codec { .. } => WarningKind::CodecError,
     }
 }
@@ -532,9 +534,11 @@ impl Synchronizer {
     fn build(&mut self, p: Pair, world_from_camera: nalgebra::Isometry3<f64>, ids: Option<Image>) -> Option<PosedFrame> {
         let stamp_ns = p.color.stamp_ns();
         let camera_frame_id = p.color.frame_id().trim_start_matches('/').to_string();
+        // Every image must have the calibration's size: checked before anything is decoded.
+        let expected = self.camera_info.as_ref().map(|ci| (ci.width, ci.height));
         let rgb = match &p.color {
-            Color::Raw(i) => decode::color_to_rgb8(i),
-            Color::Compressed(i) => decode::compressed_to_rgb8(i),
+            Color::Raw(i) => decode::color_to_rgb8(i, expected),
+            Color::Compressed(i) => decode::compressed_to_rgb8(i, expected),
         };
         let rgb = match rgb {
             Ok(r) => r,
@@ -543,10 +547,11 @@ impl Synchronizer {
                 return None;
             }
         };
-        let depth_m = match decode::depth_to_m(&p.depth) {
+        let depth_m = match decode::depth_to_m(&p.depth, expected) {
             Ok(d) => d,
             Err(e) => {
-                warn(&mut self.stats, decode_warning(&e), &format_args!("depth at {stamp_ns} ns: {e}"));
+                let hint = if matches!(e, DecodeError::UnexpectedSize { .. }) { " (use depth_to_rgb)" } else { "" };
+                warn(&mut self.stats, decode_warning(&e), &format_args!("depth at {stamp_ns} ns: {e}{hint}"));
                 return None;
             }
         };
@@ -571,7 +576,7 @@ impl Synchronizer {
         }
         let instance_ids = match ids {
             None => None,
-            Some(img) => match decode::instance_ids(&img) {
+            Some(img) => match decode::instance_ids(&img, expected) {
                 Ok(v) if (img.width, img.height) == (rgb.width, rgb.height) => Some(v),
                 Ok(_) => {
                     warn(&mut self.stats, WarningKind::SizeMismatch, &format_args!("instance ids {}x{} do not match colour", img.width, img.height));

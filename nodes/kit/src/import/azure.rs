@@ -7,7 +7,10 @@ use std::path::Path;
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use o3dsim_msgs as m;
 
-use super::{depth_mm_image, frames, topics, transform_msg, ColorPayload, FrameWriter, ImportError, ImportOptions, ImportSummary, Progress};
+use super::{
+    decode_image, depth_mm_image, frames, topics, transform_msg, ColorPayload, FrameWriter, ImageCodec, ImportError,
+    ImportOptions, ImportSummary, Progress, MAX_IMPORT_PIXELS,
+};
 use crate::bag::RecordedQos;
 
 /// Brown-Conrady (rational, 6 radial + 2 tangential) intrinsics in pixels of one camera mode.
@@ -193,10 +196,24 @@ pub fn import_mkv(path: &Path, out: &Path, opts: &ImportOptions, progress: Progr
     };
     let file = std::fs::File::open(path).map_err(|source| ImportError::Io { path: path.to_owned(), source })?;
     let mut mkv = matroska_demuxer::MatroskaFile::open(std::io::BufReader::new(file)).map_err(|e| ImportError::invalid(path, format!("{e}")))?;
-    let track = |name: &str| mkv.tracks().iter().find(|t| t.name() == Some(name)).map(|t| (t.track_number().get(), t.video().map(|v| (v.pixel_width().get() as u32, v.pixel_height().get() as u32)), t.codec_private().map(<[u8]>::to_vec)));
+    // Track sizes that do not fit u32 become 0 and are refused below with the others.
+    let px = |v: u64| u32::try_from(v).unwrap_or(0);
+    let track = |name: &str| {
+        mkv.tracks().iter().find(|t| t.name() == Some(name)).map(|t| {
+            let size = t.video().map(|v| (px(v.pixel_width().get()), px(v.pixel_height().get())));
+            (t.track_number().get(), size, t.codec_private().map(<[u8]>::to_vec))
+        })
+    };
     let (Some((color_track, Some(color_size), color_private)), Some((depth_track, Some(depth_size), depth_private))) = (track("COLOR"), track("DEPTH")) else {
         return Err(ImportError::invalid(path, "recording needs a COLOR and a DEPTH video track"));
     };
+    // Registration allocates a colour-sized depth image per frame: bound the sizes first.
+    for (name, (w, h)) in [("COLOR", color_size), ("DEPTH", depth_size)] {
+        if w == 0 || h == 0 || u64::from(w) * u64::from(h) > MAX_IMPORT_PIXELS {
+            let why = format!("{name} track size {w}x{h} is empty or exceeds {MAX_IMPORT_PIXELS} pixels");
+            return Err(ImportError::invalid(path, why));
+        }
+    }
     // Check the codecs from the BITMAPINFOHEADER fourcc (bytes 16..20).
     let fourcc = |p: &Option<Vec<u8>>| p.as_ref().and_then(|b| b.get(16..20)).map(|f| String::from_utf8_lossy(f).into_owned()).unwrap_or_default();
     if fourcc(&color_private) != "MJPG" {
@@ -249,9 +266,19 @@ pub fn import_mkv(path: &Path, out: &Path, opts: &ImportOptions, progress: Progr
                 di.header = raw_depth.header.clone();
                 writer.bag.write_with_qos(topics::DEPTH_INFO, tc, &di, RecordedQos::SensorData)?;
                 let registered = depth_mm_image(color_size.0, color_size.1, &depth_to_color(&cal, &depth_mm));
+                if ImageCodec::sniff(&jpeg) != Some(ImageCodec::Jpeg) {
+                    let why = format!("colour block at {tc} ns is not JPEG data (MJPG track)");
+                    return Err(ImportError::invalid(path, why));
+                }
                 let color = if opts.raw_color {
-                    let img = image::load_from_memory_with_format(&jpeg, image::ImageFormat::Jpeg).map_err(|source| ImportError::Image { path: path.to_owned(), source })?.to_rgb8();
-                    ColorPayload::Raw(m::Image { header: m::Header::default(), height: img.height(), width: img.width(), encoding: "rgb8".into(), is_bigendian: 0, step: img.width() * 3, data: img.into_raw() })
+                    // Bounded: a block whose JPEG header is not the track's size is refused undecoded.
+                    let (_, decoded) = decode_image(path, &jpeg, Some(color_size))?;
+                    let img = decoded.to_rgb8();
+                    let (w, h) = img.dimensions();
+                    let step = w.saturating_mul(3);
+                    let data = img.into_raw();
+                    let (header, encoding) = (m::Header::default(), "rgb8".to_string());
+                    ColorPayload::Raw(m::Image { header, height: h, width: w, encoding, is_bigendian: 0, step, data })
                 } else {
                     ColorPayload::Compressed(jpeg)
                 };

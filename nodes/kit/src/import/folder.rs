@@ -3,10 +3,13 @@
 
 use std::path::{Path, PathBuf};
 
-use nalgebra::{Isometry3, Matrix4, Quaternion, Translation3, UnitQuaternion};
+use nalgebra::{Isometry3, Matrix4};
 use o3dsim_msgs as m;
 
-use super::{depth_mm_image, map_from_y_up_world, ColorPayload, FrameWriter, ImportError, ImportOptions, ImportSummary, Progress};
+use super::{
+    check_translation, decode_image, depth_mm_image, map_from_y_up_world, rigid_from_matrix, rigid_from_tum,
+    ColorPayload, FrameWriter, ImageCodec, ImportError, ImportOptions, ImportSummary, Progress,
+};
 
 /// Header stamp of frame 0 for sources without timestamps (Redwood), ns: 2020-09-13T12:26:40Z.
 pub const SYNTHETIC_EPOCH_NS: i64 = 1_600_000_000_000_000_000;
@@ -32,26 +35,32 @@ pub fn import_folder(dir: &Path, out: &Path, opts: &ImportOptions, progress: Pro
     }
 }
 
-/// Parses a Redwood `.log` trajectory: per pose a line `i j n` then four matrix rows.
+/// Parses a Redwood `.log` trajectory: per pose a line `i j n` then four matrix rows. Each pose
+/// must be rigid (see [`super::rigid_from_matrix`]); errors name the pose and its line.
 pub fn read_redwood_log(path: &Path) -> Result<Vec<Isometry3<f64>>, ImportError> {
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
-    let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
+    // (1-based line number, text) of the non-empty lines.
+    let lines: Vec<(usize, &str)> =
+        text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()).map(|(i, l)| (i + 1, l)).collect();
     if lines.len() % 5 != 0 {
         return Err(ImportError::invalid(path, format!("{} non-empty lines is not a multiple of 5 (a header line and 4 rows per pose)", lines.len())));
     }
     let mut poses = Vec::with_capacity(lines.len() / 5);
     for (k, block) in lines.chunks(5).enumerate() {
         let mut mat = Matrix4::<f64>::zeros();
-        for (r, row) in block[1..].iter().enumerate() {
-            let vals: Vec<f64> = row.split_whitespace().map(str::parse).collect::<Result<_, _>>().map_err(|e| ImportError::invalid(path, format!("pose {k}, row {r}: {e}")))?;
+        for (r, (line_no, row)) in block[1..].iter().enumerate() {
+            let parsed: Result<Vec<f64>, _> = row.split_whitespace().map(str::parse).collect();
+            let vals = parsed.map_err(|e| ImportError::invalid(path, format!("pose {k}, line {line_no}: {e}")))?;
             if vals.len() != 4 || vals.iter().any(|v| !v.is_finite()) {
-                return Err(ImportError::invalid(path, format!("pose {k}, row {r}: expected 4 finite numbers, got {row:?}")));
+                let why = format!("pose {k}, line {line_no}: expected 4 finite numbers, got {row:?}");
+                return Err(ImportError::invalid(path, why));
             }
             for (c, v) in vals.iter().enumerate() {
                 mat[(r, c)] = *v;
             }
         }
-        poses.push(super::isometry_from_matrix(&mat));
+        let first_line = block[0].0;
+        poses.push(rigid_from_matrix(path, &format!("pose {k} (lines {first_line}-{})", first_line + 4), &mat)?);
     }
     Ok(poses)
 }
@@ -76,32 +85,52 @@ fn read_intrinsics_json(dir: &Path) -> Result<Option<(u32, u32, [f64; 4])>, Impo
     let (w, h) = (v["width"].as_u64(), v["height"].as_u64());
     match (k.len(), w, h) {
         // Open3D's PinholeCameraIntrinsic JSON: column-major 3x3.
-        (9, Some(w), Some(h)) => Ok(Some((w as u32, h as u32, [k[0], k[4], k[6], k[7]]))),
+        (9, Some(w), Some(h)) => {
+            let size = (u32::try_from(w).ok().filter(|w| *w > 0), u32::try_from(h).ok().filter(|h| *h > 0));
+            let (Some(w), Some(h)) = size else {
+                return Err(ImportError::invalid(&path, format!("image size {w}x{h} is not a positive 32-bit size")));
+            };
+            let k = [k[0], k[4], k[6], k[7]];
+            check_intrinsics(&path, &k)?;
+            Ok(Some((w, h, k)))
+        }
         _ => Err(ImportError::invalid(&path, "expected width, height and a 9-element column-major intrinsic_matrix")),
     }
 }
 
-fn color_payload(path: &Path, raw: bool) -> Result<(ColorPayload, u32, u32), ImportError> {
+/// Refuses intrinsics that would give garbage geometry: fx, fy finite and > 0, cx, cy finite.
+fn check_intrinsics(path: &Path, k: &[f64; 4]) -> Result<(), ImportError> {
+    let [fx, fy, cx, cy] = *k;
+    if !(fx.is_finite() && fy.is_finite() && fx > 0.0 && fy > 0.0 && cx.is_finite() && cy.is_finite()) {
+        let why = format!("intrinsics fx={fx} fy={fy} cx={cx} cy={cy}: need finite values, fx, fy > 0");
+        return Err(ImportError::invalid(path, why));
+    }
+    Ok(())
+}
+
+/// A colour frame as it goes into the bag, its size and the format string of its real codec (a
+/// JPEG named `.png` is imported as the JPEG it is).
+fn color_payload(path: &Path, raw: bool) -> Result<(ColorPayload, u32, u32, &'static str), ImportError> {
     let bytes = std::fs::read(path).map_err(io_err(path))?;
-    let decoded = image::load_from_memory(&bytes).map_err(|source| ImportError::Image { path: path.to_owned(), source })?;
+    let (codec, decoded) = decode_image(path, &bytes, None)?;
     let (w, h) = (decoded.width(), decoded.height());
     if raw {
         let rgb = decoded.to_rgb8();
-        let img = m::Image { header: m::Header::default(), height: h, width: w, encoding: "rgb8".into(), is_bigendian: 0, step: w * 3, data: rgb.into_raw() };
-        return Ok((ColorPayload::Raw(img), w, h));
+        let step = w.checked_mul(3).ok_or_else(|| ImportError::invalid(path, format!("image width {w} too large")))?;
+        let data = rgb.into_raw();
+        let (header, encoding) = (m::Header::default(), "rgb8".to_string());
+        let img = m::Image { header, height: h, width: w, encoding, is_bigendian: 0, step, data };
+        return Ok((ColorPayload::Raw(img), w, h, codec.format_name()));
     }
-    Ok((ColorPayload::Compressed(bytes), w, h))
-}
-
-fn format_of(path: &Path) -> &'static str {
-    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
-        Some("png") => "png",
-        _ => "jpeg",
-    }
+    Ok((ColorPayload::Compressed(bytes), w, h, codec.format_name()))
 }
 
 fn depth_payload(path: &Path, units_per_m: f64) -> Result<(m::Image, u32, u32), ImportError> {
-    let decoded = image::open(path).map_err(|source| ImportError::Image { path: path.to_owned(), source })?;
+    let bytes = std::fs::read(path).map_err(io_err(path))?;
+    if ImageCodec::sniff(&bytes) != Some(ImageCodec::Png) {
+        return Err(ImportError::invalid(path, "depth must be a 16-bit single-channel PNG; this file is not PNG data"));
+    }
+    let (_, decoded) = decode_image(path, &bytes, None)?;
     let luma = match decoded {
         image::DynamicImage::ImageLuma16(l) => l,
         other => return Err(ImportError::invalid(path, format!("depth must be a 16-bit single-channel PNG, found {:?}", other.color()))),
@@ -115,6 +144,15 @@ fn depth_payload(path: &Path, units_per_m: f64) -> Result<(m::Image, u32, u32), 
         raw.iter().map(|&d| (d as f64 * f).round().min(u16::MAX as f64) as u16).collect()
     };
     Ok((depth_mm_image(w, h, &mm), w, h))
+}
+
+/// Raw depth units per metre: finite and > 0 (1000 = mm, TUM 5000).
+fn check_depth_scale(path: &Path, units_per_m: f64) -> Result<f64, ImportError> {
+    if !(units_per_m.is_finite() && units_per_m > 0.0) {
+        let why = format!("depth scale {units_per_m} units per metre: need a finite value > 0");
+        return Err(ImportError::invalid(path, why));
+    }
+    Ok(units_per_m)
 }
 
 fn check_sizes(path: &Path, color: (u32, u32), depth: (u32, u32)) -> Result<(), ImportError> {
@@ -170,11 +208,15 @@ pub fn import_redwood(dir: &Path, out: &Path, opts: &ImportOptions, progress: Pr
         Some((w, h, k)) => (w, h, Some(k)),
         None => (0, 0, None),
     };
-    let [fx, fy, cx, cy] = opts.intrinsics.or(from_json).unwrap_or(PRIMESENSE_INTRINSICS);
-    let units_per_m = opts.depth_scale.unwrap_or(1000.0);
+    let k = opts.intrinsics.or(from_json).unwrap_or(PRIMESENSE_INTRINSICS);
+    check_intrinsics(dir, &k)?;
+    let [fx, fy, cx, cy] = k;
+    let units_per_m = check_depth_scale(dir, opts.depth_scale.unwrap_or(1000.0))?;
     let mut writer = FrameWriter::new(out)?;
     for i in 0..n {
-        let (color, cw, ch) = color_payload(&colors[i], opts.raw_color)?;
+        let pose = map_from_camera(i);
+        check_translation(&traj_path, &format!("map pose of frame {i}"), &pose.translation.vector)?;
+        let (color, cw, ch, format) = color_payload(&colors[i], opts.raw_color)?;
         let (depth, dw, dh) = depth_payload(&depths[i], units_per_m)?;
         check_sizes(&depths[i], (cw, ch), (dw, dh))?;
         if w0 != 0 && (w0, h0) != (cw, ch) && opts.intrinsics.is_none() {
@@ -182,14 +224,28 @@ pub fn import_redwood(dir: &Path, out: &Path, opts: &ImportOptions, progress: Pr
         }
         let info = m::CameraInfo::pinhole(m::Header::default(), cw, ch, fx, fy, cx, cy);
         let stamp = SYNTHETIC_EPOCH_NS + i as i64 * SYNTHETIC_PERIOD_NS;
-        writer.write_frame_with_format(stamp, color, format_of(&colors[i]), depth, &info, Some(&map_from_camera(i)))?;
+        writer.write_frame_with_format(stamp, color, format, depth, &info, Some(&pose))?;
         progress(i + 1, n);
     }
     writer.finish(out, "redwood")
 }
 
+/// Latest TUM timestamp accepted, s: later ones do not fit i64 nanoseconds (year 2262).
+const MAX_TUM_STAMP_S: f64 = 9.2e9;
+
+/// One line of a TUM list file.
+#[derive(Debug, Clone)]
+struct TumRow {
+    /// Timestamp, s.
+    t: f64,
+    /// The values after it.
+    cols: Vec<String>,
+    /// 1-based line number, for errors.
+    line: usize,
+}
+
 /// Reads a TUM list file: `timestamp value...` per line, `#` comments.
-fn read_tum_list(path: &Path) -> Result<Vec<(f64, Vec<String>)>, ImportError> {
+fn read_tum_list(path: &Path) -> Result<Vec<TumRow>, ImportError> {
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
@@ -203,50 +259,69 @@ fn read_tum_list(path: &Path) -> Result<Vec<(f64, Vec<String>)>, ImportError> {
             .and_then(|s| s.parse().ok())
             .filter(|t: &f64| t.is_finite())
             .ok_or_else(|| ImportError::invalid(path, format!("line {}: no timestamp", i + 1)))?;
-        out.push((t, parts.map(str::to_owned).collect()));
+        if !(0.0..MAX_TUM_STAMP_S).contains(&t) {
+            return Err(ImportError::invalid(path, format!("line {}: timestamp {t} s is out of range", i + 1)));
+        }
+        out.push(TumRow { t, cols: parts.map(str::to_owned).collect(), line: i + 1 });
     }
     Ok(out)
 }
 
-fn nearest(list: &[(f64, Vec<String>)], t: f64, max_dt: f64) -> Option<usize> {
-    let i = list.partition_point(|(s, _)| *s < t);
+fn nearest(list: &[TumRow], t: f64, max_dt: f64) -> Option<usize> {
+    let i = list.partition_point(|r| r.t < t);
     [i.checked_sub(1), Some(i)]
         .into_iter()
         .flatten()
         .filter(|&j| j < list.len())
-        .min_by(|&a, &b| (list[a].0 - t).abs().total_cmp(&(list[b].0 - t).abs()))
-        .filter(|&j| (list[j].0 - t).abs() <= max_dt)
+        .min_by(|&a, &b| (list[a].t - t).abs().total_cmp(&(list[b].t - t).abs()))
+        .filter(|&j| (list[j].t - t).abs() <= max_dt)
+}
+
+/// Parses and checks every pose of `groundtruth.txt` (see [`super::rigid_from_tum`]).
+fn tum_poses(path: &Path, gt: &[TumRow]) -> Result<Vec<Isometry3<f64>>, ImportError> {
+    gt.iter()
+        .map(|row| {
+            let what = format!("line {}", row.line);
+            let parsed: Result<Vec<f64>, _> = row.cols.iter().map(|s| s.parse::<f64>()).collect();
+            let v = parsed.map_err(|e| ImportError::invalid(path, format!("{what}: {e}")))?;
+            let v: [f64; 7] = v
+                .try_into()
+                .map_err(|_| ImportError::invalid(path, format!("{what}: expected timestamp tx ty tz qx qy qz qw")))?;
+            rigid_from_tum(path, &what, &v)
+        })
+        .collect()
 }
 
 /// TUM RGB-D folder. Colour frames are paired with the nearest depth and pose within
 /// [`TUM_MAX_DIFFERENCE_S`]; colour frames with no partner are skipped. The mocap world is
-/// taken as the `map` frame.
+/// taken as the `map` frame. Every pose must be finite, rigid and within bounds, even unused.
 pub fn import_tum(dir: &Path, out: &Path, opts: &ImportOptions, progress: Progress<'_>) -> Result<ImportSummary, ImportError> {
     let mut rgb = read_tum_list(&dir.join("rgb.txt"))?;
     let mut depth = read_tum_list(&dir.join("depth.txt"))?;
     let gt_path = dir.join("groundtruth.txt");
     let mut gt = read_tum_list(&gt_path)?;
     for l in [&mut rgb, &mut depth, &mut gt] {
-        l.sort_by(|a, b| a.0.total_cmp(&b.0));
+        l.sort_by(|a, b| a.t.total_cmp(&b.t));
     }
     if gt.is_empty() {
         return Err(ImportError::invalid(&gt_path, "no poses"));
     }
-    let [fx, fy, cx, cy] = opts.intrinsics.unwrap_or(PRIMESENSE_INTRINSICS);
-    let units_per_m = opts.depth_scale.unwrap_or(5000.0);
+    let poses = tum_poses(&gt_path, &gt)?;
+    let k = opts.intrinsics.unwrap_or(PRIMESENSE_INTRINSICS);
+    check_intrinsics(dir, &k)?;
+    let [fx, fy, cx, cy] = k;
+    let units_per_m = check_depth_scale(dir, opts.depth_scale.unwrap_or(5000.0))?;
     let mut pairs = Vec::new();
-    for (t, cols) in &rgb {
-        let (Some(d), Some(p)) = (nearest(&depth, *t, TUM_MAX_DIFFERENCE_S), nearest(&gt, *t, TUM_MAX_DIFFERENCE_S)) else {
+    for row in &rgb {
+        let t = row.t;
+        let partners = (nearest(&depth, t, TUM_MAX_DIFFERENCE_S), nearest(&gt, t, TUM_MAX_DIFFERENCE_S));
+        let (Some(d), Some(p)) = partners else {
             continue;
         };
-        let file = cols.first().ok_or_else(|| ImportError::invalid(&dir.join("rgb.txt"), format!("stamp {t}: no file name")))?;
-        let dfile = depth[d].1.first().ok_or_else(|| ImportError::invalid(&dir.join("depth.txt"), "no file name"))?;
-        let v: Vec<f64> = gt[p].1.iter().map(|s| s.parse::<f64>()).collect::<Result<_, _>>().map_err(|e| ImportError::invalid(&gt_path, format!("stamp {}: {e}", gt[p].0)))?;
-        if v.len() != 7 || v.iter().any(|x| !x.is_finite()) {
-            return Err(ImportError::invalid(&gt_path, format!("stamp {}: expected tx ty tz qx qy qz qw", gt[p].0)));
-        }
-        let pose = Isometry3::from_parts(Translation3::new(v[0], v[1], v[2]), UnitQuaternion::from_quaternion(Quaternion::new(v[6], v[3], v[4], v[5])));
-        pairs.push((*t, dir.join(file), dir.join(dfile), pose));
+        let no_name = |path: &Path, line: usize| ImportError::invalid(path, format!("line {line}: no file name"));
+        let file = row.cols.first().ok_or_else(|| no_name(&dir.join("rgb.txt"), row.line))?;
+        let dfile = depth[d].cols.first().ok_or_else(|| no_name(&dir.join("depth.txt"), depth[d].line))?;
+        pairs.push((t, dir.join(file), dir.join(dfile), poses[p]));
     }
     if pairs.is_empty() {
         return Err(ImportError::invalid(dir, "no colour frame has a depth frame and a pose within 0.02 s"));
@@ -259,11 +334,11 @@ pub fn import_tum(dir: &Path, out: &Path, opts: &ImportOptions, progress: Progre
                 return Err(ImportError::invalid(p, "listed frame is missing"));
             }
         }
-        let (color, cw, ch) = color_payload(cpath, opts.raw_color)?;
+        let (color, cw, ch, format) = color_payload(cpath, opts.raw_color)?;
         let (depth_img, dw, dh) = depth_payload(dpath, units_per_m)?;
         check_sizes(dpath, (cw, ch), (dw, dh))?;
         let info = m::CameraInfo::pinhole(m::Header::default(), cw, ch, fx, fy, cx, cy);
-        writer.write_frame_with_format((t * 1e9).round() as i64, color, format_of(cpath), depth_img, &info, Some(pose))?;
+        writer.write_frame_with_format((t * 1e9).round() as i64, color, format, depth_img, &info, Some(pose))?;
         progress(i + 1, n);
     }
     writer.finish(out, "tum")

@@ -6,6 +6,8 @@
 
 pub mod azure;
 pub mod folder;
+#[cfg(test)]
+mod tests;
 
 use std::path::{Path, PathBuf};
 
@@ -87,6 +89,146 @@ impl ImportError {
     pub fn invalid(path: &Path, message: impl Into<String>) -> Self {
         Self::Invalid { path: path.to_owned(), message: message.into() }
     }
+}
+
+/// Largest image an import decodes, pixels (2^26 = 67 Mpx, far above any RGB-D camera): a
+/// larger header is refused before its pixels are decoded.
+pub const MAX_IMPORT_PIXELS: u64 = 1 << 26;
+/// Largest |x|, |y| or |z| of an imported camera pose, m: farther is a corrupt trajectory.
+pub const MAX_POSE_TRANSLATION_M: f64 = 1e4;
+/// Largest deviation of an imported rotation from a rotation: max |RᵀR − I| entry for matrices,
+/// | |q| − 1 | for quaternions (logs print 4 to 8 decimals: errors of 1e-4 at most).
+pub const MAX_ROTATION_ERROR: f64 = 1e-3;
+
+/// The codec an image file's first bytes say it is in, whatever its name says.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ImageCodec {
+    /// Starts with FF D8 FF.
+    Jpeg,
+    /// Starts with 89 50 4E 47 0D 0A 1A 0A.
+    Png,
+}
+
+impl ImageCodec {
+    /// Sniffs the magic bytes; `None` for anything but JPEG and PNG.
+    pub fn sniff(bytes: &[u8]) -> Option<Self> {
+        if bytes.starts_with(&[0xFF, 0xD8, 0xFF]) {
+            Some(Self::Jpeg)
+        } else if bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
+            Some(Self::Png)
+        } else {
+            None
+        }
+    }
+
+    /// The `sensor_msgs/CompressedImage` format string (`jpeg`, `png`).
+    pub fn format_name(self) -> &'static str {
+        match self {
+            Self::Jpeg => "jpeg",
+            Self::Png => "png",
+        }
+    }
+
+    /// The codec a file name's extension claims, if it names one.
+    pub fn from_extension(path: &Path) -> Option<Self> {
+        match path.extension()?.to_str()?.to_ascii_lowercase().as_str() {
+            "jpg" | "jpeg" => Some(Self::Jpeg),
+            "png" => Some(Self::Png),
+            _ => None,
+        }
+    }
+
+    fn image_format(self) -> image::ImageFormat {
+        match self {
+            Self::Jpeg => image::ImageFormat::Jpeg,
+            Self::Png => image::ImageFormat::Png,
+        }
+    }
+}
+
+/// Decodes the bytes of image file `path` by their real codec (sniffed, see [`ImageCodec`]).
+/// The header is read first: an image larger than [`MAX_IMPORT_PIXELS`], or not `expected`
+/// (width, height) when given, is refused before its pixels are decoded.
+pub fn decode_image(
+    path: &Path,
+    bytes: &[u8],
+    expected: Option<(u32, u32)>,
+) -> Result<(ImageCodec, image::DynamicImage), ImportError> {
+    let codec = ImageCodec::sniff(bytes).ok_or_else(|| {
+        let head: Vec<String> = bytes.iter().take(4).map(|b| format!("{b:02X}")).collect();
+        ImportError::invalid(path, format!("not a JPEG or PNG image (first bytes {})", head.join(" ")))
+    })?;
+    if let Some(named) = ImageCodec::from_extension(path).filter(|n| *n != codec) {
+        let (named, real) = (named.format_name(), codec.format_name());
+        tracing::warn!(file = %path.display(), "named {named} but holds {real}: imported as {real}");
+    }
+    let image_err = |source| ImportError::Image { path: path.to_owned(), source };
+    let mut limits = image::Limits::default();
+    // Output image (at most 8 bytes per pixel: 16-bit RGBA) and decoder tables.
+    limits.max_alloc = Some(MAX_IMPORT_PIXELS * 8 + (4 << 20));
+    let mut reader = image::ImageReader::with_format(std::io::Cursor::new(bytes), codec.image_format());
+    reader.limits(limits);
+    let decoder = reader.into_decoder().map_err(image_err)?;
+    let (w, h) = image::ImageDecoder::dimensions(&decoder);
+    if let Some((ew, eh)) = expected.filter(|e| *e != (w, h)) {
+        return Err(ImportError::invalid(path, format!("image is {w}x{h}, expected {ew}x{eh}")));
+    }
+    if u64::from(w) * u64::from(h) > MAX_IMPORT_PIXELS {
+        let why = format!("image {w}x{h} exceeds the {MAX_IMPORT_PIXELS}-pixel import limit");
+        return Err(ImportError::invalid(path, why));
+    }
+    let decoded = image::DynamicImage::from_decoder(decoder).map_err(image_err)?;
+    Ok((codec, decoded))
+}
+
+/// Checks the translation of a pose (`what` names the frame or line in `path`): finite and within
+/// [`MAX_POSE_TRANSLATION_M`].
+pub fn check_translation(path: &Path, what: &str, t: &Vector3<f64>) -> Result<(), ImportError> {
+    if t.iter().any(|v| !v.is_finite() || v.abs() > MAX_POSE_TRANSLATION_M) {
+        let (x, y, z) = (t.x, t.y, t.z);
+        let why = format!("{what}: translation ({x}, {y}, {z}) m is not finite or beyond ±{MAX_POSE_TRANSLATION_M} m");
+        return Err(ImportError::invalid(path, why));
+    }
+    Ok(())
+}
+
+/// A rigid 4x4 camera pose read from `path` (`what` names the pose and line), as an isometry:
+/// refused unless finite, with last row 0 0 0 1, a rotation block that is a rotation (within
+/// [`MAX_ROTATION_ERROR`], determinant > 0) and a translation within [`MAX_POSE_TRANSLATION_M`].
+pub fn rigid_from_matrix(path: &Path, what: &str, mat: &Matrix4<f64>) -> Result<Isometry3<f64>, ImportError> {
+    if mat.iter().any(|v| !v.is_finite()) {
+        return Err(ImportError::invalid(path, format!("{what}: matrix holds a non-finite number")));
+    }
+    let last = mat.row(3);
+    if (0..3).any(|c| last[c].abs() > 1e-6) || (last[3] - 1.0).abs() > 1e-6 {
+        let why = format!("{what}: last row is {last:?}, not 0 0 0 1 (not a rigid transform)");
+        return Err(ImportError::invalid(path, why));
+    }
+    let r: Matrix3<f64> = mat.fixed_view::<3, 3>(0, 0).into_owned();
+    let err = (r.transpose() * r - Matrix3::identity()).abs().max();
+    if err > MAX_ROTATION_ERROR || r.determinant() <= 0.0 {
+        let det = r.determinant();
+        let why = format!("{what}: rotation block is not a rotation (|RᵀR − I| = {err:.2e}, det = {det:.3})");
+        return Err(ImportError::invalid(path, why));
+    }
+    check_translation(path, what, &Vector3::new(mat[(0, 3)], mat[(1, 3)], mat[(2, 3)]))?;
+    Ok(isometry_from_matrix(mat))
+}
+
+/// A pose `tx ty tz qx qy qz qw` read from `path` (`what` names the line), as an isometry:
+/// refused unless finite, with a unit quaternion (within [`MAX_ROTATION_ERROR`]) and a
+/// translation within [`MAX_POSE_TRANSLATION_M`].
+pub fn rigid_from_tum(path: &Path, what: &str, v: &[f64; 7]) -> Result<Isometry3<f64>, ImportError> {
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(ImportError::invalid(path, format!("{what}: pose holds a non-finite number")));
+    }
+    let t = Vector3::new(v[0], v[1], v[2]);
+    check_translation(path, what, &t)?;
+    let q = Quaternion::new(v[6], v[3], v[4], v[5]);
+    if (q.norm() - 1.0).abs() > MAX_ROTATION_ERROR {
+        return Err(ImportError::invalid(path, format!("{what}: quaternion norm {:.6} is not 1", q.norm())));
+    }
+    Ok(Isometry3::from_parts(Translation3::from(t), UnitQuaternion::from_quaternion(q)))
 }
 
 /// What an import wrote.
