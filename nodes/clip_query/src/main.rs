@@ -16,6 +16,7 @@
 //! `clip_query --ros-args --params-file params/clip_query.yaml -p map_path:=room.o3dsim`
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context as _;
@@ -23,7 +24,9 @@ use clip_query::{ClipQueryNodeParams, EmbeddingSpace, Encoder, QueryError, Query
 use o3dsim_kit::node::Ros;
 use o3dsim_kit::node::NodeCtx;
 use o3dsim_kit::qos;
+use o3dsim_kit::map_follow::MapFollower;
 use o3dsim_msgs::map::Map;
+use o3dsim_msgs::snapshot::MapVersion;
 use o3dsim_msgs::srv::{QueryRequest, QueryResponse};
 use o3dsim_msgs::{Header, QueryResult, StringMsg};
 use ros2_client::{Name, ServiceTypeName};
@@ -32,10 +35,21 @@ use tracing::{error, info, warn};
 
 
 
+/// Text encoders opened once and shared by the engines of every map version.
+#[derive(Default)]
+struct EncoderCache {
+    /// The CLIP text tower, once opened.
+    clip: Option<Arc<perception::text::ClipTextEncoder>>,
+    /// MiniLM, once opened.
+    minilm: Option<Arc<perception::text::MiniLmEncoder>>,
+}
+
 /// The map, the space its queries are scored in, and the encoder for that space.
 struct QueryEngine {
-    /// The loaded map.
-    map: Map,
+    /// The served map version.
+    version: u64,
+    /// The map.
+    map: Arc<Map>,
     /// Space used for every query.
     space: EmbeddingSpace,
     /// Encoder of that space (None only for `lexical`).
@@ -45,32 +59,48 @@ struct QueryEngine {
 }
 
 impl QueryEngine {
-    /// Loads the map and picks the space and encoder (configured, else automatic).
-    fn new(map_path: &Path, params: ClipQueryNodeParams) -> anyhow::Result<Self> {
-        let map = Map::load(map_path).with_context(|| format!("loading map {}", map_path.display()))?;
+    /// Picks the space and encoder for a map version (configured, else automatic).
+    fn new(v: &MapVersion, params: ClipQueryNodeParams, cache: &mut EncoderCache) -> anyhow::Result<Self> {
+        let map = v.map.clone();
         let wanted = params.space().map_err(|e| anyhow::anyhow!("embedding_space: {e}"))?;
         let has_clip = clip_query::map_has_space(&map, EmbeddingSpace::Clip);
         let has_text = clip_query::map_has_space(&map, EmbeddingSpace::Text);
-        let open_clip = || -> Option<Encoder> {
+        let clip_cache = &mut cache.clip;
+        let mut open_clip = || -> Option<Encoder> {
             if params.clip_text_model_path.is_empty() {
                 return None;
             }
+            if let Some(e) = clip_cache {
+                return Some(Encoder(Box::new(e.clone())));
+            }
             match perception::text::ClipTextEncoder::open(Path::new(&params.clip_text_model_path), 77, 1) {
-                Ok(e) => Some(Encoder(Box::new(e))),
+                Ok(e) => {
+                    let e = Arc::new(e);
+                    *clip_cache = Some(e.clone());
+                    Some(Encoder(Box::new(e)))
+                }
                 Err(e) => {
                     warn!(path = %params.clip_text_model_path, error = %e, "CLIP text tower not available");
                     None
                 }
             }
         };
-        let open_minilm = || -> Option<Encoder> {
+        let minilm_cache = &mut cache.minilm;
+        let mut open_minilm = || -> Option<Encoder> {
+            if let Some(e) = minilm_cache {
+                return Some(Encoder(Box::new(e.clone())));
+            }
             let dir = if params.minilm_model_dir.is_empty() {
                 perception::text::default_minilm_dir()
             } else {
                 PathBuf::from(&params.minilm_model_dir)
             };
             match perception::text::MiniLmEncoder::open(&dir) {
-                Ok(e) => Some(Encoder(Box::new(e))),
+                Ok(e) => {
+                    let e = Arc::new(e);
+                    *minilm_cache = Some(e.clone());
+                    Some(Encoder(Box::new(e)))
+                }
                 Err(e) => {
                     warn!(dir = %dir.display(), error = %e, "MiniLM text encoder not available");
                     None
@@ -98,13 +128,14 @@ impl QueryEngine {
             }
         };
         info!(
-            map = %map_path.display(),
+            version = v.version,
+            source = %v.source,
             instances = map.instances.len(),
             space = space.name(),
             map_model = clip_query::map_model(&map, space).unwrap_or("?"),
             "query engine ready"
         );
-        Ok(Self { map, space, encoder, params })
+        Ok(Self { version: v.version, map, space, encoder, params })
     }
 
     /// Answers one query; `top_k` > 0 shortens the ranked list.
@@ -134,8 +165,19 @@ fn main() -> anyhow::Result<()> {
     let map_path: String = ctx.param("map_path", String::new())?;
     let frame_id: String = ctx.param("frame_id", "map".to_string())?;
     let mapping = o3dsim_kit::node::service_mapping(&ctx.param("service_mapping", "enhanced".to_string())?)?;
-    anyhow::ensure!(!map_path.is_empty(), "parameter map_path is empty: give the .o3dsim map (-p map_path:=...)");
-    let engine = QueryEngine::new(Path::new(&map_path), params)?;
+    // The served map (map_server's /o3dsim/map_snapshot), or a file given in map_path until
+    // map_server serves one.
+    let mut cache = EncoderCache::default();
+    let mut engine: Option<QueryEngine> = None;
+    if !map_path.is_empty() {
+        let v = o3dsim_kit::map_follow::version_from_file(Path::new(&map_path)).with_context(|| format!("loading map {map_path}"))?;
+        engine = Some(QueryEngine::new(&v, params.clone(), &mut cache)?);
+    }
+    let mut follower = MapFollower::new(&mut ctx)?;
+    if let Some(e) = &engine {
+        follower.set_version(e.version);
+    }
+    let no_map = || QueryError::Encoder("no map yet: map_server serves none (or give map_path)".into());
 
     let text_sub = ctx.subscription::<StringMsg>("/o3dsim/query", qos::reliable())?;
     let result_pub = ctx.publisher::<QueryResult>("/o3dsim/query_result", qos::reliable())?;
@@ -155,10 +197,16 @@ fn main() -> anyhow::Result<()> {
 
     while !ctx.shutdown().requested() {
         let mut idle = true;
+        if let Some(v) = follower.poll() {
+            match QueryEngine::new(&v, params.clone(), &mut cache) {
+                Ok(e) => engine = Some(e),
+                Err(e) => warn!(version = v.version, "served map not usable ({e:#}); keeping the map in use"),
+            }
+        }
         match server.receive_request() {
             Ok(Some((id, Ros(req)))) => {
                 idle = false;
-                let resp = match engine.query(&req.text, req.top_k) {
+                let resp = match engine.as_ref().ok_or_else(no_map).and_then(|e| e.query(&req.text, req.top_k)) {
                     Ok(o) => {
                         info!(query = %req.text, matched = o.matched, "{}", o.message);
                         QueryResponse {
@@ -185,7 +233,7 @@ fn main() -> anyhow::Result<()> {
             Ok(Some((msg, _))) => {
                 idle = false;
                 let header = Header::new(o3dsim_kit::frames::wall_ns(), frame_id.clone());
-                let result = match engine.query(&msg.data, 0) {
+                let result = match engine.as_ref().ok_or_else(no_map).and_then(|e| e.query(&msg.data, 0)) {
                     Ok(o) => {
                         info!(query = %msg.data, matched = o.matched, "{}", o.message);
                         o.to_msg(header)
@@ -195,7 +243,7 @@ fn main() -> anyhow::Result<()> {
                         QueryResult {
                             header,
                             query: msg.data.clone(),
-                            embedding_space: engine.space.name().to_string(),
+                            embedding_space: engine.as_ref().map(|e| e.space.name().to_string()).unwrap_or_default(),
                             matched: false,
                             message: e.to_string(),
                             ..QueryResult::default()

@@ -15,6 +15,7 @@
 //! else by label words. An unreachable target is logged and nothing is published.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
@@ -23,7 +24,9 @@ use goal_planner::{GoalPlanner, GoalPlannerNodeParams, Grid, Pose2D, Target, Tar
 use o3dsim_kit::nav2::Nav2Client;
 use o3dsim_kit::node::NodeCtx;
 use o3dsim_kit::qos;
+use o3dsim_kit::map_follow::MapFollower;
 use o3dsim_msgs::map::Map;
+use o3dsim_msgs::snapshot::MapVersion;
 use o3dsim_msgs::{NavigateToPoseGoal, PoseStamped, StringMsg};
 use rgbd_ingest::node::TfListener;
 use rgbd_ingest::tf::RobotPose;
@@ -44,10 +47,12 @@ struct JsonRequest {
     kind: Option<String>,
 }
 
-/// The loaded map with its planner and phrase ranking.
+/// One served map version with its planner and phrase ranking.
 struct Planning {
+    /// The served map's version.
+    version: u64,
     /// The map.
-    map: Map,
+    map: Arc<Map>,
     /// Grid + planner.
     planner: GoalPlanner,
     /// MiniLM for phrases (None: label words).
@@ -57,6 +62,41 @@ struct Planning {
 }
 
 impl Planning {
+    /// Builds the grid, the planner and the phrase ranking of a map version; MiniLM is opened
+    /// once (`minilm`) and shared by every version.
+    fn new(
+        v: &MapVersion,
+        params: &GoalPlannerNodeParams,
+        minilm_dir: &str,
+        minilm: &mut Option<Arc<perception::text::MiniLmEncoder>>,
+    ) -> anyhow::Result<Self> {
+        let map = v.map.clone();
+        let grid = Grid::from_map(&map, &params.grid).with_context(|| format!("occupancy grid of {}", v.source))?;
+        info!(version = v.version, source = %v.source, instances = map.instances.len(), cells = ?(grid.width_cells(), grid.height_cells()), "grid built");
+        let planner = GoalPlanner::new(grid, params.planner.clone()).context("planner parameters")?;
+        let encoder = if clip_query::map_has_space(&map, EmbeddingSpace::Text) {
+            let dir = if minilm_dir.is_empty() { perception::text::default_minilm_dir() } else { PathBuf::from(minilm_dir) };
+            let opened = match minilm.clone() {
+                Some(e) => Ok(e),
+                None => perception::text::MiniLmEncoder::open(Path::new(&dir)).map(Arc::new),
+            };
+            match opened {
+                Ok(e) => {
+                    *minilm = Some(e.clone());
+                    Some(Encoder(Box::new(e)))
+                }
+                Err(e) => {
+                    warn!(error = %e, "MiniLM not available: phrases are matched by label words");
+                    None
+                }
+            }
+        } else {
+            info!("the map has no text embeddings: phrases are matched by label words");
+            None
+        };
+        Ok(Self { version: v.version, map, planner, encoder, query_params: QueryParams::default() })
+    }
+
     /// The instance id and primitive a request names.
     fn resolve(&self, request: &str) -> Result<(u32, TargetKind), String> {
         let request = request.trim();
@@ -124,26 +164,18 @@ fn main() -> anyhow::Result<()> {
         "both" => (true, true),
         other => anyhow::bail!("nav2_mode {other:?} is not topic, action or both"),
     };
-    anyhow::ensure!(!map_path.is_empty(), "parameter map_path is empty: give the .o3dsim map (-p map_path:=...)");
-
-    let map = Map::load(&map_path).with_context(|| format!("loading map {map_path}"))?;
-    let grid = Grid::from_map(&map, &params.grid).with_context(|| format!("occupancy grid of {map_path}"))?;
-    info!(map = %map_path, instances = map.instances.len(), cells = ?(grid.width_cells(), grid.height_cells()), "grid built");
-    let planner = GoalPlanner::new(grid, params.planner.clone()).context("planner parameters")?;
-    let encoder = if clip_query::map_has_space(&map, EmbeddingSpace::Text) {
-        let dir = if minilm_dir.is_empty() { perception::text::default_minilm_dir() } else { PathBuf::from(&minilm_dir) };
-        match perception::text::MiniLmEncoder::open(Path::new(&dir)) {
-            Ok(e) => Some(Encoder(Box::new(e))),
-            Err(e) => {
-                warn!(error = %e, "MiniLM not available: phrases are matched by label words");
-                None
-            }
-        }
-    } else {
-        info!("the map has no text embeddings: phrases are matched by label words");
-        None
-    };
-    let planning = Planning { map, planner, encoder, query_params: QueryParams::default() };
+    // The served map (map_server's /o3dsim/map_snapshot), or a file given in map_path until
+    // map_server serves one.
+    let mut minilm = None;
+    let mut planning: Option<Planning> = None;
+    if !map_path.is_empty() {
+        let v = o3dsim_kit::map_follow::version_from_file(Path::new(&map_path)).with_context(|| format!("loading map {map_path}"))?;
+        planning = Some(Planning::new(&v, &params, &minilm_dir, &mut minilm)?);
+    }
+    let mut follower = MapFollower::new(&mut ctx)?;
+    if let Some(p) = &planning {
+        follower.set_version(p.version);
+    }
 
     let mut robot = RobotPose::new(&params.map_frame, &params.robot_frame, (!params.use_tf_start).then_some(params.start_pose));
     let requests = ctx.subscription::<StringMsg>("/o3dsim/goal_request", qos::reliable())?;
@@ -162,6 +194,12 @@ fn main() -> anyhow::Result<()> {
     while !ctx.shutdown().requested() {
         let mut idle = true;
         tf.drain_into(&mut robot);
+        if let Some(v) = follower.poll() {
+            match Planning::new(&v, &params, &minilm_dir, &mut minilm) {
+                Ok(p) => planning = Some(p),
+                Err(e) => warn!(version = v.version, "served map not usable ({e:#}); keeping the map in use"),
+            }
+        }
         match requests.take() {
             Ok(Some((msg, _))) => {
                 idle = false;
@@ -171,6 +209,10 @@ fn main() -> anyhow::Result<()> {
                         warn!(request = %msg.data, "robot pose unknown ({e}): no goal published (use_tf_start: false plans from start_pose)");
                         continue;
                     }
+                };
+                let Some(planning) = &planning else {
+                    warn!(request = %msg.data, "no goal published: no map yet (map_server serves none; or give map_path)");
+                    continue;
                 };
                 match planning.plan(&msg.data, start) {
                     Err(why) => warn!(request = %msg.data, "no goal published: {why}"),

@@ -13,3 +13,4 @@ pub mod qos;
 pub mod raw;
 pub mod testing;
 pub mod launch;
+pub mod map_follow;

@@ -39,7 +39,9 @@ use llm_bridge::{
 use o3dsim_kit::nav2::Nav2Client;
 use o3dsim_kit::node::{NodeCtx, Publisher};
 use o3dsim_kit::qos;
+use o3dsim_kit::map_follow::MapFollower;
 use o3dsim_msgs::map::Map;
+use o3dsim_msgs::snapshot::MapVersion;
 use o3dsim_msgs::{CommandStatus, Header, NavigateToPoseGoal, PoseStamped, StringMsg};
 use rgbd_ingest::node::TfListener;
 use rgbd_ingest::tf::RobotPose;
@@ -50,7 +52,13 @@ use tracing::{debug, error, info, warn};
 
 /// The instance resolver: labels, plus clip_query's text-embedding ranking (MiniLM against the
 /// map's `text` embeddings) when `query_space` is `auto` and both are available.
-fn resolver_for(map: &Map, params: &BridgeParams, query_space: &str, minilm_dir: &str) -> anyhow::Result<Resolver> {
+fn resolver_for(
+    map: &Map,
+    params: &BridgeParams,
+    query_space: &str,
+    minilm_dir: &str,
+    minilm: &mut Option<Arc<perception::text::MiniLmEncoder>>,
+) -> anyhow::Result<Resolver> {
     match query_space {
         "labels" => return Ok(params.resolver()),
         "auto" => {}
@@ -62,8 +70,14 @@ fn resolver_for(map: &Map, params: &BridgeParams, query_space: &str, minilm_dir:
         return Ok(params.resolver());
     }
     let dir = if minilm_dir.is_empty() { perception::text::default_minilm_dir() } else { std::path::PathBuf::from(minilm_dir) };
-    match perception::text::MiniLmEncoder::open(&dir) {
+    // The model is loaded once and shared by the resolvers of every map version.
+    let opened = match minilm.clone() {
+        Some(e) => Ok(e),
+        None => perception::text::MiniLmEncoder::open(&dir).map(Arc::new),
+    };
+    match opened {
         Ok(e) => {
+            *minilm = Some(e.clone());
             info!(dir = %dir.display(), "instances matched by label, then by MiniLM text query against the map");
             let matcher = QueryMatcher::new(params.matcher.clone(), Box::new(Encoder(Box::new(e))), map, EmbeddingSpace::Text, QueryParams::default());
             Ok(Resolver::new(Box::new(matcher), params.resolver.clone()))
@@ -75,14 +89,17 @@ fn resolver_for(map: &Map, params: &BridgeParams, query_space: &str, minilm_dir:
     }
 }
 
-/// Everything a command needs that does not change between commands.
+/// Everything a command needs that does not change during a command: one per map version (a
+/// command in flight finishes on the version it started with).
 struct Engine {
-    /// Command parser (rules / LLM).
-    backend: Backend,
+    /// The served map's version this engine answers on.
+    version: u64,
+    /// Command parser (rules / LLM), shared by every version.
+    backend: Arc<Backend>,
     /// Instance resolver.
     resolver: Resolver,
     /// The map (instance footprints for the goal planner).
-    map: Map,
+    map: Arc<Map>,
     /// The occupancy-grid planner (`goal_source: grid`); `None` plans geometrically.
     planner: Option<goal_planner::GoalPlanner>,
     /// The obstacle-blind planner (`goal_source: geometric`).
@@ -287,6 +304,19 @@ fn stop(running: Option<Running>, nav: &mut Option<Nav2Navigator>) {
     }
 }
 
+/// A FAILED status for a command that could not start (no map, no robot pose).
+fn failed_status(command_id: u64, command: &str, why: String, map_frame: &str) -> CommandStatus {
+    CommandStatus {
+        header: Header::new(o3dsim_kit::frames::wall_ns(), map_frame.to_string()),
+        command_id,
+        command: command.to_string(),
+        state: CommandStatus::FAILED,
+        instance_id: -1,
+        message: why,
+        ..CommandStatus::default()
+    }
+}
+
 fn main() -> anyhow::Result<()> {
     o3dsim_kit::logging::init("info");
     let (mut ctx, _rest) = NodeCtx::from_env("llm_bridge")?;
@@ -310,35 +340,50 @@ fn main() -> anyhow::Result<()> {
         "both" => (true, true),
         other => anyhow::bail!("nav2_mode {other:?} is not topic, action or both"),
     };
-    anyhow::ensure!(!map_path.is_empty(), "parameter map_path is empty: give the .o3dsim map (-p map_path:=...)");
     anyhow::ensure!(server_timeout_s.is_finite() && server_timeout_s > 0.0, "nav2_server_timeout_s must be > 0");
 
-    let map = Map::load(&map_path).with_context(|| format!("loading map {map_path}"))?;
-    let resolver = resolver_for(&map, &params, &query_space, &minilm_dir)?;
-    let (objects, skipped) = llm_bridge::scene_objects(&map);
-    if skipped > 0 {
-        warn!(skipped, "instances with non-finite boxes left out");
-    }
-    let planner = match goal_source.as_str() {
-        "grid" => {
-            let gp = GoalPlannerNodeParams::default();
-            let grid = Grid::from_map(&map, &gp.grid).with_context(|| format!("occupancy grid of {map_path}"))?;
-            Some(goal_planner::GoalPlanner::new(grid, gp.planner).context("goal planner")?)
+    let backend = Arc::new(params.backend().context("llm_bridge backend")?);
+    let mut minilm = None;
+    // One engine per map version: the served map (map_server's /o3dsim/map_snapshot), or a file
+    // given in map_path until map_server serves one.
+    let mut build_engine = |v: &MapVersion| -> anyhow::Result<Engine> {
+        let map = v.map.clone();
+        let resolver = resolver_for(&map, &params, &query_space, &minilm_dir, &mut minilm)?;
+        let (objects, skipped) = llm_bridge::scene_objects(&map);
+        if skipped > 0 {
+            warn!(skipped, "instances with non-finite boxes left out");
         }
-        "geometric" => None,
-        other => anyhow::bail!("goal_source {other:?} is not grid or geometric"),
+        let planner = match goal_source.as_str() {
+            "grid" => {
+                let gp = GoalPlannerNodeParams::default();
+                let grid = Grid::from_map(&map, &gp.grid).with_context(|| format!("occupancy grid of {}", v.source))?;
+                Some(goal_planner::GoalPlanner::new(grid, gp.planner).context("goal planner")?)
+            }
+            "geometric" => None,
+            other => anyhow::bail!("goal_source {other:?} is not grid or geometric"),
+        };
+        info!(version = v.version, source = %v.source, objects = objects.len(), goal_source = %goal_source, backend = ?params.backend, "map ready");
+        Ok(Engine {
+            version: v.version,
+            backend: backend.clone(),
+            resolver,
+            map,
+            planner,
+            geometric: params.planner.clone(),
+            objects,
+            exec: params.exec.clone(),
+            map_frame: map_frame.clone(),
+        })
     };
-    info!(map = %map_path, objects = objects.len(), goal_source = %goal_source, backend = ?params.backend, "map loaded");
-    let engine = Arc::new(Engine {
-        backend: params.backend().context("llm_bridge backend")?,
-        resolver,
-        map,
-        planner,
-        geometric: params.planner.clone(),
-        objects,
-        exec: params.exec.clone(),
-        map_frame: map_frame.clone(),
-    });
+    let mut engine: Option<Arc<Engine>> = None;
+    if !map_path.is_empty() {
+        let v = o3dsim_kit::map_follow::version_from_file(std::path::Path::new(&map_path)).with_context(|| format!("loading map {map_path}"))?;
+        engine = Some(Arc::new(build_engine(&v)?));
+    }
+    let mut follower = MapFollower::new(&mut ctx)?;
+    if let Some(e) = &engine {
+        follower.set_version(e.version);
+    }
 
     let commands = ctx.subscription::<StringMsg>("/o3dsim/command", qos::reliable())?;
     let status_pub = ctx.publisher::<CommandStatus>("/o3dsim/command_status", qos::reliable())?;
@@ -366,6 +411,13 @@ fn main() -> anyhow::Result<()> {
     while !ctx.shutdown().requested() {
         let mut idle = true;
         tf.drain_into(&mut robot);
+        // A newer served map replaces the engine between commands.
+        if let Some(v) = follower.poll() {
+            match build_engine(&v) {
+                Ok(e) => engine = Some(Arc::new(e)),
+                Err(e) => warn!(version = v.version, "served map not usable ({e:#}); keeping the map in use"),
+            }
+        }
         match commands.take() {
             Ok(Some((msg, _))) => {
                 idle = false;
@@ -379,22 +431,21 @@ fn main() -> anyhow::Result<()> {
                         warn!("status not published: {e:?}");
                     }
                 }
+                let Some(engine) = engine.clone() else {
+                    let why = "no map yet: map_server serves none (or give map_path)";
+                    warn!(command_id, "{why}");
+                    if let Err(e) = status_pub.publish(failed_status(command_id, &msg.data, why.into(), &map_frame)) {
+                        warn!("status not published: {e:?}");
+                    }
+                    continue;
+                };
                 // Egocentric words and the BFS start need the robot pose: never plan from a guess.
                 let viewer = match robot.pose() {
                     Ok([x, y, yaw]) => Viewer { position: [x, y, 0.0], yaw_rad: yaw },
                     Err(e) => {
                         let why = format!("robot pose unknown ({e}): nothing sent; is TF {map_frame} -> {robot_frame} published? (use_tf_start: false uses start_pose)");
                         warn!(command_id, "{why}");
-                        let s = CommandStatus {
-                            header: Header::new(o3dsim_kit::frames::wall_ns(), map_frame.clone()),
-                            command_id,
-                            command: msg.data.clone(),
-                            state: CommandStatus::FAILED,
-                            instance_id: -1,
-                            message: why,
-                            ..CommandStatus::default()
-                        };
-                        if let Err(e) = status_pub.publish(s) {
+                        if let Err(e) = status_pub.publish(failed_status(command_id, &msg.data, why, &map_frame)) {
                             warn!("status not published: {e:?}");
                         }
                         continue;

@@ -28,7 +28,7 @@ use o3dsim_msgs::frame::PosedFrame;
 use o3dsim_msgs::files::MapsDir;
 use o3dsim_msgs::map::MapFileError;
 use o3dsim_msgs::srv::{SaveMapRequest, SaveMapResponse};
-use o3dsim_msgs::{LabelTable, StringMsg};
+use o3dsim_msgs::{LabelTable, MapSnapshot, StringMsg};
 use perception::{DetectorKind, PerceptionParams, Perceiver};
 use ros2_client::{Name, ServiceTypeName};
 
@@ -49,6 +49,9 @@ struct NodeParams {
     ground_truth: bool,
     /// Save every this many fused frames (0 = never).
     save_every_frames: u64,
+    /// Hand the map to map_server (`/o3dsim/map_update`) every this many fused frames (0 = only
+    /// on save requests and at the end).
+    publish_every_frames: u64,
     /// Request/reply wire mapping of `~/save_map`.
     service_mapping: String,
     /// Ground-truth mode: frames held (oldest dropped beyond this) until the label table arrives.
@@ -65,6 +68,7 @@ impl NodeParams {
             iceoryx_service: ctx.param("iceoryx_service", o3dsim_kit::frames::DEFAULT_SERVICE.to_string())?,
             ground_truth: ctx.param("ground_truth", false)?,
             save_every_frames: ctx.param("save_every_frames", 100u64)?,
+            publish_every_frames: ctx.param("publish_every_frames", 10u64)?,
             service_mapping: ctx.param("service_mapping", "enhanced".to_string())?,
             label_wait_frames: ctx.param("label_wait_frames", 300usize)?,
         })
@@ -182,6 +186,18 @@ fn main() -> anyhow::Result<()> {
     let labels_latched = ctx.subscription::<LabelTable>("/semantic/labels", qos::latched())?;
     let labels_volatile = ctx.subscription::<LabelTable>("/semantic/labels", qos::reliable())?;
     let save_sub = ctx.subscription::<StringMsg>("~/save", qos::reliable())?;
+    let update_pub = ctx.publisher::<MapSnapshot>(o3dsim_kit::map_follow::UPDATE_TOPIC, qos::latched())?;
+    let publish_update = |builder: &Builder| {
+        let map = builder.fusion.finished_snapshot();
+        match o3dsim_msgs::snapshot::snapshot_of(&map, 0, "map_builder", o3dsim_kit::frames::wall_ns()) {
+            Ok(snap) => {
+                if let Err(e) = update_pub.publish(snap) {
+                    tracing::warn!("map update not published: {e:?}");
+                }
+            }
+            Err(e) => tracing::warn!("map update not encoded: {e}"),
+        }
+    };
     let mapping = o3dsim_kit::node::service_mapping(&np.service_mapping)?;
     let service_name = ctx.resolve_topic("~/save_map");
     let name = Name::parse(&service_name).map_err(|e| anyhow::anyhow!("service name {service_name}: {e:?}"))?;
@@ -218,11 +234,13 @@ fn main() -> anyhow::Result<()> {
         }
         while let Ok(Some((req, _))) = save_sub.take() {
             builder.save(&maps, &req.data, &np.map_path);
+            publish_update(&builder);
         }
         loop {
             match server.receive_request() {
                 Ok(Some((id, Ros(req)))) => {
                     let resp = builder.save(&maps, &req.path, &np.map_path);
+                    publish_update(&builder);
                     if let Err(e) = server.send_response(id, Ros(resp)) {
                         tracing::warn!("save_map response not sent: {e:?}");
                     }
@@ -255,6 +273,9 @@ fn main() -> anyhow::Result<()> {
         builder.take(rf.frame);
         if np.save_every_frames > 0 && builder.fused > before && builder.fused.is_multiple_of(np.save_every_frames) {
             builder.save(&maps, "", &np.map_path);
+        }
+        if np.publish_every_frames > 0 && builder.fused > before && builder.fused.is_multiple_of(np.publish_every_frames) {
+            publish_update(&builder);
         }
     }
     builder.flush_pending();

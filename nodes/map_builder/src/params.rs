@@ -29,6 +29,7 @@ pub const NODE_PARAMS: &[&str] = &[
     "iceoryx_service",
     "ground_truth",
     "save_every_frames",
+    "publish_every_frames",
     "service_mapping",
     "label_wait_frames",
 ];

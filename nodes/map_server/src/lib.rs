@@ -13,6 +13,8 @@ use std::sync::Arc;
 
 use goal_planner::{Grid, GridParams, OccupancyLayer, PlanError};
 use o3dsim_msgs::map::{Map, MapFileError, MapInstance};
+use o3dsim_msgs::snapshot::{map_of, snapshot_of_bytes};
+use o3dsim_msgs::MapSnapshot;
 use o3dsim_msgs::{ColorRGBA, Header, InstanceArray, Marker, MarkerArray, OccupancyGrid, Point, PointCloud2, Pose, Quaternion, Vector3};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -24,12 +26,15 @@ pub enum MapServerError {
     /// The file is missing, truncated, corrupt or of an unsupported version.
     #[error(transparent)]
     MapFile(#[from] MapFileError),
-    /// `reload` was called before any successful `load`.
-    #[error("no map file loaded yet")]
+    /// `reload` was called before any successful `load`, or the served map is a live one.
+    #[error("no map file to reload (none loaded yet, or the served map came live from map_builder)")]
     NoMapLoaded,
     /// A requested file name was refused (outside the maps folder, not a regular file, too large).
     #[error(transparent)]
     Refused(#[from] o3dsim_msgs::files::FileError),
+    /// A live map update did not check out (sha256 or map file validation).
+    #[error(transparent)]
+    Update(#[from] o3dsim_msgs::snapshot::SnapshotError),
 }
 
 impl MapServerError {
@@ -37,8 +42,9 @@ impl MapServerError {
     pub fn reply_reason(&self, name: &str) -> String {
         match self {
             MapServerError::MapFile(e) => e.reply_reason(name),
-            MapServerError::NoMapLoaded => "no map loaded yet: name a map file".into(),
+            MapServerError::NoMapLoaded => format!("{self}: name a map file"),
             MapServerError::Refused(e) => e.reply_reason(name),
+            MapServerError::Update(e) => format!("live map update refused: {e}"),
         }
     }
 }
@@ -257,13 +263,18 @@ pub struct MapMessages {
     pub instances: InstanceArray,
     /// Occupancy grid, when the scene cloud allowed building one.
     pub grid: Option<OccupancyGrid>,
+    /// The whole map with its version and sha256, for the nodes that follow the served map
+    /// (`/o3dsim/map_snapshot`, latched).
+    pub snapshot: MapSnapshot,
 }
 
 /// A successfully loaded map with its grid and messages.
 #[derive(Debug, Clone)]
 pub struct ServedMap {
-    /// The file it came from.
+    /// The file it came from (`map_builder` for a live map).
     pub path: PathBuf,
+    /// The version it is served as (1 for the first map, +1 for each later one).
+    pub version: u64,
     /// The map.
     pub map: Map,
     /// The occupancy grid (None when the scene cloud is empty or all NaN; see `grid_error`).
@@ -275,10 +286,12 @@ pub struct ServedMap {
 }
 
 impl ServedMap {
-    /// Builds the grid and messages for `map` stamped `stamp_ns`. A grid failure is not fatal:
-    /// the cloud, markers and instances are still served.
-    pub fn build(path: PathBuf, map: Map, params: &MapServerParams, stamp_ns: i64) -> Self {
+    /// Builds the grid and messages for `map` (encoded as `bytes`) as `version`, stamped
+    /// `stamp_ns`. A grid failure is not fatal: the cloud, markers and instances are still served.
+    pub fn build(path: PathBuf, map: Map, bytes: Vec<u8>, version: u64, params: &MapServerParams, stamp_ns: i64) -> Self {
         let header = Header::new(stamp_ns, params.frame_id.clone());
+        let source = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| path.display().to_string());
+        let snapshot = snapshot_of_bytes(bytes, map.instances.len(), &params.frame_id, version, &source, stamp_ns);
         let (grid, grid_error) = match build_grid(&map, &params.grid) {
             Ok(g) => (Some(g), None),
             Err(e) => {
@@ -292,8 +305,9 @@ impl ServedMap {
             markers: instance_markers(&map.instances, &header, &params.markers, None),
             instances: instance_array(&map, header.clone()),
             grid: grid.as_ref().map(|g| g.to_occupancy_grid(header.clone(), layer)),
+            snapshot,
         };
-        Self { path, map, grid, grid_error, messages }
+        Self { path, version, map, grid, grid_error, messages }
     }
 }
 
@@ -304,12 +318,13 @@ pub struct MapState {
     params: MapServerParams,
     path: Option<PathBuf>,
     current: Option<Arc<ServedMap>>,
+    version: u64,
 }
 
 impl MapState {
     /// An empty state with `params`.
     pub fn new(params: MapServerParams) -> Self {
-        Self { params, path: None, current: None }
+        Self { params, path: None, current: None, version: 0 }
     }
     /// The parameters.
     pub fn params(&self) -> &MapServerParams {
@@ -323,7 +338,7 @@ impl MapState {
     /// stays in service and `reload` still means the served map.
     pub fn load(&mut self, path: &Path, stamp_ns: i64) -> Result<Arc<ServedMap>, MapServerError> {
         let bytes = o3dsim_msgs::files::read_regular(path, self.params.max_map_bytes).map_err(MapFileError::from);
-        let map = match bytes.and_then(|b| Map::from_bytes(&b, path)) {
+        let (map, bytes) = match bytes.and_then(|b| Map::from_bytes(&b, path).map(|m| (m, b))) {
             Ok(m) => m,
             Err(e) => {
                 if self.current.is_some() {
@@ -332,7 +347,8 @@ impl MapState {
                 return Err(e.into());
             }
         };
-        let served = Arc::new(ServedMap::build(path.to_path_buf(), map, &self.params, stamp_ns));
+        self.version += 1;
+        let served = Arc::new(ServedMap::build(path.to_path_buf(), map, bytes, self.version, &self.params, stamp_ns));
         info!(
             path = %path.display(),
             instances = served.map.instances.len(),
@@ -340,6 +356,21 @@ impl MapState {
             "map loaded"
         );
         self.path = Some(path.to_path_buf());
+        self.current = Some(served.clone());
+        Ok(served)
+    }
+
+    /// Serves a map handed over by the online map_builder (`/o3dsim/map_update`) as the next
+    /// version, after checking its sha256 and decoding it fully; on error the previous map stays.
+    /// A later empty-name reload then has no file to reread and says so.
+    pub fn serve_update(&mut self, update: &MapSnapshot, stamp_ns: i64) -> Result<Arc<ServedMap>, MapServerError> {
+        let version = map_of(update)?;
+        let map = Arc::try_unwrap(version.map).unwrap_or_else(|shared| (*shared).clone());
+        self.version += 1;
+        let source = if update.source.is_empty() { "map_builder" } else { update.source.as_str() };
+        let served = Arc::new(ServedMap::build(PathBuf::from(source), map, update.data.clone(), self.version, &self.params, stamp_ns));
+        info!(version = self.version, instances = served.map.instances.len(), source, "live map update served");
+        self.path = None;
         self.current = Some(served.clone());
         Ok(served)
     }
@@ -441,7 +472,7 @@ mod tests {
 
     #[test]
     fn served_messages() {
-        let s = ServedMap::build("x.o3dsim".into(), toy_map(), &MapServerParams::default(), 9);
+        let s = ServedMap::build("x.o3dsim".into(), toy_map(), Vec::new(), 1, &MapServerParams::default(), 9);
         assert_eq!(s.messages.cloud.width, 1600, "NaN point dropped");
         assert_eq!(s.messages.cloud.header.frame_id, "map");
         assert_eq!(s.messages.cloud.point_step, 16);
@@ -450,7 +481,7 @@ mod tests {
         let g = s.messages.grid.as_ref().unwrap();
         assert_eq!(g.data.len(), (g.info.width * g.info.height) as usize);
         assert!(g.data.contains(&0) && g.data.contains(&-1));
-        let empty = ServedMap::build("e".into(), Map::default(), &MapServerParams::default(), 0);
+        let empty = ServedMap::build("e".into(), Map::default(), Vec::new(), 1, &MapServerParams::default(), 0);
         assert!(empty.grid.is_none() && empty.grid_error.is_some());
         assert_eq!(empty.messages.markers.markers.len(), 1);
     }
@@ -516,6 +547,28 @@ mod tests {
         std::fs::write(&big, vec![0u8; 2 << 20]).unwrap();
         let r = state.handle_request(&maps, "big.o3dsim", 4);
         assert!(!r.success && r.message.contains("larger than"), "{}", r.message);
+    }
+
+    #[test]
+    fn every_served_map_is_a_new_version_and_live_updates_are_checked() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("room.o3dsim");
+        toy_map().save_atomic(&path).unwrap();
+        let mut state = MapState::new(MapServerParams::default());
+        let first = state.load(&path, 1).unwrap();
+        assert_eq!((first.version, first.messages.snapshot.version), (1, 1));
+        assert_eq!(first.messages.snapshot.data, std::fs::read(&path).unwrap(), "the snapshot is the file");
+        let mut live = toy_map();
+        live.instances.pop();
+        let update = o3dsim_msgs::snapshot::snapshot_of(&live, 0, "map_builder", 2).unwrap();
+        let second = state.serve_update(&update, 3).unwrap();
+        assert_eq!((second.version, second.map.instances.len()), (2, 1));
+        let mut forged = update.clone();
+        forged.data[40] ^= 0xff;
+        assert!(matches!(state.serve_update(&forged, 4), Err(MapServerError::Update(_))));
+        assert_eq!(state.current().unwrap().version, 2, "a bad update keeps the served map");
+        assert!(state.reload(5).is_err(), "a live map has no file to reload");
+        assert_eq!(state.load(&path, 6).unwrap().version, 3);
     }
 
     #[test]

@@ -25,7 +25,7 @@ use o3dsim_kit::node::{NodeCtx, Publisher};
 use o3dsim_kit::qos;
 use o3dsim_msgs::files::MapsDir;
 use o3dsim_msgs::srv::{LoadMapRequest, LoadMapResponse};
-use o3dsim_msgs::{InstanceArray, MarkerArray, OccupancyGrid, PointCloud2};
+use o3dsim_msgs::{InstanceArray, MapSnapshot, MarkerArray, OccupancyGrid, PointCloud2};
 use ros2_client::{Name, ServiceTypeName};
 use tracing::{error, info, warn};
 
@@ -41,6 +41,8 @@ struct MapPublishers {
     instances: Publisher<InstanceArray>,
     /// Occupancy grid.
     grid: Publisher<OccupancyGrid>,
+    /// The whole map, versioned, for the nodes that follow the served map.
+    snapshot: Publisher<MapSnapshot>,
 }
 
 impl MapPublishers {
@@ -55,12 +57,14 @@ impl MapPublishers {
         report("scene_cloud", self.cloud.publish(m.cloud.clone()).map_err(|e| format!("{e:?}")));
         report("instance_markers", self.markers.publish(m.markers.clone()).map_err(|e| format!("{e:?}")));
         report("instances", self.instances.publish(m.instances.clone()).map_err(|e| format!("{e:?}")));
+        report("map_snapshot", self.snapshot.publish(m.snapshot.clone()).map_err(|e| format!("{e:?}")));
         match &m.grid {
             Some(g) => report("map", self.grid.publish(g.clone()).map_err(|e| format!("{e:?}"))),
             None => warn!(reason = served.grid_error.as_deref().unwrap_or("?"), "no occupancy grid for this map; /map not updated"),
         }
         info!(
             path = %served.path.display(),
+            version = served.version,
             instances = m.instances.instances.len(),
             cloud_points = m.cloud.width,
             markers = m.markers.markers.len(),
@@ -81,7 +85,11 @@ fn main() -> anyhow::Result<()> {
         markers: ctx.publisher("/o3dsim/instance_markers", qos::latched())?,
         instances: ctx.publisher("/o3dsim/instances", qos::latched())?,
         grid: ctx.publisher("/map", qos::latched())?,
+        snapshot: ctx.publisher(o3dsim_kit::map_follow::SNAPSHOT_TOPIC, qos::latched())?,
     };
+    // The online map_builder hands its growing map over here; each valid update is served as
+    // the next version.
+    let updates = ctx.subscription::<MapSnapshot>(o3dsim_kit::map_follow::UPDATE_TOPIC, qos::latched())?;
     let service_name = ctx.resolve_topic("~/load_map");
     let name = Name::parse(&service_name).map_err(|e| anyhow::anyhow!("service name {service_name}: {e:?}"))?;
     let service_qos = qos::reliable();
@@ -127,6 +135,19 @@ fn main() -> anyhow::Result<()> {
                 Ok(None) => break,
                 Err(e) => {
                     warn!("load_map request unreadable: {e:?}");
+                    break;
+                }
+            }
+        }
+        loop {
+            match updates.take() {
+                Ok(Some((update, _))) => match state.serve_update(&update, o3dsim_kit::frames::wall_ns()) {
+                    Ok(served) => pubs.publish(&served),
+                    Err(e) => warn!(error = %e, "live map update refused; keeping the served map"),
+                },
+                Ok(None) => break,
+                Err(e) => {
+                    warn!("map update unreadable: {e:?}");
                     break;
                 }
             }

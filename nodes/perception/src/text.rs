@@ -23,6 +23,16 @@ pub trait TextEncoder: Send + Sync {
     fn space(&self) -> &str;
 }
 
+/// A shared encoder is an encoder: one loaded model serves every map version a node follows.
+impl<T: TextEncoder + ?Sized> TextEncoder for std::sync::Arc<T> {
+    fn embed(&self, texts: &[&str]) -> Result<Vec<Vec<f32>>> {
+        (**self).embed(texts)
+    }
+    fn space(&self) -> &str {
+        (**self).space()
+    }
+}
+
 /// CLIP's byte-level BPE tokenizer (OpenAI vocabulary), matching transformers'
 /// `CLIPTokenizer`: NFC, whitespace collapsed, lower case, `<|startoftext|>` ... `<|endoftext|>`.
 pub struct ClipTokenizer {
@@ -182,11 +192,12 @@ impl TextEncoder for ClipTextEncoder {
 }
 
 /// Where the MiniLM model folder is looked for: `$O3DSIM_MINILM_DIR`, else
-/// `<cache_root>/minilm` (filled by `scripts/fetch_minilm.sh`).
+/// [`crate::runtime::data_path`]`("minilm")` (`$O3DSIM_HOME/minilm`; filled by
+/// `scripts/fetch_minilm.sh`).
 pub fn default_minilm_dir() -> PathBuf {
     match std::env::var_os("O3DSIM_MINILM_DIR") {
         Some(d) if !d.is_empty() => PathBuf::from(d),
-        _ => crate::runtime::cache_root().join("minilm"),
+        _ => crate::runtime::data_path("minilm"),
     }
 }
 
