@@ -470,7 +470,7 @@ fn main() -> anyhow::Result<()> {
                             let goals = GridGoals { planner: engine.planner.as_ref(), map: &engine.map, geometric: engine.geometric.clone() };
                             let r = llm_bridge::run_command(
                                 &text,
-                                &engine.backend,
+                                &*engine.backend,
                                 &engine.objects,
                                 &viewer,
                                 &engine.resolver,

@@ -96,6 +96,9 @@ fn a_late_object_is_unmatched_early_and_reached_once_mapped_without_restarts() {
                 p("nav2_mode", "topic").to_vec(),
                 p("use_tf_start", "false").to_vec(),
                 p("query_space", "labels").to_vec(),
+                // This test is about following the map; goals on the partial map's grid would
+                // depend on where the camera has been so far.
+                p("goal_source", "geometric").to_vec(),
             ]
             .concat(),
         ),
