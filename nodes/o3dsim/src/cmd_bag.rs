@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use o3dsim_kit::bag::BagReader;
+use o3dsim_kit::import::pose::PoseSource;
 use o3dsim_kit::import::{self, ImportOptions};
 
 /// `o3dsim bag ...`
@@ -44,6 +45,45 @@ pub struct ImportArgs {
     /// Import at most this many frames.
     #[arg(long)]
     pub max_frames: Option<usize>,
+    /// A fixed camera: the pose of camera_base in map as x,y,z,roll,pitch,yaw (metres, radians;
+    /// REP 103 camera_base: x forward, y left, z up; 0,0,1,0,0,0 = 1 m above the map origin
+    /// looking along +x). Written as /tf_static map → camera_base, above the camera's own tree
+    /// (camera_base → depth_camera_link → rgb_camera_link for an .mkv).
+    #[arg(long, value_parser = parse_static_pose, allow_hyphen_values = true, value_name = "X,Y,Z,ROLL,PITCH,YAW")]
+    #[arg(conflicts_with_all = ["trajectory", "tf_from"])]
+    pub static_pose: Option<[f64; 6]>,
+    /// Poses of camera_base in map from a file: TUM (`t tx ty tz qx qy qz qw`, matched to the
+    /// frame stamps within --max-time-diff-s, interpolated between neighbours) or Redwood .log
+    /// (4x4 camera-to-map matrices, pose i for frame i). Written as /tf map → camera_base.
+    #[arg(long, value_name = "FILE", conflicts_with = "tf_from")]
+    pub trajectory: Option<PathBuf>,
+    /// Take /tf and /tf_static from another rosbag2 recording of the same run (an .mcap or a
+    /// rosbag2 folder; e.g. a robot's odometry or SLAM), copied over the frames' time span;
+    /// its tree must hold camera_base below map, with a sample within --max-time-diff-s of
+    /// every frame.
+    #[arg(long, value_name = "BAG")]
+    pub tf_from: Option<PathBuf>,
+    /// Largest difference between a frame stamp and the pose matched to it, s (TUM's
+    /// associate.py: 0.02).
+    #[arg(long, default_value_t = o3dsim_kit::import::pose::DEFAULT_MAX_TIME_DIFF_S)]
+    pub max_time_diff_s: f64,
+    /// Leave out frames that have no pose within --max-time-diff-s (default: an error naming
+    /// the frame).
+    #[arg(long)]
+    pub skip_unposed: bool,
+    /// Added to every frame stamp, s: puts a recording on the clock of its trajectory or TF bag
+    /// (an .mkv's stamps start at 0 at the start of the recording).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub time_offset_s: f64,
+}
+
+fn parse_static_pose(s: &str) -> Result<[f64; 6], String> {
+    let parsed: Result<Vec<f64>, _> = s.split(',').map(|x| x.trim().parse::<f64>()).collect();
+    let v = parsed.map_err(|e| format!("{s:?}: {e}"))?;
+    match <[f64; 6]>::try_from(v) {
+        Ok(p) if p.iter().all(|x| x.is_finite()) => Ok(p),
+        _ => Err(format!("{s:?}: expected six finite numbers x,y,z,roll,pitch,yaw (m, rad)")),
+    }
 }
 
 fn parse_intrinsics(s: &str) -> Result<[f64; 4], String> {
@@ -65,8 +105,31 @@ pub fn run(cmd: BagCmd) -> anyhow::Result<()> {
 
 fn run_import(a: ImportArgs) -> anyhow::Result<()> {
     // Refuse an output that is the recording itself, a device, a symlink or a folder up front.
-    o3dsim_msgs::files::check_output(&a.output, &[&a.source])?;
-    let opts = ImportOptions { intrinsics: a.intrinsics, depth_scale: a.depth_scale, raw_color: a.raw_color, max_frames: a.max_frames };
+    let mut inputs = vec![a.source.as_path()];
+    inputs.extend(a.trajectory.as_deref());
+    inputs.extend(a.tf_from.as_deref());
+    o3dsim_msgs::files::check_output(&a.output, &inputs)?;
+    let pose = match (a.static_pose, &a.trajectory, &a.tf_from) {
+        (Some(p), _, _) => PoseSource::static_from_xyz_rpy(p)?,
+        (_, Some(file), _) => PoseSource::Trajectory(file.clone()),
+        (_, _, Some(bag)) => PoseSource::TfFrom(bag.clone()),
+        _ => PoseSource::Recorded,
+    };
+    if !(a.time_offset_s.is_finite() && a.time_offset_s.abs() < 9.2e9) {
+        anyhow::bail!("--time-offset-s {}: need a finite number of seconds within ±9.2e9", a.time_offset_s);
+    }
+    let is_mkv = a.source.extension().is_some_and(|e| e.eq_ignore_ascii_case("mkv"));
+    let unposed_mkv = pose == PoseSource::Recorded && is_mkv;
+    let opts = ImportOptions {
+        intrinsics: a.intrinsics,
+        depth_scale: a.depth_scale,
+        raw_color: a.raw_color,
+        max_frames: a.max_frames,
+        pose,
+        max_time_diff_s: a.max_time_diff_s,
+        skip_unposed: a.skip_unposed,
+        time_offset_ns: (a.time_offset_s * 1e9).round() as i64,
+    };
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{spinner} importing [{bar:40}] {pos}/{len} frames {per_sec} eta {eta}")
@@ -91,6 +154,15 @@ fn run_import(a: ImportArgs) -> anyhow::Result<()> {
         secs,
         summary.frames as f64 / secs.max(1e-9)
     );
+    if summary.skipped_unposed > 0 {
+        println!("  {} frames left out: no pose within {} s", summary.skipped_unposed, a.max_time_diff_s);
+    }
+    if unposed_mkv {
+        println!(
+            "  no camera pose (an .mkv has none): `o3dsim perceive` works on this bag; `o3dsim map build` needs a \
+             pose: import again with --static-pose, --trajectory or --tf-from"
+        );
+    }
     Ok(())
 }
 

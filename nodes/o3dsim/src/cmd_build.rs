@@ -109,6 +109,7 @@ fn parse_range(s: &str) -> Result<(usize, usize), String> {
 }
 
 /// Runs the configured perception roles over the bag's frames and prints what they found.
+/// Perception needs no pose: frames without TF to `map` are perceived too, and said so once.
 pub fn run_perceive(a: PerceiveArgs) -> anyhow::Result<()> {
     let bag = BagReader::open(&a.bag)?;
     let perceiver = pipeline::perceiver(&a.perception, false)?;
@@ -116,13 +117,33 @@ pub fn run_perceive(a: PerceiveArgs) -> anyhow::Result<()> {
     if let Some(dir) = &a.overlay {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    for (i, frame) in rgbd_ingest::frames_from_bag(&bag, &rgbd_ingest::SyncConfig::default()).enumerate().skip(start).take(end - start) {
+    let sync = rgbd_ingest::SyncConfig { require_pose: false, ..Default::default() };
+    let mut told_unposed = false;
+    for (i, frame) in rgbd_ingest::frames_from_bag(&bag, &sync).enumerate().skip(start).take(end - start) {
         let f = frame?;
+        // The synchroniser expresses a frame without a pose in its own camera frame.
+        let posed = f.world_frame_id == sync.world_frame;
+        if !posed && !told_unposed {
+            told_unposed = true;
+            eprintln!(
+                "note: {}: no camera pose (no TF {} → {}): perceiving without poses; `o3dsim map build` needs them \
+                 ({})",
+                a.bag.display(),
+                sync.world_frame,
+                f.camera_frame_id,
+                rgbd_ingest::bag::POSE_HINT
+            );
+        }
         let (w, h) = (f.intrinsics.width, f.intrinsics.height);
         let (dets, timings) = perceiver.perceive_timed(&f.color_rgb8, w, h, Some(&f.depth_m))?;
         let summary = perception::FrameSummary::new(i, &dets, timings);
         if a.json {
-            println!("{}", serde_json::to_string(&summary)?);
+            let mut line = serde_json::to_value(&summary)?;
+            if let Some(obj) = line.as_object_mut() {
+                obj.insert("stamp_ns".into(), f.stamp_ns.into());
+                obj.insert("posed".into(), posed.into());
+            }
+            println!("{}", serde_json::to_string(&line)?);
         } else {
             println!("frame {i}: {} detections ({:.1} ms)", dets.len(), summary.timings.total_ms);
             for d in &summary.detections {

@@ -137,10 +137,18 @@ fn azure_kinect_mkv_gives_a_pair_with_the_calibration() {
     }
     assert_eq!(info.distortion_model, "rational_polynomial");
     assert_eq!(info.d.len(), 8);
+    // The driver's tree: camera_base → depth_camera_link → rgb_camera_link. The calibration's
+    // colour Rt is colour from depth, so the depth → rgb edge (depth from colour) is its inverse.
     let statics = reader.read_topic::<TFMessage>("/tf_static").unwrap();
-    let t = &statics[0].1.transforms[0];
-    assert_eq!((t.header.frame_id.as_str(), t.child_frame_id.as_str()), ("rgb_camera_link", "depth_camera_link"));
-    assert!((t.transform.translation.x - pv["Rt"]["Translation"][0].as_f64().unwrap()).abs() < 1e-9);
+    let transforms = &statics[0].1.transforms;
+    let edges: Vec<(&str, &str)> =
+        transforms.iter().map(|t| (t.header.frame_id.as_str(), t.child_frame_id.as_str())).collect();
+    assert_eq!(edges, [("camera_base", "depth_camera_link"), ("depth_camera_link", "rgb_camera_link")]);
+    let color_from_depth = o3dsim_kit::import::isometry_from_msg(&transforms[1].transform).inverse();
+    let t_cal: Vec<f64> = (0..3).map(|k| pv["Rt"]["Translation"][k].as_f64().unwrap()).collect();
+    let t_err = (color_from_depth.translation.vector - nalgebra::Vector3::from_column_slice(&t_cal)).norm();
+    assert!(t_err < 1e-9, "{color_from_depth}");
+    assert!(reader.read_topic::<TFMessage>("/tf").unwrap().is_empty(), "an .mkv has no poses unless given one");
     python("check_bag.py", &[bag.to_str().unwrap(), "--count", "/depth_to_rgb/image_raw=1"]);
 }
 

@@ -94,9 +94,16 @@ pub fn collect_frames(bag: &BagReader, cfg: &SyncConfig) -> Result<(Vec<PosedFra
     Ok((out, it.stats().clone()))
 }
 
+/// How a recording without poses (an Azure Kinect `.mkv`, a folder without a trajectory) gets
+/// one: the `o3dsim bag import` options, named where map building finds no pose.
+pub const POSE_HINT: &str = "a recording without poses gets them at import: `o3dsim bag import SOURCE -o BAG` with \
+     `--static-pose x,y,z,roll,pitch,yaw` (a fixed camera: camera_base in map), `--trajectory FILE` (TUM or Redwood \
+     .log) or `--tf-from BAG` (/tf and /tf_static of another recording of the run)";
+
 /// Why a bag gave no posed frame, in words a user can act on: the RGB-D topics looked for and
 /// the topics the bag has when images are missing, else each reason frames were dropped (no
-/// pose from TF, no calibration, empty depth, sizes) with its count.
+/// pose from TF, no calibration, empty depth, sizes) with its count; no pose names the import
+/// options that give one ([`POSE_HINT`]).
 pub fn no_frames_reason(stats: &SyncStats, cfg: &SyncConfig, bag_topics: &[String]) -> String {
     let t = &cfg.topics;
     if stats.color_in == 0 || stats.depth_in == 0 {
@@ -116,7 +123,15 @@ pub fn no_frames_reason(stats: &SyncStats, cfg: &SyncConfig, bag_topics: &[Strin
         .iter()
         .map(|(kind, n)| {
             let why = match kind {
-                WarningKind::TfMissing => format!("no camera pose from TF ({} → camera frame on {} / {})", cfg.world_frame, t.tf, t.tf_static),
+                WarningKind::TfMissing => {
+                    let (world, tf, tf_static) = (&cfg.world_frame, &t.tf, &t.tf_static);
+                    let why = format!("no camera pose from TF ({world} → camera frame on {tf} / {tf_static})");
+                    if cfg.require_pose {
+                        format!("{why}; {POSE_HINT}")
+                    } else {
+                        why
+                    }
+                }
                 WarningKind::InvalidTransform => "TF transforms with NaN or a zero quaternion".into(),
                 WarningKind::MissingCameraInfo => format!("no calibration on {}", t.camera_info),
                 WarningKind::BadCameraInfo => "calibration with zero or non-finite focal length".into(),

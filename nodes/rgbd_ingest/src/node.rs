@@ -74,6 +74,7 @@ impl IngestParams {
             tf_backwards_reset_ns: d.tf_backwards_reset_ns,
             queue_size: queue_size as usize,
             drop_empty_depth: ctx.param("drop_empty_depth", d.drop_empty_depth)?,
+            require_pose: true,
             topics: IngestTopics::default(),
         };
         Ok(Self {

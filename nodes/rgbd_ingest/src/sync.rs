@@ -64,6 +64,11 @@ pub struct SyncConfig {
     pub queue_size: usize,
     /// Drop frames whose depth has no valid pixel.
     pub drop_empty_depth: bool,
+    /// Frames need a camera pose from TF (fusion: map building, the node). When false
+    /// (perception only), a pair TF cannot pose is still emitted, after the same wait, with
+    /// `world_frame_id` = its camera frame and `world_from_camera` = identity (the camera's pose
+    /// in its own frame) and counted in [`SyncStats::frames_unposed`].
+    pub require_pose: bool,
     /// Topic names.
     pub topics: IngestTopics,
 }
@@ -78,6 +83,7 @@ impl Default for SyncConfig {
             tf_backwards_reset_ns: 1_000_000_000,
             queue_size: 10,
             drop_empty_depth: true,
+            require_pose: true,
             topics: IngestTopics::default(),
         }
     }
@@ -166,6 +172,8 @@ pub struct SyncStats {
     pub depth_in: u64,
     /// Frames emitted.
     pub frames_out: u64,
+    /// Frames emitted without a pose (only with [`SyncConfig::require_pose`] off).
+    pub frames_unposed: u64,
     /// Warnings by kind.
     pub warnings: BTreeMap<WarningKind, u64>,
 }
@@ -492,8 +500,10 @@ impl Synchronizer {
             // Normally wait for TF at or after the stamp; when forced, accept the nearest sample
             // within the tolerance.
             let future_tol = if force { self.cfg.tf_tolerance_ns } else { 0 };
+            // `None`: no pose, and none will come (emitted unposed when poses are optional).
             let pose = match self.tf.lookup_with(&self.cfg.world_frame, p.color.frame_id(), s, future_tol) {
-                Ok(pose) => pose,
+                Ok(pose) => Some(pose),
+                Err(TfError::TooOld { .. }) if !self.cfg.require_pose => None,
                 Err(TfError::TooOld { .. }) => {
                     if let Some(p) = self.pairs.pop_front() {
                         self.drop_pair_reason(&p);
@@ -501,6 +511,7 @@ impl Synchronizer {
                     continue;
                 }
                 Err(_) if !force => break,
+                Err(_) if !self.cfg.require_pose => None,
                 Err(_) => {
                     if let Some(p) = self.pairs.pop_front() {
                         self.drop_pair_reason(&p);
@@ -524,14 +535,18 @@ impl Synchronizer {
             }
             if let Some(frame) = self.build(p, pose, ids) {
                 self.stats.frames_out += 1;
+                if pose.is_none() {
+                    self.stats.frames_unposed += 1;
+                }
                 out.push(frame);
             }
         }
         out
     }
 
-    /// Converts a complete pair; `None` (counted) when its pixels are unusable.
-    fn build(&mut self, p: Pair, world_from_camera: nalgebra::Isometry3<f64>, ids: Option<Image>) -> Option<PosedFrame> {
+    /// Converts a complete pair; `None` (counted) when its pixels are unusable. Without a pose
+    /// the frame is expressed in its own camera frame (identity).
+    fn build(&mut self, p: Pair, pose: Option<nalgebra::Isometry3<f64>>, ids: Option<Image>) -> Option<PosedFrame> {
         let stamp_ns = p.color.stamp_ns();
         let camera_frame_id = p.color.frame_id().trim_start_matches('/').to_string();
         // Every image must have the calibration's size: checked before anything is decoded.
@@ -588,10 +603,14 @@ impl Synchronizer {
                 }
             },
         };
+        let (world_frame_id, world_from_camera) = match pose {
+            Some(pose) => (self.cfg.world_frame.clone(), pose),
+            None => (camera_frame_id.clone(), nalgebra::Isometry3::identity()),
+        };
         Some(PosedFrame {
             stamp_ns,
             camera_frame_id,
-            world_frame_id: self.cfg.world_frame.clone(),
+            world_frame_id,
             intrinsics: Intrinsics { width: rgb.width, height: rgb.height, fx, fy, cx, cy },
             color_rgb8: rgb.data,
             depth_m,
@@ -606,4 +625,74 @@ enum Stream {
     Color,
     Depth,
     Ids,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use o3dsim_msgs::Header;
+
+    const W: u32 = 4;
+    const H: u32 = 3;
+
+    fn image(stamp_ns: i64, encoding: &str, bytes_per_px: u32) -> Image {
+        let data = vec![7u8; (W * H * bytes_per_px) as usize];
+        let header = Header::new(stamp_ns, "rgb_camera_link");
+        Image { header, width: W, height: H, encoding: encoding.into(), is_bigendian: 0, step: W * bytes_per_px, data }
+    }
+
+    /// Feeds `n` colour/depth pairs with a calibration but no TF; returns the frames emitted.
+    fn run_unposed(cfg: SyncConfig, n: i64) -> (Vec<PosedFrame>, SyncStats) {
+        let mut s = Synchronizer::new(cfg);
+        s.push(SyncInput::CameraInfo(CameraInfo::pinhole(Header::new(0, "rgb_camera_link"), W, H, 5.0, 5.0, 2.0, 1.5)));
+        let mut out = Vec::new();
+        for i in 0..n {
+            let stamp = 1_000_000_000 + i * 33_000_000;
+            out.extend(s.push(SyncInput::Color(image(stamp, "rgb8", 3))));
+            out.extend(s.push(SyncInput::Depth(image(stamp, "16UC1", 2))));
+        }
+        out.extend(s.finish());
+        (out, s.stats().clone())
+    }
+
+    #[test]
+    fn unposed_frames_are_emitted_only_when_poses_are_optional() {
+        // More pairs than the queue holds: the overflow releases them as well as the end of input.
+        let optional = SyncConfig { require_pose: false, ..SyncConfig::default() };
+        let (frames, stats) = run_unposed(optional.clone(), 15);
+        assert_eq!(frames.len(), 15, "{stats:?}");
+        assert_eq!((stats.frames_unposed, stats.warning(WarningKind::TfMissing)), (15, 0));
+        let stamps: Vec<i64> = frames.iter().map(|f| f.stamp_ns).collect();
+        assert!(stamps.windows(2).all(|w| w[0] < w[1]), "in order: {stamps:?}");
+        for f in &frames {
+            assert_eq!(f.world_frame_id, f.camera_frame_id, "expressed in its own camera frame");
+            assert_eq!(f.world_from_camera, nalgebra::Isometry3::identity());
+        }
+        // With a pose, the same frame is posed in `map`.
+        let mut s = Synchronizer::new(optional);
+        s.push(SyncInput::CameraInfo(CameraInfo::pinhole(Header::new(0, "rgb_camera_link"), W, H, 5.0, 5.0, 2.0, 1.5)));
+        let tf = o3dsim_msgs::TransformStamped {
+            header: Header::new(0, "map"),
+            child_frame_id: "rgb_camera_link".into(),
+            transform: crate::tf::msg_from_isometry(&nalgebra::Isometry3::translation(1.0, 0.0, 0.0)),
+        };
+        s.push(SyncInput::TfStatic(TFMessage { transforms: vec![tf] }));
+        s.push(SyncInput::Color(image(5, "rgb8", 3)));
+        let mut posed = s.push(SyncInput::Depth(image(5, "16UC1", 2)));
+        posed.extend(s.finish());
+        assert_eq!(posed.len(), 1);
+        assert_eq!((posed[0].world_frame_id.as_str(), posed[0].world_from_camera.translation.x), ("map", 1.0));
+        assert_eq!(s.stats().frames_unposed, 0);
+
+        // Poses required (map building): every frame dropped, and the reason names the options.
+        let required = SyncConfig::default();
+        let (frames, stats) = run_unposed(required.clone(), 3);
+        assert!(frames.is_empty());
+        assert_eq!((stats.frames_unposed, stats.warning(WarningKind::TfMissing)), (0, 3));
+        let why = crate::bag::no_frames_reason(&stats, &required, &[]);
+        assert!(why.contains("3 x no camera pose from TF"), "{why}");
+        for option in ["--static-pose", "--trajectory", "--tf-from"] {
+            assert!(why.contains(option), "{why}");
+        }
+    }
 }

@@ -1,15 +1,18 @@
 //! Azure Kinect `.mkv` recordings: MJPG colour, `b16g` depth and the factory calibration
 //! attachment. Writes the driver's topics: JPEG colour, raw depth, depth registered to colour,
-//! both camera infos (`rational_polynomial`) and the depth→colour extrinsic on `/tf_static`.
+//! both camera infos (`rational_polynomial`) and the driver's TF tree on `/tf_static`
+//! (`camera_base → depth_camera_link → rgb_camera_link`); a pose from [`super::pose`] places
+//! camera_base in `map`.
 
 use std::path::Path;
 
-use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
 use o3dsim_msgs as m;
 
+use super::pose::{FramePose, Poser};
 use super::{
-    decode_image, depth_mm_image, frames, topics, transform_msg, ColorPayload, FrameWriter, ImageCodec, ImportError,
-    ImportOptions, ImportSummary, Progress, MAX_IMPORT_PIXELS,
+    decode_image, depth_mm_image, frames, topics, ColorPayload, FrameWriter, ImageCodec, ImportError, ImportOptions,
+    ImportSummary, Progress, MAX_IMPORT_PIXELS,
 };
 use crate::bag::RecordedQos;
 
@@ -85,8 +88,28 @@ pub struct K4aCalibration {
     pub color: K4aIntrinsics,
     /// Depth camera at the recorded mode.
     pub depth: K4aIntrinsics,
-    /// `color_from_depth`, metres.
+    /// `color_from_depth`, metres: `p_color = color_from_depth * p_depth` (the SDK's
+    /// `extrinsics[DEPTH][COLOR]`).
     pub color_from_depth: Isometry3<f64>,
+}
+
+/// tf2's `Quaternion::setEuler(yaw, pitch, roll)`: yaw about y, pitch about x, roll about z,
+/// composed `q_y(yaw) * q_x(pitch) * q_z(roll)`.
+fn tf2_set_euler(yaw: f64, pitch: f64, roll: f64) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_axis_angle(&Vector3::y_axis(), yaw)
+        * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), pitch)
+        * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll)
+}
+
+/// `camera_base_from_depth_camera` exactly as the Azure Kinect ROS driver publishes it
+/// (`publishDepthToBaseTf`, a fixed mount transform): the depth camera 1.8 mm above
+/// camera_base, in optical axes (z forward, x right, y down), tilted 6° down (the depth camera's
+/// physical tilt; the colour camera looks about level).
+pub fn camera_base_from_depth_camera() -> Isometry3<f64> {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let ros_camera_rotation = tf2_set_euler(-FRAC_PI_2, PI, FRAC_PI_2);
+    let depth_tilt = tf2_set_euler(0.0, (-6.0f64).to_radians(), 0.0);
+    Isometry3::from_parts(Translation3::new(0.0, 0.0, 1.8e-3), ros_camera_rotation * depth_tilt)
 }
 
 #[derive(serde::Deserialize)]
@@ -148,13 +171,24 @@ pub fn parse_calibration(path: &Path, json: &[u8], color_size: (u32, u32), depth
     };
     let color = mode_intrinsics(path, c, color_size.0, color_size.1, false)?;
     let depth = mode_intrinsics(path, d, depth_size.0, depth_size.1, true)?;
-    let (r, t) = (&c.rt.rotation, &c.rt.translation);
-    if r.len() != 9 || t.len() != 3 {
-        return Err(ImportError::invalid(path, "colour camera Rt must have 9 rotation and 3 translation values"));
-    }
-    let rot = Rotation3::from_matrix_eps(&Matrix3::from_row_slice(r), 1e-9, 100, Rotation3::identity());
-    let color_from_depth = Isometry3::from_parts(Translation3::new(t[0], t[1], t[2]), UnitQuaternion::from_rotation_matrix(&rot));
+    // Each camera's Rt maps the calibration's reference frame into the camera (the SDK's
+    // `world_to_camera`; the depth camera is the reference, identity): colour from depth is
+    // Rt(colour) * Rt(depth)⁻¹, as the SDK's `transformation_get_extrinsic_transformation`.
+    let color_from_depth = camera_from_reference(path, c)? * camera_from_reference(path, d)?.inverse();
     Ok(K4aCalibration { color, depth, color_from_depth })
+}
+
+/// A camera's `Rt` (metres): `camera_from_reference`, refused unless a finite rigid transform.
+fn camera_from_reference(path: &Path, cam: &RawCamera) -> Result<Isometry3<f64>, ImportError> {
+    let (r, t) = (&cam.rt.rotation, &cam.rt.translation);
+    if r.len() != 9 || t.len() != 3 {
+        let why = format!("camera {} Rt must have 9 rotation and 3 translation values", cam.location);
+        return Err(ImportError::invalid(path, why));
+    }
+    let mut mat = nalgebra::Matrix4::identity();
+    mat.fixed_view_mut::<3, 3>(0, 0).copy_from(&Matrix3::from_row_slice(r));
+    mat.fixed_view_mut::<3, 1>(0, 3).copy_from(&Vector3::new(t[0], t[1], t[2]));
+    super::rigid_from_matrix(path, &format!("calibration.json: camera {} Rt", cam.location), &mat)
 }
 
 /// Reprojects raw depth (mm) into the colour camera, as the driver's `depth_to_rgb` does:
@@ -188,8 +222,11 @@ pub fn depth_to_color(cal: &K4aCalibration, depth_mm: &[u16]) -> Vec<u16> {
     out
 }
 
-/// Imports an Azure Kinect recording. It has no poses, so no `/tf` is written.
+/// Imports an Azure Kinect recording with the driver's fixed TF tree. A recording has no poses:
+/// `opts.pose` places camera_base in `map` (without one, the bag serves perception but not
+/// map building). Frame stamps are the recording's (0 = its start) plus `opts.time_offset_ns`.
 pub fn import_mkv(path: &Path, out: &Path, opts: &ImportOptions, progress: Progress<'_>) -> Result<ImportSummary, ImportError> {
+    let mut poser = Poser::new(opts)?;
     let meta = matroska::open(path).map_err(|e| ImportError::invalid(path, format!("not a readable Matroska file: {e}")))?;
     let Some(cal_json) = meta.attachments.iter().find(|a| a.name == "calibration.json") else {
         return Err(ImportError::invalid(path, "recording has no calibration.json attachment (not recorded by the Azure Kinect recorder?)"));
@@ -228,10 +265,13 @@ pub fn import_mkv(path: &Path, out: &Path, opts: &ImportOptions, progress: Progr
     let depth_info = cal.depth.camera_info(frames::DEPTH_CAMERA);
 
     let mut writer = FrameWriter::new(out)?;
-    let tf_static = m::TFMessage {
-        transforms: vec![m::TransformStamped { header: m::Header::new(0, frames::RGB_CAMERA), child_frame_id: frames::DEPTH_CAMERA.into(), transform: transform_msg(&cal.color_from_depth) }],
-    };
-    writer.bag.write_with_qos(topics::TF_STATIC, 0, &tf_static, RecordedQos::Latched)?;
+    // The driver's tree: parent_from_child of each edge (depth_from_color = color_from_depth⁻¹).
+    writer.write_static(&[
+        (frames::CAMERA_BASE, frames::DEPTH_CAMERA, camera_base_from_depth_camera()),
+        (frames::DEPTH_CAMERA, frames::RGB_CAMERA, cal.color_from_depth.inverse()),
+    ])?;
+    poser.write_statics(&mut writer)?;
+    let mut captures = 0usize;
 
     let mut pending_color: Option<(u64, Vec<u8>)> = None;
     let mut pending_depth: Option<(u64, Vec<u8>)> = None;
@@ -257,14 +297,20 @@ pub fn import_mkv(path: &Path, out: &Path, opts: &ImportOptions, progress: Progr
                 if raw.len() != expected {
                     return Err(ImportError::invalid(path, format!("depth block at {tc} ns has {} bytes, expected {expected}", raw.len())));
                 }
+                let index = captures;
+                captures += 1;
+                let stamp = i64::try_from(tc).unwrap_or(i64::MAX).saturating_add(opts.time_offset_ns);
+                let FramePose::Write(frame_pose) = poser.frame(&mut writer, index, stamp)? else {
+                    continue;
+                };
                 let depth_mm: Vec<u16> = raw.chunks_exact(2).map(|b| u16::from_be_bytes([b[0], b[1]])).collect();
-                let stamp = tc as i64;
                 let mut raw_depth = depth_mm_image(depth_size.0, depth_size.1, &depth_mm);
                 raw_depth.header = m::Header::new(stamp, frames::DEPTH_CAMERA);
-                writer.bag.write_with_qos(topics::DEPTH, tc, &raw_depth, RecordedQos::SensorData)?;
+                let log_ns = stamp.max(0) as u64;
+                writer.bag.write_with_qos(topics::DEPTH, log_ns, &raw_depth, RecordedQos::SensorData)?;
                 let mut di = depth_info.clone();
                 di.header = raw_depth.header.clone();
-                writer.bag.write_with_qos(topics::DEPTH_INFO, tc, &di, RecordedQos::SensorData)?;
+                writer.bag.write_with_qos(topics::DEPTH_INFO, log_ns, &di, RecordedQos::SensorData)?;
                 let registered = depth_mm_image(color_size.0, color_size.1, &depth_to_color(&cal, &depth_mm));
                 if ImageCodec::sniff(&jpeg) != Some(ImageCodec::Jpeg) {
                     let why = format!("colour block at {tc} ns is not JPEG data (MJPG track)");
@@ -283,6 +329,7 @@ pub fn import_mkv(path: &Path, out: &Path, opts: &ImportOptions, progress: Progr
                     ColorPayload::Compressed(jpeg)
                 };
                 writer.write_frame_with_format(stamp, color, "jpeg", registered, &color_info, None)?;
+                poser.write_frame_tf(&mut writer, stamp, frame_pose)?;
                 progress(writer.frames, writer.frames);
                 if writer.frames >= limit {
                     break;
@@ -291,7 +338,14 @@ pub fn import_mkv(path: &Path, out: &Path, opts: &ImportOptions, progress: Progr
         }
     }
     if writer.frames == 0 {
-        return Err(ImportError::invalid(path, "no capture with both colour and depth"));
+        let why = if poser.skipped > 0 {
+            format!("none of the {} captures has a pose within the time tolerance", poser.skipped)
+        } else {
+            "no capture with both colour and depth".to_string()
+        };
+        return Err(ImportError::invalid(path, why));
     }
-    writer.finish(out, "azure_kinect_mkv")
+    poser.finish(&mut writer)?;
+    let skipped = poser.skipped;
+    writer.finish(out, "azure_kinect_mkv", skipped)
 }

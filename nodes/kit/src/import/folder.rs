@@ -6,8 +6,9 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Isometry3, Matrix4};
 use o3dsim_msgs as m;
 
+use super::pose::{camera_base_from_optical, FramePose, Poser};
 use super::{
-    check_translation, decode_image, depth_mm_image, map_from_y_up_world, rigid_from_matrix, rigid_from_tum,
+    check_translation, decode_image, depth_mm_image, frames, map_from_y_up_world, rigid_from_matrix, rigid_from_tum,
     ColorPayload, FrameWriter, ImageCodec, ImportError, ImportOptions, ImportSummary, Progress,
 };
 
@@ -38,11 +39,31 @@ pub fn import_folder(dir: &Path, out: &Path, opts: &ImportOptions, progress: Pro
 /// Parses a Redwood `.log` trajectory: per pose a line `i j n` then four matrix rows. Each pose
 /// must be rigid (see [`super::rigid_from_matrix`]); errors name the pose and its line.
 pub fn read_redwood_log(path: &Path) -> Result<Vec<Isometry3<f64>>, ImportError> {
+    Ok(read_redwood_blocks(path)?.into_iter().map(|(_, _, pose)| pose).collect())
+}
+
+/// Like [`read_redwood_log`], with each pose's frame index (the first number of its metadata
+/// line `i j n`) and the 1-based line of that metadata line: `(index, line, pose)`.
+pub fn read_redwood_log_indexed(path: &Path) -> Result<Vec<(usize, usize, Isometry3<f64>)>, ImportError> {
+    read_redwood_blocks(path)?
+        .into_iter()
+        .map(|(line_no, meta, pose)| {
+            let index = meta.split_whitespace().next().and_then(|i| i.parse::<usize>().ok()).ok_or_else(|| {
+                let why = format!("line {line_no}: metadata {meta:?} does not start with a frame index");
+                ImportError::invalid(path, why)
+            })?;
+            Ok((index, line_no, pose))
+        })
+        .collect()
+}
+
+/// Each pose block of a `.log`: (1-based line of its metadata line, that line's text, pose).
+fn read_redwood_blocks(path: &Path) -> Result<Vec<(usize, String, Isometry3<f64>)>, ImportError> {
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
     // (1-based line number, text) of the non-empty lines.
     let lines: Vec<(usize, &str)> =
         text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()).map(|(i, l)| (i + 1, l)).collect();
-    if lines.len() % 5 != 0 {
+    if !lines.len().is_multiple_of(5) {
         return Err(ImportError::invalid(path, format!("{} non-empty lines is not a multiple of 5 (a header line and 4 rows per pose)", lines.len())));
     }
     let mut poses = Vec::with_capacity(lines.len() / 5);
@@ -60,7 +81,8 @@ pub fn read_redwood_log(path: &Path) -> Result<Vec<Isometry3<f64>>, ImportError>
             }
         }
         let first_line = block[0].0;
-        poses.push(rigid_from_matrix(path, &format!("pose {k} (lines {first_line}-{})", first_line + 4), &mat)?);
+        let pose = rigid_from_matrix(path, &format!("pose {k} (lines {first_line}-{})", first_line + 4), &mat)?;
+        poses.push((first_line, block[0].1.trim().to_string(), pose));
     }
     Ok(poses)
 }
@@ -162,12 +184,24 @@ fn check_sizes(path: &Path, color: (u32, u32), depth: (u32, u32)) -> Result<(), 
     Ok(())
 }
 
+/// What a folder names when it has no poses and no pose option was given.
+const NO_POSES_HINT: &str =
+    "give the camera pose with --trajectory FILE, --static-pose x,y,z,roll,pitch,yaw or --tf-from BAG";
+
+/// Writes a folder's fixed tree for a given pose (`camera_base → rgb_camera_link`, optical).
+fn write_folder_statics(writer: &mut FrameWriter, poser: &Poser) -> Result<(), ImportError> {
+    writer.write_static(&[(frames::CAMERA_BASE, frames::RGB_CAMERA, camera_base_from_optical())])?;
+    poser.write_statics(writer)
+}
+
 /// Redwood/Open3D folder (e.g. augmented ICL-NUIM `livingroom1`).
 ///
 /// The trajectory is the `.log` with the most poses; when a `*gt*.log` is present too, the
 /// trajectory is anchored on its frame-0 pose (estimated poses relative to frame 0 become world
-/// poses). The y-up world becomes the z-up `map` frame.
+/// poses). The y-up world becomes the z-up `map` frame. With a pose option
+/// ([`ImportOptions::pose`]) the folder's own `.log` files are not used.
 pub fn import_redwood(dir: &Path, out: &Path, opts: &ImportOptions, progress: Progress<'_>) -> Result<ImportSummary, ImportError> {
+    let mut poser = Poser::new(opts)?;
     let colors = sorted_files(&dir.join("image"), &["jpg", "jpeg", "png"])?;
     let depths = sorted_files(&dir.join("depth"), &["png"])?;
     if colors.is_empty() {
@@ -184,25 +218,32 @@ pub fn import_redwood(dir: &Path, out: &Path, opts: &ImportOptions, progress: Pr
     if depths.len() > colors.len() {
         return Err(ImportError::invalid(&depths[colors.len()], "depth frame without a colour frame"));
     }
-    let logs = sorted_files(dir, &["log"])?;
-    let mut parsed = Vec::new();
-    for l in &logs {
-        parsed.push((l.clone(), read_redwood_log(l)?));
-    }
-    let Some((traj_path, traj)) = parsed.iter().max_by_key(|(_, p)| p.len()).cloned() else {
-        return Err(ImportError::invalid(dir, "no .log trajectory"));
-    };
     let n = opts.max_frames.map_or(colors.len(), |m| m.min(colors.len()));
-    if traj.len() < n {
-        return Err(ImportError::invalid(&traj_path, format!("fewer poses than frames: {} poses for {} frames", traj.len(), n)));
+    // The folder's own trajectory, `map_from_camera` per frame, unless a pose option is given.
+    let mut recorded: Option<(PathBuf, Vec<Isometry3<f64>>)> = None;
+    if poser.is_recorded() {
+        let logs = sorted_files(dir, &["log"])?;
+        let mut parsed = Vec::new();
+        for l in &logs {
+            parsed.push((l.clone(), read_redwood_log(l)?));
+        }
+        let Some((traj_path, traj)) = parsed.iter().max_by_key(|(_, p)| p.len()).cloned() else {
+            return Err(ImportError::invalid(dir, format!("no .log trajectory: {NO_POSES_HINT}")));
+        };
+        if traj.len() < n {
+            let why = format!("fewer poses than frames: {} poses for {} frames", traj.len(), n);
+            return Err(ImportError::invalid(&traj_path, why));
+        }
+        let is_gt = |p: &Path| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.contains("gt"));
+        let anchor = parsed.iter().find(|(p, poses)| *p != traj_path && !poses.is_empty() && is_gt(p));
+        // world_from_camera_i = world_from_camera0 (truth) * camera0_from_camera_i (estimate).
+        let world_from_traj = match anchor {
+            Some((_, gt)) => gt[0] * traj[0].inverse(),
+            None => Isometry3::identity(),
+        };
+        let poses = traj.iter().take(n).map(|p| map_from_y_up_world() * world_from_traj * p).collect();
+        recorded = Some((traj_path, poses));
     }
-    let anchor = parsed.iter().find(|(p, poses)| *p != traj_path && !poses.is_empty() && p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.contains("gt")));
-    // world_from_camera_i = world_from_camera0 (truth) * camera0_from_camera_i (estimate).
-    let world_from_traj = match anchor {
-        Some((_, gt)) => gt[0] * traj[0].inverse(),
-        None => Isometry3::identity(),
-    };
-    let map_from_camera = |i: usize| map_from_y_up_world() * world_from_traj * traj[i];
 
     let (w0, h0, from_json) = match read_intrinsics_json(dir)? {
         Some((w, h, k)) => (w, h, Some(k)),
@@ -213,9 +254,22 @@ pub fn import_redwood(dir: &Path, out: &Path, opts: &ImportOptions, progress: Pr
     let [fx, fy, cx, cy] = k;
     let units_per_m = check_depth_scale(dir, opts.depth_scale.unwrap_or(1000.0))?;
     let mut writer = FrameWriter::new(out)?;
+    if recorded.is_none() {
+        write_folder_statics(&mut writer, &poser)?;
+    }
     for i in 0..n {
-        let pose = map_from_camera(i);
-        check_translation(&traj_path, &format!("map pose of frame {i}"), &pose.translation.vector)?;
+        let stamp = (SYNTHETIC_EPOCH_NS + i as i64 * SYNTHETIC_PERIOD_NS).saturating_add(opts.time_offset_ns);
+        let own_pose = match &recorded {
+            Some((traj_path, poses)) => {
+                let pose = poses[i];
+                check_translation(traj_path, &format!("map pose of frame {i}"), &pose.translation.vector)?;
+                Some(pose)
+            }
+            None => None,
+        };
+        let FramePose::Write(frame_pose) = poser.frame(&mut writer, i, stamp)? else {
+            continue;
+        };
         let (color, cw, ch, format) = color_payload(&colors[i], opts.raw_color)?;
         let (depth, dw, dh) = depth_payload(&depths[i], units_per_m)?;
         check_sizes(&depths[i], (cw, ch), (dw, dh))?;
@@ -223,11 +277,29 @@ pub fn import_redwood(dir: &Path, out: &Path, opts: &ImportOptions, progress: Pr
             return Err(ImportError::invalid(&colors[i], format!("image is {cw}x{ch} but the camera JSON says {w0}x{h0}")));
         }
         let info = m::CameraInfo::pinhole(m::Header::default(), cw, ch, fx, fy, cx, cy);
-        let stamp = SYNTHETIC_EPOCH_NS + i as i64 * SYNTHETIC_PERIOD_NS;
-        writer.write_frame_with_format(stamp, color, format, depth, &info, Some(&pose))?;
+        writer.write_frame_with_format(stamp, color, format, depth, &info, own_pose.as_ref())?;
+        poser.write_frame_tf(&mut writer, stamp, frame_pose)?;
         progress(i + 1, n);
     }
-    writer.finish(out, "redwood")
+    finish_folder(writer, poser, out, dir, "redwood")
+}
+
+/// Ends a folder import: the rest of a `tf_from` bag's TF, and an error when every frame lacked
+/// a pose.
+fn finish_folder(
+    mut writer: FrameWriter,
+    mut poser: Poser,
+    out: &Path,
+    dir: &Path,
+    source: &str,
+) -> Result<ImportSummary, ImportError> {
+    if writer.frames == 0 {
+        let why = format!("none of the {} frames has a pose within the time tolerance", poser.skipped);
+        return Err(ImportError::invalid(dir, why));
+    }
+    poser.finish(&mut writer)?;
+    let skipped = poser.skipped;
+    writer.finish(out, source, skipped)
 }
 
 /// Latest TUM timestamp accepted, s: later ones do not fit i64 nanoseconds (year 2262).
@@ -235,17 +307,17 @@ const MAX_TUM_STAMP_S: f64 = 9.2e9;
 
 /// One line of a TUM list file.
 #[derive(Debug, Clone)]
-struct TumRow {
+pub(crate) struct TumRow {
     /// Timestamp, s.
-    t: f64,
+    pub t: f64,
     /// The values after it.
-    cols: Vec<String>,
+    pub cols: Vec<String>,
     /// 1-based line number, for errors.
-    line: usize,
+    pub line: usize,
 }
 
 /// Reads a TUM list file: `timestamp value...` per line, `#` comments.
-fn read_tum_list(path: &Path) -> Result<Vec<TumRow>, ImportError> {
+pub(crate) fn read_tum_list(path: &Path) -> Result<Vec<TumRow>, ImportError> {
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
@@ -277,8 +349,8 @@ fn nearest(list: &[TumRow], t: f64, max_dt: f64) -> Option<usize> {
         .filter(|&j| (list[j].t - t).abs() <= max_dt)
 }
 
-/// Parses and checks every pose of `groundtruth.txt` (see [`super::rigid_from_tum`]).
-fn tum_poses(path: &Path, gt: &[TumRow]) -> Result<Vec<Isometry3<f64>>, ImportError> {
+/// Parses and checks every pose of a TUM trajectory (see [`super::rigid_from_tum`]).
+pub(crate) fn tum_poses(path: &Path, gt: &[TumRow]) -> Result<Vec<Isometry3<f64>>, ImportError> {
     gt.iter()
         .map(|row| {
             let what = format!("line {}", row.line);
@@ -286,7 +358,7 @@ fn tum_poses(path: &Path, gt: &[TumRow]) -> Result<Vec<Isometry3<f64>>, ImportEr
             let v = parsed.map_err(|e| ImportError::invalid(path, format!("{what}: {e}")))?;
             let v: [f64; 7] = v
                 .try_into()
-                .map_err(|_| ImportError::invalid(path, format!("{what}: expected timestamp tx ty tz qx qy qz qw")))?;
+                .map_err(|_| ImportError::invalid(path, format!("{what}: expected `timestamp tx ty tz qx qy qz qw`")))?;
             rigid_from_tum(path, &what, &v)
         })
         .collect()
@@ -295,15 +367,23 @@ fn tum_poses(path: &Path, gt: &[TumRow]) -> Result<Vec<Isometry3<f64>>, ImportEr
 /// TUM RGB-D folder. Colour frames are paired with the nearest depth and pose within
 /// [`TUM_MAX_DIFFERENCE_S`]; colour frames with no partner are skipped. The mocap world is
 /// taken as the `map` frame. Every pose must be finite, rigid and within bounds, even unused.
+/// With a pose option ([`ImportOptions::pose`]) `groundtruth.txt` is not needed nor read.
 pub fn import_tum(dir: &Path, out: &Path, opts: &ImportOptions, progress: Progress<'_>) -> Result<ImportSummary, ImportError> {
+    let mut poser = Poser::new(opts)?;
     let mut rgb = read_tum_list(&dir.join("rgb.txt"))?;
     let mut depth = read_tum_list(&dir.join("depth.txt"))?;
     let gt_path = dir.join("groundtruth.txt");
-    let mut gt = read_tum_list(&gt_path)?;
+    let mut gt = Vec::new();
+    if poser.is_recorded() {
+        if !gt_path.is_file() {
+            return Err(ImportError::invalid(&gt_path, format!("no such file: {NO_POSES_HINT}")));
+        }
+        gt = read_tum_list(&gt_path)?;
+    }
     for l in [&mut rgb, &mut depth, &mut gt] {
         l.sort_by(|a, b| a.t.total_cmp(&b.t));
     }
-    if gt.is_empty() {
+    if gt.is_empty() && poser.is_recorded() {
         return Err(ImportError::invalid(&gt_path, "no poses"));
     }
     let poses = tum_poses(&gt_path, &gt)?;
@@ -314,21 +394,37 @@ pub fn import_tum(dir: &Path, out: &Path, opts: &ImportOptions, progress: Progre
     let mut pairs = Vec::new();
     for row in &rgb {
         let t = row.t;
-        let partners = (nearest(&depth, t, TUM_MAX_DIFFERENCE_S), nearest(&gt, t, TUM_MAX_DIFFERENCE_S));
-        let (Some(d), Some(p)) = partners else {
+        let Some(d) = nearest(&depth, t, TUM_MAX_DIFFERENCE_S) else {
             continue;
+        };
+        // The folder's own pose; with a pose option the poser gives it later.
+        let own = if poser.is_recorded() {
+            match nearest(&gt, t, TUM_MAX_DIFFERENCE_S) {
+                Some(p) => Some(poses[p]),
+                None => continue,
+            }
+        } else {
+            None
         };
         let no_name = |path: &Path, line: usize| ImportError::invalid(path, format!("line {line}: no file name"));
         let file = row.cols.first().ok_or_else(|| no_name(&dir.join("rgb.txt"), row.line))?;
         let dfile = depth[d].cols.first().ok_or_else(|| no_name(&dir.join("depth.txt"), depth[d].line))?;
-        pairs.push((t, dir.join(file), dir.join(dfile), poses[p]));
+        pairs.push((t, dir.join(file), dir.join(dfile), own));
     }
     if pairs.is_empty() {
-        return Err(ImportError::invalid(dir, "no colour frame has a depth frame and a pose within 0.02 s"));
+        let what = if poser.is_recorded() { "a depth frame and a pose" } else { "a depth frame" };
+        return Err(ImportError::invalid(dir, format!("no colour frame has {what} within {TUM_MAX_DIFFERENCE_S} s")));
     }
     let n = opts.max_frames.map_or(pairs.len(), |m| m.min(pairs.len()));
     let mut writer = FrameWriter::new(out)?;
-    for (i, (t, cpath, dpath, pose)) in pairs.iter().take(n).enumerate() {
+    if !poser.is_recorded() {
+        write_folder_statics(&mut writer, &poser)?;
+    }
+    for (i, (t, cpath, dpath, own_pose)) in pairs.iter().take(n).enumerate() {
+        let stamp = ((t * 1e9).round() as i64).saturating_add(opts.time_offset_ns);
+        let FramePose::Write(frame_pose) = poser.frame(&mut writer, i, stamp)? else {
+            continue;
+        };
         for p in [cpath, dpath] {
             if !p.is_file() {
                 return Err(ImportError::invalid(p, "listed frame is missing"));
@@ -338,8 +434,9 @@ pub fn import_tum(dir: &Path, out: &Path, opts: &ImportOptions, progress: Progre
         let (depth_img, dw, dh) = depth_payload(dpath, units_per_m)?;
         check_sizes(dpath, (cw, ch), (dw, dh))?;
         let info = m::CameraInfo::pinhole(m::Header::default(), cw, ch, fx, fy, cx, cy);
-        writer.write_frame_with_format((t * 1e9).round() as i64, color, format, depth_img, &info, Some(pose))?;
+        writer.write_frame_with_format(stamp, color, format, depth_img, &info, own_pose.as_ref())?;
+        poser.write_frame_tf(&mut writer, stamp, frame_pose)?;
         progress(i + 1, n);
     }
-    writer.finish(out, "tum")
+    finish_folder(writer, poser, out, dir, "tum")
 }

@@ -6,6 +6,7 @@
 
 pub mod azure;
 pub mod folder;
+pub mod pose;
 #[cfg(test)]
 mod tests;
 
@@ -50,6 +51,9 @@ pub mod frames {
     pub const RGB_CAMERA: &str = "rgb_camera_link";
     /// Depth camera optical frame.
     pub const DEPTH_CAMERA: &str = "depth_camera_link";
+    /// The camera's body frame (REP 103: x forward, y left, z up), root of the driver's tree:
+    /// `camera_base → depth_camera_link → rgb_camera_link`. Imported poses place it in `map`.
+    pub const CAMERA_BASE: &str = "camera_base";
 }
 
 /// Why an import failed. Every variant names the file and the fault.
@@ -244,10 +248,12 @@ pub struct ImportSummary {
     pub stamp_range_ns: (i64, i64),
     /// Source kind (`redwood`, `tum`, `azure_kinect_mkv`).
     pub source: String,
+    /// Frames left out because they had no pose ([`ImportOptions::skip_unposed`]).
+    pub skipped_unposed: usize,
 }
 
-/// Options shared by the folder importers.
-#[derive(Debug, Clone, Default)]
+/// Options shared by the importers.
+#[derive(Debug, Clone)]
 pub struct ImportOptions {
     /// Overrides fx, fy, cx, cy.
     pub intrinsics: Option<[f64; 4]>,
@@ -257,6 +263,29 @@ pub struct ImportOptions {
     pub raw_color: bool,
     /// Import at most this many frames.
     pub max_frames: Option<usize>,
+    /// Where the camera pose comes from (`map_from_camera_base` unless the source's own).
+    pub pose: pose::PoseSource,
+    /// Largest |frame stamp − pose stamp| matched, s ([`pose::DEFAULT_MAX_TIME_DIFF_S`]).
+    pub max_time_diff_s: f64,
+    /// Leave out frames without a pose within the tolerance instead of failing.
+    pub skip_unposed: bool,
+    /// Added to every frame stamp, ns (puts a recording on the clock of its trajectory or TF).
+    pub time_offset_ns: i64,
+}
+
+impl Default for ImportOptions {
+    fn default() -> Self {
+        Self {
+            intrinsics: None,
+            depth_scale: None,
+            raw_color: false,
+            max_frames: None,
+            pose: pose::PoseSource::Recorded,
+            max_time_diff_s: pose::DEFAULT_MAX_TIME_DIFF_S,
+            skip_unposed: false,
+            time_offset_ns: 0,
+        }
+    }
 }
 
 /// Progress callback: (frames done, frames in all).
@@ -289,6 +318,14 @@ pub fn transform_msg(parent_from_child: &Isometry3<f64>) -> m::Transform {
 pub fn isometry_from_msg(t: &m::Transform) -> Isometry3<f64> {
     let q = UnitQuaternion::from_quaternion(Quaternion::new(t.rotation.w, t.rotation.x, t.rotation.y, t.rotation.z));
     Isometry3::from_parts(Translation3::new(t.translation.x, t.translation.y, t.translation.z), q)
+}
+
+/// A geometry_msgs Transform as an isometry when it is one: finite, non-zero quaternion.
+pub(crate) fn isometry_checked(t: &m::Transform) -> Option<Isometry3<f64>> {
+    let (v, r) = (t.translation, t.rotation);
+    let q = Quaternion::new(r.w, r.x, r.y, r.z);
+    let finite = [v.x, v.y, v.z, r.x, r.y, r.z, r.w].iter().all(|x| x.is_finite());
+    (finite && q.norm() > 1e-9).then(|| isometry_from_msg(t))
 }
 
 /// A rigid 4x4 matrix as an isometry; the rotation part is re-orthonormalised.
@@ -353,7 +390,21 @@ impl FrameWriter {
         Ok(())
     }
 
-    pub fn finish(self, out: &Path, source: &str) -> Result<ImportSummary, ImportError> {
+    /// Writes one `/tf_static` message of `parent_from_child` edges.
+    pub fn write_static(&mut self, edges: &[(&str, &str, Isometry3<f64>)]) -> Result<(), ImportError> {
+        let transforms = edges
+            .iter()
+            .map(|(parent, child, iso)| m::TransformStamped {
+                header: m::Header::new(0, *parent),
+                child_frame_id: (*child).into(),
+                transform: transform_msg(iso),
+            })
+            .collect();
+        self.bag.write_with_qos(topics::TF_STATIC, 0, &m::TFMessage { transforms }, RecordedQos::Latched)?;
+        Ok(())
+    }
+
+    pub fn finish(self, out: &Path, source: &str, skipped_unposed: usize) -> Result<ImportSummary, ImportError> {
         let messages = u64::from(self.bag.message_count());
         self.bag.finish()?;
         let size_bytes = std::fs::metadata(out).map(|md| md.len()).unwrap_or(0);
@@ -363,6 +414,7 @@ impl FrameWriter {
             size_bytes,
             stamp_range_ns: (self.first_ns.unwrap_or(0), self.last_ns),
             source: source.into(),
+            skipped_unposed,
         })
     }
 }
