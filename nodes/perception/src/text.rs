@@ -192,12 +192,11 @@ impl TextEncoder for ClipTextEncoder {
 }
 
 /// Where the MiniLM model folder is looked for: `$O3DSIM_MINILM_DIR`, else
-/// [`crate::runtime::data_path`]`("minilm")` (`$O3DSIM_HOME/minilm`; filled by
-/// `scripts/fetch_minilm.sh`).
+/// `<cache_root>/minilm` (filled by `scripts/fetch_minilm.sh`).
 pub fn default_minilm_dir() -> PathBuf {
     match std::env::var_os("O3DSIM_MINILM_DIR") {
         Some(d) if !d.is_empty() => PathBuf::from(d),
-        _ => crate::runtime::data_path("minilm"),
+        _ => crate::runtime::cache_root().join("minilm"),
     }
 }
 
