@@ -375,7 +375,7 @@ fn a_forged_73_gb_record_length_is_refused_with_its_offset() {
     let e = got.error.unwrap().to_string();
     let left = bag.len() - chunk.offset - 9;
     let want = format!(
-        "t.mcap: chunk at offset {}: record length {FORGED_BYTES} bytes exceeds the {left} bytes left in the file",
+        "t.mcap: chunk at offset {}: record length {FORGED_BYTES} bytes exceeds the {left} bytes left in the file (truncated or corrupt)",
         chunk.offset
     );
     assert_eq!(e, want);
