@@ -6,7 +6,7 @@ goal_planner:
     nav2_mode: topic               # [topic|action|both] /goal_pose, the navigate_to_pose action, or both
     nav2_distro: jazzy             # [jazzy|humble] NavigateToPose result layout
     nav2_action: navigate_to_pose  # [name] action name (relative names resolve in the node's namespace)
-    minilm_model_dir: ""           # [path] MiniLM folder for phrase ranking (empty = $O3DSIM_MINILM_DIR or <cache>/minilm)
+    minilm_model_dir: ""           # [path] MiniLM folder for phrase ranking (empty = $O3DSIM_HOME/minilm)
     service_mapping: enhanced      # [enhanced|cyclone|basic] request/reply wire mapping of the action's services
     map_frame: map                 # [frame] frame of the grid and of the goals sent to Nav2
     robot_frame: base_link         # [frame] robot pose is looked up as TF map -> robot_frame
@@ -27,9 +27,13 @@ goal_planner:
       hole_fill_min_free_neighbors: 5  # [cells, of 8] free neighbours needed to fill a hole
       max_cells: 50000000          # [cells] refuse larger grids (far outlier points)
       max_extent_m: 200.0          # [m] grid side at most this around the cloud's median (outlier points skipped, not stretching it)
+      min_free_ray_frames: 1       # [frames] free where the map's rays crossed a cell at robot height (0 = ignore)
+      trajectory_free_radius_m: 0.25  # [m] free this close to the map's sensor trajectory (0 = ignore)
+      occupy_instance_footprints: true  # [bool] with observed free space: object box footprints are obstacles
     planner:
       standoff_m: 0.0              # [m] go_to: minimum goal distance from the object's footprint
       near_standoff_m: 0.5         # [m] go_near: minimum goal distance from the object's footprint
       side_offset_m: 0.5           # [m] left_of/right_of/in_front_of/behind: gap beyond the object's extent
       max_goal_distance_m: 1.0     # [m] goal farther than this from the target region = unreachable
       start_search_radius_m: 1.0   # [m] blocked start: search this far for the nearest free cell
+      allow_unknown_start: true    # [bool] a start in unknown space is allowed (Nav2); false: moved like a blocked one

@@ -40,4 +40,8 @@ map_builder:
     scene_pixel_stride: 4        # scene cloud samples every n-th pixel in u and v
     floor_clearance_m: 0.025     # drop object points less than this above the estimated floor, m (box masks hold the floor around an object's feet; 0 = keep)
     floor_min_share: 0.05        # floor = lowest 3 cm slab of scene samples (z up) with at least this share, below the camera
+    free_space_resolution_m: 0.05  # cell size of the free space the depth rays carve for navigation, m (0 = off)
+    free_space_min_height_m: 0.05  # rays count as free space from this height above the floor, m
+    free_space_max_height_m: 0.5   # ... up to this: a pass at h only shows nothing taller than h stands there, m
+    free_space_max_extent_m: 200.0 # largest side of the free-space grid, m (a frame beyond it is skipped)
     nn_backend: voxel_hash       # nnratio neighbours: voxel_hash or kd_tree (kiddo); brute_force only to benchmark the paper's way

@@ -29,3 +29,6 @@ map_server:
       hole_fill_min_free_neighbors: 5  # [cells, of 8] free neighbours needed to fill a hole
       max_cells: 50000000          # [cells] refuse larger grids
       max_extent_m: 200.0          # [m] grid side at most this around the cloud's median (outlier points skipped, not stretching it)
+      min_free_ray_frames: 1       # [frames] free where the map's rays crossed a cell at robot height (0 = ignore)
+      trajectory_free_radius_m: 0.25  # [m] free this close to the map's sensor trajectory (0 = ignore)
+      occupy_instance_footprints: true  # [bool] with observed free space: object box footprints are obstacles

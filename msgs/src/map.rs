@@ -11,6 +11,8 @@
 //!   "HEAD": JSON [`MapHeader`]          (required)
 //!   "INST": postcard `Vec<MapInstance>` (required)
 //!   "SCEN": postcard [`SceneCloud`]     (required)
+//!   "TRAJ": postcard `Vec<TrajectoryPose>` (1.1+, optional: absent = no trajectory)
+//!   "FREE": postcard [`FreeSpaceGrid`]  (1.1+, optional: absent = no ray-carved free space)
 //!   unknown tags are skipped (minor versions only add sections or optional JSON fields).
 //! ```
 
@@ -25,7 +27,9 @@ pub const MAGIC: [u8; 8] = *b"\x89O3DSIM\n";
 /// Major format version written by this code; a reader rejects any other major version.
 pub const FORMAT_MAJOR: u16 = 1;
 /// Minor format version written by this code; newer minors stay readable (additive only).
-pub const FORMAT_MINOR: u16 = 0;
+/// 1.1 added the sensor trajectory (`TRAJ`) and the observed free space (`FREE`); 1.0 files
+/// read with neither.
+pub const FORMAT_MINOR: u16 = 1;
 /// Size of the fixed prelude in bytes.
 pub const PRELUDE_LEN: usize = 32;
 /// Size of a section header (tag, flags, length) in bytes.
@@ -36,6 +40,8 @@ pub const FILE_EXTENSION: &str = "o3dsim";
 const TAG_HEAD: [u8; 4] = *b"HEAD";
 const TAG_INST: [u8; 4] = *b"INST";
 const TAG_SCEN: [u8; 4] = *b"SCEN";
+const TAG_TRAJ: [u8; 4] = *b"TRAJ";
+const TAG_FREE: [u8; 4] = *b"FREE";
 
 /// Everything that can go wrong reading or writing a map file; each variant names the file.
 #[derive(Debug, thiserror::Error)]
@@ -331,11 +337,12 @@ impl MapInstance {
     }
     /// Share of detections that voted for [`Self::label`], 0..1.
     pub fn label_confidence(&self) -> f32 {
-        let total: u32 = self.label_histogram.values().sum();
+        // u64: a file's counts may sum past u32::MAX (the fuzzer found that overflow).
+        let total: u64 = self.label_histogram.values().map(|n| u64::from(*n)).sum();
         if total == 0 {
             return 0.0;
         }
-        self.label_histogram.get(&self.label).copied().unwrap_or(0) as f32 / total as f32
+        (f64::from(self.label_histogram.get(&self.label).copied().unwrap_or(0)) / total as f64) as f32
     }
     /// The ROS `o3dsim_msgs/Instance` summary of this instance.
     pub fn to_ros(&self) -> crate::ros::Instance {
@@ -370,7 +377,121 @@ pub struct SceneCloud {
     pub colors_rgb8: Vec<[u8; 3]>,
 }
 
-/// A whole map: header, instances and scene cloud.
+/// The camera pose of one fused frame (the sensor trajectory, for navigation: where the sensor
+/// travelled is free space, and the last pose is where the robot stands).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrajectoryPose {
+    /// Index of the frame in the input sequence.
+    pub frame_index: u32,
+    /// Stamp of the frame, ns.
+    pub stamp_ns: i64,
+    /// Camera (optical frame: x right, y down, z forward) position in the map frame, m.
+    pub map_from_camera_translation_m: [f32; 3],
+    /// Camera orientation in the map frame, unit quaternion `[x, y, z, w]`.
+    pub map_from_camera_rotation_xyzw: [f32; 4],
+}
+
+impl TrajectoryPose {
+    /// The map-frame (x, y) of the camera, m.
+    pub fn xy_m(&self) -> [f64; 2] {
+        [f64::from(self.map_from_camera_translation_m[0]), f64::from(self.map_from_camera_translation_m[1])]
+    }
+
+    /// Heading about +z (REP 103, counter-clockwise from +x) of the camera's viewing direction
+    /// (optical +z) projected onto the floor; when the camera looks straight up or down, of its
+    /// image-up direction (optical -y) instead, rad.
+    pub fn heading_yaw_rad(&self) -> f64 {
+        let [x, y, z, w] = self.map_from_camera_rotation_xyzw.map(f64::from);
+        // Columns of the rotation matrix: optical z (forward) and optical y (image down).
+        let forward = [2.0 * (x * z + w * y), 2.0 * (y * z - w * x)];
+        let down = [2.0 * (x * y - w * z), 1.0 - 2.0 * (x * x + z * z)];
+        let d = if forward[0].hypot(forward[1]) > 1e-3 { forward } else { [-down[0], -down[1]] };
+        if d[0].is_finite() && d[1].is_finite() {
+            d[1].atan2(d[0])
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Free space observed by the depth rays at map build, as a 2D grid in the map frame: per cell,
+/// in how many frames a ray passed through it within the robot's height band above the floor
+/// (`free_frames`) and in how many a ray ended there inside the band (`hit_frames`).
+/// Cell `[col, row]` covers `origin_xy_m + [col, row] * resolution_m` .. `+ resolution_m`;
+/// row-major from the origin (row along +y), as `nav_msgs/OccupancyGrid`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct FreeSpaceGrid {
+    /// Cell size, m.
+    pub resolution_m: f32,
+    /// Map-frame corner of cell `[0, 0]`, m.
+    pub origin_xy_m: [f32; 2],
+    /// Cells along x.
+    pub width_cells: u32,
+    /// Cells along y.
+    pub height_cells: u32,
+    /// Floor height the band was measured from (the fusion's estimate at the last frame), m.
+    pub floor_z_m: f32,
+    /// Lower edge of the height band above the floor, m.
+    pub band_min_height_m: f32,
+    /// Upper edge of the height band above the floor, m.
+    pub band_max_height_m: f32,
+    /// Frames whose rays passed through the cell inside the band (saturating), row-major.
+    pub free_frames: Vec<u16>,
+    /// Frames with a ray ending in the cell inside the band (saturating), row-major.
+    pub hit_frames: Vec<u16>,
+}
+
+impl FreeSpaceGrid {
+    /// Number of cells (`width_cells * height_cells`).
+    pub fn len(&self) -> usize {
+        self.width_cells as usize * self.height_cells as usize
+    }
+
+    /// True when the grid has no cell.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The `[col, row]` cell containing a map-frame point, if inside.
+    pub fn cell_of(&self, x_m: f64, y_m: f64) -> Option<[u32; 2]> {
+        let res = f64::from(self.resolution_m);
+        let c = ((x_m - f64::from(self.origin_xy_m[0])) / res).floor();
+        let r = ((y_m - f64::from(self.origin_xy_m[1])) / res).floor();
+        let inside = c >= 0.0 && r >= 0.0 && c < f64::from(self.width_cells) && r < f64::from(self.height_cells);
+        inside.then_some([c as u32, r as u32])
+    }
+
+    /// Map-frame centre of a cell, m.
+    pub fn cell_center_m(&self, cell: [u32; 2]) -> [f64; 2] {
+        let res = f64::from(self.resolution_m);
+        [
+            f64::from(self.origin_xy_m[0]) + (f64::from(cell[0]) + 0.5) * res,
+            f64::from(self.origin_xy_m[1]) + (f64::from(cell[1]) + 0.5) * res,
+        ]
+    }
+
+    /// Checks the sizes (a decoded grid must be consistent before anyone indexes it).
+    fn check(&self) -> Result<(), String> {
+        let n = self.width_cells as u64 * self.height_cells as u64;
+        if self.free_frames.len() as u64 != n || self.hit_frames.len() as u64 != n {
+            return Err(format!(
+                "{}x{} cells but {} free and {} hit counts",
+                self.width_cells,
+                self.height_cells,
+                self.free_frames.len(),
+                self.hit_frames.len()
+            ));
+        }
+        let usable_origin = self.origin_xy_m.iter().all(|v| v.is_finite());
+        if !(self.resolution_m.is_finite() && self.resolution_m > 0.0) || !usable_origin {
+            return Err(format!("resolution {} m / origin {:?} not usable", self.resolution_m, self.origin_xy_m));
+        }
+        Ok(())
+    }
+}
+
+/// A whole map: header, instances, scene cloud and what navigation needs (trajectory, observed
+/// free space; empty for maps of format 1.0).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Map {
     /// Self-describing header.
@@ -379,6 +500,10 @@ pub struct Map {
     pub instances: Vec<MapInstance>,
     /// Voxelised scene cloud.
     pub scene: SceneCloud,
+    /// Camera pose of every fused frame, in fusion order (empty: not recorded, format 1.0).
+    pub trajectory: Vec<TrajectoryPose>,
+    /// Free space carved by the depth rays (`None`: not recorded, format 1.0).
+    pub free_space: Option<FreeSpaceGrid>,
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> MapFileError + '_ {
@@ -482,10 +607,21 @@ impl Map {
         let head = serde_json::to_vec_pretty(&self.header).map_err(|e| enc("HEAD", e.to_string()))?;
         let inst = postcard::to_stdvec(&self.instances).map_err(|e| enc("INST", e.to_string()))?;
         let scen = postcard::to_stdvec(&self.scene).map_err(|e| enc("SCEN", e.to_string()))?;
-        let mut body = Vec::with_capacity(head.len() + inst.len() + scen.len() + 3 * SECTION_HEADER_LEN);
+        let traj = postcard::to_stdvec(&self.trajectory).map_err(|e| enc("TRAJ", e.to_string()))?;
+        let free = match &self.free_space {
+            Some(f) => Some(postcard::to_stdvec(f).map_err(|e| enc("FREE", e.to_string()))?),
+            None => None,
+        };
+        let free_len = free.as_ref().map_or(0, Vec::len);
+        let mut body =
+            Vec::with_capacity(head.len() + inst.len() + scen.len() + traj.len() + free_len + 5 * SECTION_HEADER_LEN);
         push_section(&mut body, TAG_HEAD, &head);
         push_section(&mut body, TAG_INST, &inst);
         push_section(&mut body, TAG_SCEN, &scen);
+        push_section(&mut body, TAG_TRAJ, &traj);
+        if let Some(free) = &free {
+            push_section(&mut body, TAG_FREE, free);
+        }
         let mut out = Vec::with_capacity(PRELUDE_LEN + body.len());
         out.extend_from_slice(&MAGIC);
         out.extend_from_slice(&FORMAT_MAJOR.to_le_bytes());
@@ -512,6 +648,10 @@ impl Map {
             serde_json::from_slice(find(&secs, TAG_HEAD, path)?).map_err(|e| bad("HEAD", e.to_string()))?;
         header.format_major = major;
         header.format_minor = minor;
+        // JSON numbers beyond f32 decode to an infinity, which would re-encode as `null`.
+        if !(header.voxel_size_m.is_finite() && header.voxel_size_m >= 0.0) {
+            return Err(bad("HEAD", format!("voxel_size_m {} is not a finite size", header.voxel_size_m)));
+        }
         let instances: Vec<MapInstance> =
             postcard::from_bytes(find(&secs, TAG_INST, path)?).map_err(|e| bad("INST", e.to_string()))?;
         let scene: SceneCloud = postcard::from_bytes(find(&secs, TAG_SCEN, path)?).map_err(|e| bad("SCEN", e.to_string()))?;
@@ -523,7 +663,21 @@ impl Map {
         if scene.colors_rgb8.len() != scene.points_m.len() {
             return Err(bad("SCEN", format!("{} points but {} colours", scene.points_m.len(), scene.colors_rgb8.len())));
         }
-        Ok(Self { header, instances, scene })
+        // Optional since 1.1: a 1.0 file has neither section.
+        let optional = |tag: [u8; 4]| secs.iter().find(|(t, _)| *t == tag).map(|(_, p)| *p);
+        let trajectory: Vec<TrajectoryPose> = match optional(TAG_TRAJ) {
+            Some(p) => postcard::from_bytes(p).map_err(|e| bad("TRAJ", e.to_string()))?,
+            None => Vec::new(),
+        };
+        let free_space: Option<FreeSpaceGrid> = match optional(TAG_FREE) {
+            Some(p) => {
+                let grid: FreeSpaceGrid = postcard::from_bytes(p).map_err(|e| bad("FREE", e.to_string()))?;
+                grid.check().map_err(|reason| bad("FREE", reason))?;
+                Some(grid)
+            }
+            None => None,
+        };
+        Ok(Self { header, instances, scene, trajectory, free_space })
     }
 
     /// Reads and fully validates a map file.
@@ -622,6 +776,112 @@ mod tests {
             header: MapHeader { models: vec![ModelInfo { role: "text".into(), name: "onehot".into(), sha256: None }], ..Default::default() },
             instances: vec![inst],
             scene: SceneCloud { voxel_size_m: 0.05, points_m: vec![[1.0, 2.0, 3.0]], colors_rgb8: vec![[9, 9, 9]] },
+            trajectory: vec![TrajectoryPose {
+                frame_index: 0,
+                stamp_ns: 5,
+                map_from_camera_translation_m: [0.5, -1.0, 1.2],
+                map_from_camera_rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
+            }],
+            free_space: Some(FreeSpaceGrid {
+                resolution_m: 0.05,
+                origin_xy_m: [-1.0, -2.0],
+                width_cells: 3,
+                height_cells: 2,
+                floor_z_m: 0.1,
+                band_min_height_m: 0.05,
+                band_max_height_m: 1.8,
+                free_frames: vec![0, 1, 2, 3, 4, u16::MAX],
+                hit_frames: vec![1, 0, 0, 0, 0, 7],
+            }),
+        }
+    }
+
+    /// A file of format 1.0 (HEAD, INST, SCEN only), as written before the trajectory and the
+    /// free space were added.
+    fn bytes_v1_0(map: &Map) -> Vec<u8> {
+        let mut body = Vec::new();
+        push_section(&mut body, TAG_HEAD, &serde_json::to_vec(&map.header).unwrap());
+        push_section(&mut body, TAG_INST, &postcard::to_stdvec(&map.instances).unwrap());
+        push_section(&mut body, TAG_SCEN, &postcard::to_stdvec(&map.scene).unwrap());
+        with_prelude(1, 0, &body)
+    }
+
+    fn with_prelude(major: u16, minor: u16, body: &[u8]) -> Vec<u8> {
+        let mut out = MAGIC.to_vec();
+        out.extend_from_slice(&major.to_le_bytes());
+        out.extend_from_slice(&minor.to_le_bytes());
+        out.extend_from_slice(&0u32.to_le_bytes());
+        out.extend_from_slice(&(body.len() as u64).to_le_bytes());
+        out.extend_from_slice(&crc32fast::hash(body).to_le_bytes());
+        out.extend_from_slice(&0u32.to_le_bytes());
+        out.extend_from_slice(body);
+        out
+    }
+
+    #[test]
+    fn format_1_0_files_read_without_trajectory_or_free_space() {
+        let map = sample();
+        let old = Map::from_bytes(&bytes_v1_0(&map), Path::new("old.o3dsim")).unwrap();
+        assert_eq!((old.header.format_major, old.header.format_minor), (1, 0));
+        assert!(old.trajectory.is_empty());
+        assert_eq!(old.free_space, None);
+        assert_eq!((old.instances, old.scene), (map.instances, map.scene));
+        // This writer's files say 1.1 and keep both.
+        let back = Map::from_bytes(&sample().to_bytes(Path::new("x")).unwrap(), Path::new("x")).unwrap();
+        assert_eq!((back.header.format_major, back.header.format_minor), (1, 1));
+        assert_eq!(back.trajectory.len(), 1);
+        assert_eq!(back.free_space.as_ref().map(|f| f.free_frames[5]), Some(u16::MAX));
+    }
+
+    #[test]
+    fn free_space_grid_of_the_wrong_size_is_refused() {
+        let mut map = sample();
+        if let Some(f) = map.free_space.as_mut() {
+            f.hit_frames.pop();
+        }
+        let bytes = map.to_bytes(Path::new("x")).unwrap();
+        let err = Map::from_bytes(&bytes, Path::new("f.o3dsim")).unwrap_err();
+        assert!(matches!(&err, MapFileError::Malformed { section, .. } if section == "FREE"), "{err}");
+        assert!(err.to_string().contains("3x2 cells but 6 free and 5 hit counts"), "{err}");
+    }
+
+    #[test]
+    fn free_space_cells_and_heading() {
+        let f = sample().free_space.unwrap();
+        assert_eq!(f.cell_of(-0.999, -1.999), Some([0, 0]));
+        assert_eq!(f.cell_of(-0.86, -1.91), Some([2, 1]));
+        assert_eq!(f.cell_of(-0.84, -1.99), None, "x beyond the third column");
+        let c = f.cell_center_m([2, 1]);
+        assert!((c[0] + 0.875).abs() < 1e-6 && (c[1] + 1.925).abs() < 1e-6, "{c:?}");
+        // An optical frame looking along map +y (camera x = map -x, y = map -z, z = map +y):
+        // the rotation is R = [[-1,0,0],[0,0,1],[0,1,0]], quaternion (0, 1/√2, 1/√2, 0).
+        let h = std::f32::consts::FRAC_1_SQRT_2;
+        let pose = TrajectoryPose { map_from_camera_rotation_xyzw: [0.0, h, h, 0.0], ..Default::default() };
+        assert!((pose.heading_yaw_rad() - std::f64::consts::FRAC_PI_2).abs() < 1e-6, "{}", pose.heading_yaw_rad());
+        // Looking straight down (optical z = map -z) with image-up along map +x: heading +x.
+        // R columns: x_c = map -y, y_c = map -x, z_c = map -z.
+        let down = quat_of_columns([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]);
+        let pose = TrajectoryPose { map_from_camera_rotation_xyzw: down, ..Default::default() };
+        assert!(pose.heading_yaw_rad().abs() < 1e-6, "{}", pose.heading_yaw_rad());
+    }
+
+    /// Quaternion `[x, y, z, w]` of a rotation given by its columns (Shepperd's method, the
+    /// branch for traces near -1 used here).
+    fn quat_of_columns(cols: [[f32; 3]; 3]) -> [f32; 4] {
+        let m = |r: usize, c: usize| cols[c][r];
+        let t = m(0, 0) + m(1, 1) + m(2, 2);
+        if t > 0.0 {
+            let s = (t + 1.0).sqrt() * 2.0;
+            [(m(2, 1) - m(1, 2)) / s, (m(0, 2) - m(2, 0)) / s, (m(1, 0) - m(0, 1)) / s, 0.25 * s]
+        } else if m(0, 0) > m(1, 1) && m(0, 0) > m(2, 2) {
+            let s = (1.0 + m(0, 0) - m(1, 1) - m(2, 2)).sqrt() * 2.0;
+            [0.25 * s, (m(0, 1) + m(1, 0)) / s, (m(0, 2) + m(2, 0)) / s, (m(2, 1) - m(1, 2)) / s]
+        } else if m(1, 1) > m(2, 2) {
+            let s = (1.0 + m(1, 1) - m(0, 0) - m(2, 2)).sqrt() * 2.0;
+            [(m(0, 1) + m(1, 0)) / s, 0.25 * s, (m(1, 2) + m(2, 1)) / s, (m(0, 2) - m(2, 0)) / s]
+        } else {
+            let s = (1.0 + m(2, 2) - m(0, 0) - m(1, 1)).sqrt() * 2.0;
+            [(m(0, 2) + m(2, 0)) / s, (m(1, 2) + m(2, 1)) / s, 0.25 * s, (m(1, 0) - m(0, 1)) / s]
         }
     }
 
@@ -656,7 +916,7 @@ mod tests {
         bytes[8..10].copy_from_slice(&2u16.to_le_bytes());
         let err = Map::from_bytes(&bytes, Path::new("v2.o3dsim")).unwrap_err();
         assert!(matches!(err, MapFileError::UnsupportedVersion { major: 2, .. }), "{err}");
-        assert!(err.to_string().contains("2.0 is not supported"), "{err}");
+        assert!(err.to_string().contains(&format!("2.{FORMAT_MINOR} is not supported")), "{err}");
         bytes[8..10].copy_from_slice(&FORMAT_MAJOR.to_le_bytes());
         bytes[10..12].copy_from_slice(&7u16.to_le_bytes());
         let map = Map::from_bytes(&bytes, Path::new("v1.7.o3dsim")).unwrap();

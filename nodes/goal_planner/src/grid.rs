@@ -2,6 +2,7 @@
 //! (Felzenszwalb–Huttenlocher) that gives every cell its clearance to the nearest obstacle, so
 //! robot-radius inflation is a threshold and the radius can change without rebuilding.
 
+use o3dsim_msgs::map::{FreeSpaceGrid, MapInstance, TrajectoryPose};
 use o3dsim_msgs::{Header, MapMetaData, OccupancyGrid, Point, Pose, Quaternion};
 use serde::{Deserialize, Serialize};
 use tracing::{debug, warn};
@@ -48,6 +49,14 @@ pub struct GridStats {
     pub points_ignored: usize,
     /// Unknown cells turned free by hole filling.
     pub cells_hole_filled: usize,
+    /// Cells without floor points made free by the map's depth rays (observed free space).
+    pub cells_ray_free: usize,
+    /// Cells without floor points or rays made free by the sensor trajectory (where it travelled).
+    pub cells_trajectory_free: usize,
+    /// Trajectory poses used (inside the grid's extent).
+    pub trajectory_poses: usize,
+    /// Cells made occupied by instance footprints (gravity-aligned boxes in the obstacle band).
+    pub cells_footprint_occupied: usize,
     /// Free cells.
     pub cells_free: usize,
     /// Occupied cells.
@@ -87,10 +96,43 @@ fn median_xy<'a>(points_m: impl Iterator<Item = &'a [f32; 3]>) -> Option<[f64; 2
     Some([f64::from(*x), f64::from(*y)])
 }
 
+/// What the map builder observed besides the points: the free space its depth rays crossed and
+/// the path the sensor travelled.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Observations<'a> {
+    /// Ray-carved free space of the map, if recorded.
+    pub free_space: Option<&'a FreeSpaceGrid>,
+    /// Sensor trajectory of the map (camera poses), possibly empty.
+    pub trajectory: &'a [TrajectoryPose],
+    /// The map's object instances: their gravity-aligned box footprints are obstacles (the
+    /// observed free space reaches objects' far sides, whose faces are sampled sparsely).
+    pub instances: &'a [MapInstance],
+}
+
+impl Observations<'_> {
+    fn is_empty(&self) -> bool {
+        self.free_space.is_none() && self.trajectory.is_empty()
+    }
+}
+
 impl Grid {
     /// Builds the grid from the scene cloud (map frame, z up): floor-band points make cells free,
     /// obstacle-band points make them occupied, NaN points are skipped and counted.
     pub fn from_points(points_m: &[[f32; 3]], params: &GridParams) -> Result<Self, PlanError> {
+        Self::from_observations(points_m, Observations::default(), params)
+    }
+
+    /// [`Grid::from_points`] plus what the map builder observed: the grid also covers the
+    /// trajectory and the ray-carved free space; a cell is occupied where points lie in the
+    /// obstacle band or inside an instance's box footprint reaching into it, free where floor
+    /// points lie, where rays crossed it in the robot's height band in at least
+    /// `min_free_ray_frames` frames, or within `trajectory_free_radius_m` of a trajectory pose,
+    /// unknown otherwise. Without free space and trajectory this is [`Grid::from_points`].
+    pub fn from_observations(
+        points_m: &[[f32; 3]],
+        observed: Observations<'_>,
+        params: &GridParams,
+    ) -> Result<Self, PlanError> {
         params.validate()?;
         if points_m.is_empty() {
             return Err(PlanError::EmptyMap("the scene cloud has no points".into()));
@@ -107,6 +149,33 @@ impl Grid {
         };
         let mut min_xy = [f64::INFINITY; 2];
         let mut max_xy = [f64::NEG_INFINITY; 2];
+        let inside_xy = |xy: [f64; 2]| {
+            let near = |c: [f64; 2]| (0..2).all(|k| (xy[k] - c[k]).abs() <= half_m);
+            xy.iter().all(|v| v.is_finite()) && centre_xy.is_some_and(near)
+        };
+        // The trajectory and the observed free space widen the extent (within the same window).
+        let ray_free_ok = |n: u16| params.min_free_ray_frames > 0 && u32::from(n) >= params.min_free_ray_frames;
+        let trajectory_xy: Vec<[f64; 2]> =
+            observed.trajectory.iter().map(TrajectoryPose::xy_m).filter(|xy| inside_xy(*xy)).collect();
+        stats.trajectory_poses = trajectory_xy.len();
+        let mut grow = |xy: [f64; 2], r: f64| {
+            for k in 0..2 {
+                min_xy[k] = min_xy[k].min(xy[k] - r);
+                max_xy[k] = max_xy[k].max(xy[k] + r);
+            }
+        };
+        if params.trajectory_free_radius_m > 0.0 {
+            trajectory_xy.iter().for_each(|xy| grow(*xy, params.trajectory_free_radius_m));
+        }
+        if let Some(f) = observed.free_space {
+            for (i, n) in f.free_frames.iter().enumerate() {
+                let w = f.width_cells.max(1) as usize;
+                let xy = f.cell_center_m([(i % w) as u32, (i / w) as u32]);
+                if ray_free_ok(*n) && inside_xy(xy) {
+                    grow(xy, 0.0);
+                }
+            }
+        }
         let mut zs: Vec<f32> = Vec::with_capacity(if params.estimate_floor { points_m.len() } else { 0 });
         for p in points_m {
             if !finite(p) {
@@ -130,6 +199,12 @@ impl Grid {
         }
         if stats.points_non_finite > 0 {
             warn!(skipped = stats.points_non_finite, total = stats.points_total, "skipping non-finite map points");
+        }
+        if stats.points_outlier == finite_count {
+            return Err(PlanError::EmptyMap(format!(
+                "all {finite_count} finite points lie beyond max_extent_m / 2 ({} m) of the cloud's median",
+                params.max_extent_m / 2.0
+            )));
         }
         if stats.points_outlier > 0 {
             warn!(
@@ -198,6 +273,81 @@ impl Grid {
             })
             .collect();
         drop((floor_count, obstacle_count));
+        if !observed.is_empty() {
+            let cell_center = |i: usize| {
+                let (col, row) = (i % wu, i / wu);
+                [origin_xy_m[0] + (col as f64 + 0.5) * res, origin_xy_m[1] + (row as f64 + 0.5) * res]
+            };
+            // Objects are obstacles over their whole box footprint where the box reaches into
+            // the obstacle band (a sparsely sampled far side or top leaves no holes).
+            if params.occupy_instance_footprints {
+                for inst in observed.instances {
+                    let o = &inst.obb;
+                    let z0 = f64::from(o.center_m[2] - o.half_extents_m[2]);
+                    let z1 = f64::from(o.center_m[2] + o.half_extents_m[2]);
+                    let finite =
+                        o.center_m.iter().chain(&o.half_extents_m).all(|v| v.is_finite()) && o.yaw_rad.is_finite();
+                    if !finite || z1 < band_lo || z0 > band_hi {
+                        continue;
+                    }
+                    let (sy, cy) = f64::from(o.yaw_rad).sin_cos();
+                    let (hx, hy) = (f64::from(o.half_extents_m[0]), f64::from(o.half_extents_m[1]));
+                    let reach = hx.hypot(hy);
+                    let (ox, oy) = (f64::from(o.center_m[0]), f64::from(o.center_m[1]));
+                    let cell = |v: f64, k: usize| ((v - origin_xy_m[k]) / res).floor();
+                    let (c0, c1) = (cell(ox - reach, 0).max(0.0), cell(ox + reach, 0).min(wu as f64 - 1.0));
+                    let (r0, r1) = (cell(oy - reach, 1).max(0.0), cell(oy + reach, 1).min(hu as f64 - 1.0));
+                    if c0 > c1 || r0 > r1 {
+                        continue;
+                    }
+                    for row in r0 as usize..=r1 as usize {
+                        for col in c0 as usize..=c1 as usize {
+                            let i = row * wu + col;
+                            let [x, y] = cell_center(i);
+                            let (dx, dy) = (x - ox, y - oy);
+                            let inside = (cy * dx + sy * dy).abs() <= hx && (-sy * dx + cy * dy).abs() <= hy;
+                            if inside && cells[i] != CellState::Occupied {
+                                cells[i] = CellState::Occupied;
+                                stats.cells_footprint_occupied += 1;
+                            }
+                        }
+                    }
+                }
+            }
+            // Rays crossed the cell at robot height: free (points in the band still win).
+            if let Some(f) = observed.free_space {
+                for (i, c) in cells.iter_mut().enumerate() {
+                    let xy = cell_center(i);
+                    let crossed = f.cell_of(xy[0], xy[1]).is_some_and(|fc| {
+                        let j = fc[1] as usize * f.width_cells as usize + fc[0] as usize;
+                        f.free_frames.get(j).is_some_and(|n| ray_free_ok(*n))
+                    });
+                    if crossed && *c == CellState::Unknown {
+                        *c = CellState::Free;
+                        stats.cells_ray_free += 1;
+                    }
+                }
+            }
+            // The sensor travelled here: a disc of free cells around each pose.
+            let r = params.trajectory_free_radius_m;
+            if r > 0.0 {
+                let reach = (r / res).ceil() as i64 + 1;
+                for xy in &trajectory_xy {
+                    let pc = ((xy[0] - origin_xy_m[0]) / res).floor() as i64;
+                    let pr = ((xy[1] - origin_xy_m[1]) / res).floor() as i64;
+                    for row in (pr - reach).max(0)..=(pr + reach).min(hu as i64 - 1) {
+                        for col in (pc - reach).max(0)..=(pc + reach).min(wu as i64 - 1) {
+                            let i = row as usize * wu + col as usize;
+                            let c = cell_center(i);
+                            if cells[i] == CellState::Unknown && (c[0] - xy[0]).hypot(c[1] - xy[1]) <= r {
+                                cells[i] = CellState::Free;
+                                stats.cells_trajectory_free += 1;
+                            }
+                        }
+                    }
+                }
+            }
+        }
         stats.cells_hole_filled =
             fill_holes(&mut cells, wu, hu, params.hole_fill_iterations, params.hole_fill_min_free_neighbors);
         let grid = Self::assemble(w as u32, h as u32, res, origin_xy_m, floor_z_m, params.robot_radius_m, cells, stats);
@@ -538,8 +688,15 @@ fn edt_1d(f: &[f64], out: &mut [f32], v: &mut Vec<usize>, z: &mut Vec<f64>) {
 }
 
 impl Grid {
-    /// Builds the grid from a map file's scene cloud (see [`Grid::from_points`]).
+    /// Builds the grid from a map file: its scene cloud, ray-carved free space and trajectory
+    /// (see [`Grid::from_observations`]); a map of format 1.0 has neither, and gives the grid
+    /// of its scene cloud alone ([`Grid::from_points`]).
     pub fn from_map(map: &o3dsim_msgs::map::Map, params: &GridParams) -> Result<Self, PlanError> {
-        Self::from_points(&map.scene.points_m, params)
+        let observed = Observations {
+            free_space: map.free_space.as_ref(),
+            trajectory: &map.trajectory,
+            instances: &map.instances,
+        };
+        Self::from_observations(&map.scene.points_m, observed, params)
     }
 }

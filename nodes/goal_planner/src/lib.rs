@@ -25,7 +25,7 @@ pub use export::{
     map_server_yaml, read_pgm, to_pgm_pixels, write_map_server_files, MapServerFiles, PgmImage, FREE_THRESH,
     OCCUPIED_THRESH, PGM_FREE, PGM_OCCUPIED, PGM_UNKNOWN,
 };
-pub use grid::{CellState, Grid, GridStats, OccupancyLayer};
+pub use grid::{CellState, Grid, GridStats, Observations, OccupancyLayer};
 pub use params::{GoalPlannerNodeParams, GridParams, PlannerParams};
 pub use planner::{path_length_m, GoalPlan, GoalPlanner, Pose2D, Reachability, Target, TargetKind, TargetObject};
-pub use render::{render_top_down, RenderMark};
+pub use render::{instance_rgb, render_map, render_top_down, MapPicture, PictureOptions, RenderMark};

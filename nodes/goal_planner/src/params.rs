@@ -37,6 +37,16 @@ pub struct GridParams {
     /// Largest side of the grid, m: points farther than half of it from the cloud's median
     /// (a bad pose, a depth outlier) are left out of the grid instead of stretching it.
     pub max_extent_m: f64,
+    /// A cell without floor points is free when the map's depth rays crossed it in the robot's
+    /// height band in at least this many frames (0 = ignore the ray-carved free space).
+    pub min_free_ray_frames: u32,
+    /// Cells within this of a pose of the map's sensor trajectory are free: the sensor
+    /// travelled there (0 = ignore the trajectory), m.
+    pub trajectory_free_radius_m: f64,
+    /// With the observed free space (maps of format 1.1), cells inside an instance's
+    /// gravity-aligned box footprint are occupied where the box reaches into the obstacle band:
+    /// objects' far sides and tops are sampled sparsely, and the free space now reaches them.
+    pub occupy_instance_footprints: bool,
 }
 
 impl Default for GridParams {
@@ -56,6 +66,9 @@ impl Default for GridParams {
             hole_fill_min_free_neighbors: 5,
             max_cells: 50_000_000,
             max_extent_m: 200.0,
+            min_free_ray_frames: 1,
+            trajectory_free_radius_m: 0.25,
+            occupy_instance_footprints: true,
         }
     }
 }
@@ -91,6 +104,9 @@ impl GridParams {
         if !self.floor_z_m.is_finite() {
             return bad("floor_z_m must be finite");
         }
+        if !(self.trajectory_free_radius_m.is_finite() && self.trajectory_free_radius_m >= 0.0) {
+            return bad("trajectory_free_radius_m must be finite and >= 0");
+        }
         Ok(())
     }
 }
@@ -110,6 +126,10 @@ pub struct PlannerParams {
     pub max_goal_distance_m: f64,
     /// When the robot cell is blocked, search this far for the nearest traversable cell, m.
     pub start_search_radius_m: f64,
+    /// A start in unknown space (clear of obstacles by the robot radius) is allowed, as Nav2's
+    /// `allow_unknown`: the path crosses unknown cells to the nearest free cell within
+    /// `start_search_radius_m`. False: such a start is moved like a blocked one.
+    pub allow_unknown_start: bool,
 }
 
 impl Default for PlannerParams {
@@ -120,6 +140,7 @@ impl Default for PlannerParams {
             side_offset_m: 0.5,
             max_goal_distance_m: 1.0,
             start_search_radius_m: 1.0,
+            allow_unknown_start: true,
         }
     }
 }

@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 use tracing::{debug, warn};
 
 use crate::search::{astar, Components};
-use crate::{Grid, PlanError, PlannerParams};
+use crate::{CellState, Grid, PlanError, PlannerParams};
 
 /// A planar pose in the `map` frame (REP 103: yaw counter-clockwise from +x).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -189,7 +189,8 @@ pub struct GoalPlan {
     pub path_length_m: f64,
     /// Path cells `[col, row]` from the start cell to the goal cell.
     pub path_cells: Vec<[u32; 2]>,
-    /// Where the path starts (differs from the robot's cell when that was blocked).
+    /// Where the path starts: the robot's cell (also when it lies in unknown space and
+    /// `allow_unknown_start`), or the nearest free cell when the robot's cell was blocked.
     pub start_cell: [u32; 2],
     /// The goal cell.
     pub goal_cell: [u32; 2],
@@ -215,6 +216,9 @@ impl GoalPlan {
 pub struct Reachability {
     start_pose: Pose2D,
     start_cell: [u32; 2],
+    /// Cells from the robot's unknown-space cell to `start_cell` (empty when the robot's cell is
+    /// traversable or was moved).
+    lead_in: Vec<[u32; 2]>,
     /// Component label of the start cell (never 0: the start cell is traversable).
     label: u32,
     /// The planner's component labels, row-major.
@@ -228,9 +232,15 @@ impl Reachability {
     pub fn start_pose(&self) -> Pose2D {
         self.start_pose
     }
-    /// The cell paths start from.
+    /// The traversable cell the searches start from: the robot's cell, the nearest free cell
+    /// when that was blocked, or where a start in unknown space joins the free space.
     pub fn start_cell(&self) -> [u32; 2] {
         self.start_cell
+    }
+    /// Cells a start in unknown space crosses to reach [`Self::start_cell`], from the robot's
+    /// cell (empty otherwise).
+    pub fn lead_in(&self) -> &[[u32; 2]] {
+        &self.lead_in
     }
     /// Cells reachable from the start (including it).
     pub fn reachable_cells(&self) -> usize {
@@ -246,12 +256,14 @@ impl Reachability {
     }
 }
 
-/// The start of a search: the robot pose, the traversable cell searches begin from, and the
-/// warning when that cell had to be moved out of an obstacle.
+/// The start of a search: the robot pose, the traversable cell searches begin from, the cells
+/// from a robot in unknown space to it, and the warning when that cell had to be moved out of
+/// an obstacle.
 #[derive(Debug, Clone)]
 pub(crate) struct Start {
     pub pose: Pose2D,
     pub cell: [u32; 2],
+    pub lead_in: Vec<[u32; 2]>,
     pub warnings: Vec<String>,
 }
 
@@ -377,9 +389,12 @@ impl GoalPlanner {
         (&self.padded, self.grid.width_cells() as usize + 2)
     }
 
-    /// Resolves the robot pose to the start cell (`None` = unknown → error). A blocked start
-    /// cell (occupied, inflated or unknown) is replaced by the nearest traversable cell within
-    /// `start_search_radius_m`, with a warning.
+    /// Resolves the robot pose to the start cell (`None` = unknown → error), as Nav2 does: a
+    /// start in unknown space (not within the robot radius of an obstacle) is allowed when
+    /// `allow_unknown_start`: the path crosses unknown cells to the nearest free cell within
+    /// `start_search_radius_m`. A start in an occupied or inflated cell (or in unknown space
+    /// when not allowed) is moved to the nearest traversable cell within that radius, with a
+    /// warning stating the distance.
     pub(crate) fn resolve_start(&self, start: Option<Pose2D>) -> Result<Start, PlanError> {
         let start_pose = start.ok_or(PlanError::RobotPoseUnknown)?;
         if !start_pose.is_finite() {
@@ -389,26 +404,93 @@ impl GoalPlanner {
         let robot_cell = g
             .cell_of(start_pose.x_m, start_pose.y_m)
             .ok_or(PlanError::StartOutsideMap { x_m: start_pose.x_m, y_m: start_pose.y_m })?;
-        let mut warnings = Vec::new();
-        let start_cell = if self.passable(g.index(robot_cell)) {
-            robot_cell
-        } else {
-            let r = self.params.start_search_radius_m;
-            let found = self.nearest_cell([start_pose.x_m, start_pose.y_m], Some(r), |i| self.passable(i));
-            let (i, d) = found.ok_or(PlanError::StartBlocked { x_m: start_pose.x_m, y_m: start_pose.y_m, radius_m: r })?;
-            let cell = g.cell_of_index(i);
-            let msg = format!(
-                "robot at ({:.2}, {:.2}) is in a {:?}/inflated cell; starting from the nearest free cell {:.2} m away",
-                start_pose.x_m,
-                start_pose.y_m,
-                g.state(robot_cell),
-                d
-            );
-            warn!("{msg}");
-            warnings.push(msg);
-            cell
+        let ri = g.index(robot_cell);
+        if self.passable(ri) {
+            return Ok(Start { pose: start_pose, cell: robot_cell, lead_in: Vec::new(), warnings: Vec::new() });
+        }
+        let r = self.params.start_search_radius_m;
+        let state = g.state(robot_cell);
+        let clear_of_obstacles = f64::from(g.clearance_m(robot_cell)) > g.robot_radius_m() + 1e-6;
+        if self.params.allow_unknown_start && state == CellState::Unknown && clear_of_obstacles {
+            if let Some(mut cells) = self.through_unknown(robot_cell, [start_pose.x_m, start_pose.y_m], r) {
+                let entry = cells.pop().unwrap_or(robot_cell);
+                debug!(?robot_cell, ?entry, steps = cells.len(), "start in unknown space; joining the free space");
+                return Ok(Start { pose: start_pose, cell: entry, lead_in: cells, warnings: Vec::new() });
+            }
+        }
+        let found = self.nearest_cell([start_pose.x_m, start_pose.y_m], Some(r), |i| self.passable(i));
+        let (i, d) = found.ok_or(PlanError::StartBlocked { x_m: start_pose.x_m, y_m: start_pose.y_m, radius_m: r })?;
+        let what = match state {
+            CellState::Occupied => "an occupied cell",
+            CellState::Free => "an inflated cell (within the robot radius of an obstacle)",
+            CellState::Unknown if clear_of_obstacles => {
+                "an unknown cell (allow_unknown_start is false or no free cell joins it)"
+            }
+            CellState::Unknown => "an unknown cell within the robot radius of an obstacle",
         };
-        Ok(Start { pose: start_pose, cell: start_cell, warnings })
+        let msg = format!(
+            "robot at ({:.2}, {:.2}) is in {what}; starting from the nearest free cell {d:.2} m away",
+            start_pose.x_m, start_pose.y_m
+        );
+        warn!("{msg}");
+        Ok(Start { pose: start_pose, cell: g.cell_of_index(i), lead_in: Vec::new(), warnings: vec![msg] })
+    }
+
+    /// Shortest 8-connected path (no corner cutting) from `from` through unknown cells clear of
+    /// obstacles by the robot radius to the nearest traversable cell, staying within `radius_m`
+    /// of `xy`; the cells from `from` to that cell (inclusive), or `None`.
+    fn through_unknown(&self, from: [u32; 2], xy: [f64; 2], radius_m: f64) -> Option<Vec<[u32; 2]>> {
+        use std::cmp::Reverse;
+        use std::collections::{BinaryHeap, HashMap};
+        let g = &self.grid;
+        let (w, h) = (i64::from(g.width_cells()), i64::from(g.height_cells()));
+        let rr = g.robot_radius_m() + 1e-6;
+        let enterable = |c: i64, r: i64| {
+            if c < 0 || r < 0 || c >= w || r >= h {
+                return false;
+            }
+            let cell = [c as u32, r as u32];
+            let centre = g.cell_center_m(cell);
+            let near = dist(centre, xy) <= radius_m + 0.5 * g.resolution_m();
+            let unknown_clear = g.state(cell) == CellState::Unknown && f64::from(g.clearance_m(cell)) > rr;
+            near && (self.passable(g.index(cell)) || unknown_clear)
+        };
+        let start = (i64::from(from[0]), i64::from(from[1]));
+        let mut cost: HashMap<(i64, i64), u32> = HashMap::from([(start, 0)]);
+        let mut parent: HashMap<(i64, i64), (i64, i64)> = HashMap::new();
+        let mut heap = BinaryHeap::from([Reverse((0u32, start))]);
+        while let Some(Reverse((c, at))) = heap.pop() {
+            if cost.get(&at).is_some_and(|&best| c > best) {
+                continue;
+            }
+            if at != start && self.passable(g.index([at.0 as u32, at.1 as u32])) {
+                let mut cells = vec![[at.0 as u32, at.1 as u32]];
+                let mut cur = at;
+                while let Some(&p) = parent.get(&cur) {
+                    cells.push([p.0 as u32, p.1 as u32]);
+                    cur = p;
+                }
+                cells.reverse();
+                return Some(cells);
+            }
+            for (dc, dr) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
+                let next = (at.0 + dc, at.1 + dr);
+                if !enterable(next.0, next.1) {
+                    continue;
+                }
+                let diagonal = dc != 0 && dr != 0;
+                if diagonal && !(enterable(at.0 + dc, at.1) && enterable(at.0, at.1 + dr)) {
+                    continue;
+                }
+                let nc = c + if diagonal { crate::search::COST_DIAGONAL } else { crate::search::COST_STRAIGHT };
+                if cost.get(&next).is_none_or(|&best| nc < best) {
+                    cost.insert(next, nc);
+                    parent.insert(next, at);
+                    heap.push(Reverse((nc, next)));
+                }
+            }
+        }
+        None
     }
 
     /// Where the robot can go from `start` (`None` = unknown → error). A blocked start cell
@@ -423,6 +505,7 @@ impl GoalPlanner {
         Ok(Reachability {
             start_pose: s.pose,
             start_cell: s.cell,
+            lead_in: s.lead_in,
             label,
             labels: Arc::clone(&self.labels),
             reachable_cells,
@@ -536,7 +619,12 @@ impl GoalPlanner {
         if target.kind == TargetKind::Face {
             return self.face(reach.start_pose, target);
         }
-        let start = Start { pose: reach.start_pose, cell: reach.start_cell, warnings: reach.warnings.clone() };
+        let start = Start {
+            pose: reach.start_pose,
+            cell: reach.start_cell,
+            lead_in: reach.lead_in.clone(),
+            warnings: reach.warnings.clone(),
+        };
         let label = reach.label;
         let labels = &self.labels;
         self.plan_on(&start, reach.reachable_cells, |i| labels[i] == label, |goal_i| self.astar_path(reach.start_cell, goal_i), target)
@@ -648,7 +736,8 @@ impl GoalPlanner {
                 .or(travel)
                 .map_or(start.pose.yaw_rad, |d| d[1].atan2(d[0])),
         };
-        let path_cells = path(goal_i)?;
+        let mut path_cells = start.lead_in.clone();
+        path_cells.extend(path(goal_i)?);
         let path_length_m = path_length_m(&path_cells, g.resolution_m());
         Ok(GoalPlan {
             kind: target.kind,
@@ -659,7 +748,7 @@ impl GoalPlanner {
             goal_to_footprint_m,
             path_length_m,
             path_cells,
-            start_cell: start.cell,
+            start_cell: start.lead_in.first().copied().unwrap_or(start.cell),
             goal_cell,
             warnings,
         })

@@ -119,8 +119,8 @@ fn main() {
         let n = r.fusion_ms.len() as f64;
         let st = &r.stats;
         println!(
-            "{:<12} CPU {:.2} ms/frame | per frame: lift {:.2} (DBSCAN {:.2}), associate+merge {:.2}, refine {:.2}, scene {:.2} ms | {:.0} DBSCAN points/detection, {} nnratio pairs, {} merged, {} created, {} refine merges, {} filtered",
-            "", r.cpu_ms / n, st.lift_ms / n, st.dbscan_ms / n, st.associate_ms / n, st.refine_ms / n, st.scene_ms / n, st.dbscan_points as f64 / (st.merged + st.created).max(1) as f64, st.nn_pairs, st.merged, st.created, st.refine_merges, st.filtered
+            "{:<12} CPU {:.2} ms/frame | per frame: lift {:.2} (DBSCAN {:.2}), associate+merge {:.2}, refine {:.2}, scene {:.2}, free space {:.2} ms | {:.0} DBSCAN points/detection, {} nnratio pairs, {} merged, {} created, {} refine merges, {} filtered",
+            "", r.cpu_ms / n, st.lift_ms / n, st.dbscan_ms / n, st.associate_ms / n, st.refine_ms / n, st.scene_ms / n, st.free_space_ms / n, st.dbscan_points as f64 / (st.merged + st.created).max(1) as f64, st.nn_pairs, st.merged, st.created, st.refine_merges, st.filtered
         );
     }
     let (a, b): (f64, f64) = (ours.fusion_ms.iter().sum(), base.fusion_ms.iter().sum());

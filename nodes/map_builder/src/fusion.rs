@@ -6,12 +6,14 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 
 use o3dsim_msgs::frame::PosedFrame;
-use o3dsim_msgs::map::{Aabb3, CreationInfo, DetectionSource, Embedding, Map, MapHeader, MapInstance, SceneCloud};
+use o3dsim_msgs::map::{
+    Aabb3, CreationInfo, DetectionSource, Embedding, Map, MapHeader, MapInstance, SceneCloud, TrajectoryPose,
+};
 use perception::types::Detection;
 
 use crate::geometry::{
     aabb_of, aabbs_overlap, backproject_uv, centroid_of, dbscan_largest_cluster_with, gravity_obb_of, nnratio, voxel_downsample,
-    voxel_key, ColoredCloud, PointIndex, VoxelAccum, VoxelGrid, VoxelMap,
+    voxel_key, ColoredCloud, FreeSpaceCarver, PointIndex, VoxelAccum, VoxelGrid, VoxelMap,
 };
 use crate::params::NnBackend;
 use crate::params::{FusionParams, ParamsError};
@@ -329,12 +331,16 @@ pub struct FusionStats {
     pub refine_ms: f64,
     /// Time accumulating the scene cloud, ms.
     pub scene_ms: f64,
+    /// Time carving the observed free space, ms.
+    pub free_space_ms: f64,
+    /// Frames whose rays were carved into the free space.
+    pub free_space_frames: usize,
 }
 
 impl FusionStats {
     /// Total fusion time, ms.
     pub fn total_ms(&self) -> f64 {
-        self.lift_ms + self.associate_ms + self.refine_ms + self.scene_ms
+        self.lift_ms + self.associate_ms + self.refine_ms + self.scene_ms + self.free_space_ms
     }
 }
 
@@ -350,6 +356,10 @@ pub struct Fusion {
     scene_frame: VoxelMap<VoxelAccum>,
     floor: FloorEstimate,
     floor_z_m: Option<f32>,
+    /// Camera pose of every fused frame.
+    trajectory: Vec<TrajectoryPose>,
+    /// Ray-carved free space (`None` when `free_space_resolution_m` is 0).
+    free_space: Option<FreeSpaceCarver>,
     stats: FusionStats,
     dbscan_ns: std::cell::Cell<u64>,
     dbscan_points: std::cell::Cell<usize>,
@@ -363,6 +373,14 @@ impl Fusion {
     /// A new empty fusion with validated `params`.
     pub fn new(params: FusionParams) -> Result<Self, FusionError> {
         params.validate()?;
+        let free_space = (params.free_space_resolution_m > 0.0).then(|| {
+            FreeSpaceCarver::new(
+                params.free_space_resolution_m,
+                params.free_space_min_height_m,
+                params.free_space_max_height_m,
+                params.free_space_max_extent_m,
+            )
+        });
         Ok(Self {
             params,
             instances: Vec::new(),
@@ -372,6 +390,8 @@ impl Fusion {
             scene_frame: VoxelMap::default(),
             floor: FloorEstimate::default(),
             floor_z_m: None,
+            trajectory: Vec::new(),
+            free_space,
             stats: FusionStats::default(),
             dbscan_ns: std::cell::Cell::new(0),
             dbscan_points: std::cell::Cell::new(0),
@@ -396,6 +416,11 @@ impl Fusion {
     /// The floor height in use (map frame, z up), once the scene shows a floor.
     pub fn floor_z_m(&self) -> Option<f32> {
         self.floor_z_m
+    }
+
+    /// The camera pose of every frame fused so far (the sensor trajectory, map frame).
+    pub fn trajectory(&self) -> &[TrajectoryPose] {
+        &self.trajectory
     }
 
     fn check_frame(&self, frame: &PosedFrame) -> Result<(), FusionError> {
@@ -534,9 +559,21 @@ impl Fusion {
         // The scene (and with it the floor estimate) first, so the floor of this very frame is
         // known before its detections are lifted.
         let t = Instant::now();
-        self.accumulate_scene(frame);
-        self.floor_z_m = self.floor.floor_z_m(self.params.floor_min_share, frame.world_from_camera.translation.vector.z as f32);
+        let samples = self.accumulate_scene(frame);
+        let camera = frame.world_from_camera.translation.vector;
+        self.floor_z_m = self.floor.floor_z_m(self.params.floor_min_share, camera.z as f32);
         self.stats.scene_ms += ms_since(t);
+        self.trajectory.push(trajectory_pose(fi, frame));
+
+        // Free space: the rays from the camera to the same samples, in the robot's height band
+        // above the floor just estimated (frames before a floor is seen are not carved).
+        if let Some(carver) = self.free_space.as_mut() {
+            let t = Instant::now();
+            carver.carve([camera.x, camera.y, camera.z], &samples.points_m, self.floor_z_m);
+            self.stats.free_space_frames = carver.frames_carved();
+            self.stats.free_space_ms += ms_since(t);
+        }
+        drop(samples);
 
         let t = Instant::now();
         let mut observations = Vec::with_capacity(detections.len());
@@ -620,7 +657,9 @@ impl Fusion {
         self.next_id += 1;
     }
 
-    fn accumulate_scene(&mut self, frame: &PosedFrame) {
+    /// Adds every `scene_pixel_stride`-th pixel of `frame` to the scene cloud and the floor
+    /// estimate; returns those samples (map frame).
+    fn accumulate_scene(&mut self, frame: &PosedFrame) -> ColoredCloud {
         let p = &self.params;
         let intr = &frame.intrinsics;
         let (w, h, s) = (intr.width as usize, intr.height as usize, p.scene_pixel_stride);
@@ -655,6 +694,7 @@ impl Fusion {
             self.scene.entry(*k).or_default().merge(acc);
         }
         self.scene_frame = local;
+        cloud
     }
 
     /// Merges overlapping, semantically similar instances, then drops weak ones. With
@@ -771,7 +811,20 @@ impl Fusion {
             params: serde_json::to_value(&self.params).unwrap_or(serde_json::Value::Null),
             ..Default::default()
         };
-        Map { header, instances, scene }
+        let free_space = self.free_space.as_ref().and_then(FreeSpaceCarver::to_grid);
+        Map { header, instances, scene, trajectory: self.trajectory.clone(), free_space }
+    }
+}
+
+/// The trajectory entry of frame `frame_index`: its camera pose in the map frame.
+fn trajectory_pose(frame_index: usize, frame: &PosedFrame) -> TrajectoryPose {
+    let t = frame.world_from_camera.translation.vector;
+    let q = frame.world_from_camera.rotation.quaternion();
+    TrajectoryPose {
+        frame_index: frame_index as u32,
+        stamp_ns: frame.stamp_ns,
+        map_from_camera_translation_m: [t.x as f32, t.y as f32, t.z as f32],
+        map_from_camera_rotation_xyzw: [q.i as f32, q.j as f32, q.k as f32, q.w as f32],
     }
 }
 
@@ -1238,5 +1291,10 @@ mod tests {
         let (map, _) = f.finish();
         assert_eq!(snap.instances, map.instances);
         assert_eq!(snap.scene, map.scene);
+        // The online node's saves carry the trajectory and the free space too.
+        assert_eq!(snap.trajectory.len(), 6);
+        assert_eq!(snap.trajectory, map.trajectory);
+        assert!(snap.free_space.is_some());
+        assert_eq!(snap.free_space, map.free_space);
     }
 }

@@ -1098,3 +1098,563 @@ mod tests {
         assert!(!aabbs_overlap(&aabb, &Aabb3 { min_m: [9.0; 3], max_m: [9.5; 3] }, 0.1));
     }
 }
+
+/// Cells of a 2D grid crossed by the segment `a`..`b` (map frame, m), in order, for a grid of
+/// `1 / inv_cell_m` metre cells with cell `(0, 0)` at the origin (Amanatides–Woo traversal).
+/// `visit` gets integer cell coordinates; at most `max_cells` are visited.
+pub fn for_cells_on_segment(
+    a: [f64; 2],
+    b: [f64; 2],
+    inv_cell_m: f64,
+    max_cells: usize,
+    mut visit: impl FnMut(i64, i64),
+) {
+    let (ax, ay, bx, by) = (a[0] * inv_cell_m, a[1] * inv_cell_m, b[0] * inv_cell_m, b[1] * inv_cell_m);
+    if ![ax, ay, bx, by].iter().all(|v| v.is_finite() && v.abs() < 1e15) {
+        return;
+    }
+    let (mut cx, mut cy) = (ax.floor() as i64, ay.floor() as i64);
+    let (ex, ey) = (bx.floor() as i64, by.floor() as i64);
+    let (dx, dy) = (bx - ax, by - ay);
+    let step_x: i64 = if dx > 0.0 { 1 } else { -1 };
+    let step_y: i64 = if dy > 0.0 { 1 } else { -1 };
+    // Parameter t (0..1 along the segment) of the next vertical / horizontal cell boundary.
+    let next = |p: f64, d: f64, c: i64| {
+        if d > 0.0 {
+            (c as f64 + 1.0 - p) / d
+        } else if d < 0.0 {
+            (c as f64 - p) / d
+        } else {
+            f64::INFINITY
+        }
+    };
+    let (mut t_x, mut t_y) = (next(ax, dx, cx), next(ay, dy, cy));
+    let step_t = |d: f64| if d != 0.0 { 1.0 / d.abs() } else { f64::INFINITY };
+    let (dt_x, dt_y) = (step_t(dx), step_t(dy));
+    for _ in 0..max_cells {
+        visit(cx, cy);
+        if cx == ex && cy == ey {
+            return;
+        }
+        if t_x < t_y {
+            if t_x > 1.0 {
+                return;
+            }
+            cx += step_x;
+            t_x += dt_x;
+        } else {
+            if t_y > 1.0 {
+                return;
+            }
+            cy += step_y;
+            t_y += dt_y;
+        }
+    }
+}
+
+/// Free space observed by depth rays, carved frame by frame into a 2D grid of the map frame
+/// (z up): a ray from the camera to a measured surface point proves the space it crosses empty,
+/// so every cell it crosses inside the height band `[floor + band_min, floor + band_max]` is
+/// counted free for that frame, and the cell where it ends inside the band counts a hit. Each
+/// cell counts at most once per frame. The grid grows with the observed area (bounded by
+/// `max_extent_m`).
+///
+/// Cheap by construction: the rays of one frame are binned by azimuth around the camera (bins
+/// narrow enough to stay within one cell at the frame's longest range); per bin the union of
+/// the rays' in-band ranges is kept as a few disjoint intervals (overlapping ones merge; when
+/// more are needed, the shortest is dropped, never bridged: an obstacle between two intervals
+/// stays uncarved), so a few segments per bin are traversed instead of one per ray.
+#[derive(Debug, Clone)]
+pub struct FreeSpaceCarver {
+    resolution_m: f64,
+    band_min_height_m: f32,
+    band_max_height_m: f32,
+    max_extent_m: f64,
+    /// Integer coordinates of cell `[0, 0]` of the storage.
+    origin_cell: [i64; 2],
+    width: usize,
+    height: usize,
+    free: Vec<u16>,
+    hit: Vec<u16>,
+    /// Frame stamp (1-based) of the last free / hit count per cell: one count per frame.
+    free_stamp: Vec<u32>,
+    hit_stamp: Vec<u32>,
+    stamp: u32,
+    /// Per azimuth bin of the current frame: disjoint in-band horizontal ranges from the
+    /// camera, m.
+    bins: Vec<BinRanges>,
+    touched: Vec<u32>,
+    floor_z_m: f32,
+    frames_carved: usize,
+    frames_skipped: usize,
+}
+
+/// Storage grows by at least this many cells beyond what a frame needs (fewer reallocations).
+const FREE_GROW_MARGIN_CELLS: i64 = 32;
+
+/// Disjoint ranges `[from, to]` (m from the camera) kept per azimuth bin.
+const BIN_RANGES: usize = 4;
+
+/// The union of the in-band ranges of the rays of one azimuth bin, as at most [`BIN_RANGES`]
+/// disjoint intervals.
+#[derive(Debug, Clone, Copy, Default)]
+struct BinRanges {
+    n: u8,
+    r: [(f32, f32); BIN_RANGES],
+}
+
+impl BinRanges {
+    /// Adds `[a, b]`; intervals closer than `join_m` merge. With no slot left the shortest
+    /// interval (the new one included) is dropped: the union shrinks, it never bridges a gap.
+    fn add(&mut self, mut a: f32, mut b: f32, join_m: f32) {
+        let mut k = 0;
+        while k < self.n as usize {
+            let (c, d) = self.r[k];
+            if a <= d + join_m && c <= b + join_m {
+                (a, b) = (a.min(c), b.max(d));
+                self.n -= 1;
+                self.r[k] = self.r[self.n as usize];
+            } else {
+                k += 1;
+            }
+        }
+        if (self.n as usize) < BIN_RANGES {
+            self.r[self.n as usize] = (a, b);
+            self.n += 1;
+            return;
+        }
+        let lengths = self.r.iter().map(|(c, d)| d - c).enumerate();
+        let (shortest, len) = lengths.fold((0, f32::INFINITY), |m, x| if x.1 < m.1 { x } else { m });
+        if b - a > len {
+            self.r[shortest] = (a, b);
+        }
+    }
+}
+
+impl FreeSpaceCarver {
+    /// An empty carver with `resolution_m` cells and the band `[band_min, band_max]` above the
+    /// floor; frames that would grow the grid beyond `max_extent_m` on a side are not carved.
+    pub fn new(resolution_m: f32, band_min_height_m: f32, band_max_height_m: f32, max_extent_m: f32) -> Self {
+        Self {
+            resolution_m: f64::from(resolution_m),
+            band_min_height_m,
+            band_max_height_m,
+            max_extent_m: f64::from(max_extent_m),
+            origin_cell: [0, 0],
+            width: 0,
+            height: 0,
+            free: Vec::new(),
+            hit: Vec::new(),
+            free_stamp: Vec::new(),
+            hit_stamp: Vec::new(),
+            stamp: 0,
+            bins: Vec::new(),
+            touched: Vec::new(),
+            floor_z_m: f32::NAN,
+            frames_carved: 0,
+            frames_skipped: 0,
+        }
+    }
+
+    /// Frames carved so far.
+    pub fn frames_carved(&self) -> usize {
+        self.frames_carved
+    }
+
+    /// Frames not carved (no floor known yet, non-finite pose, or beyond `max_extent_m`).
+    pub fn frames_skipped(&self) -> usize {
+        self.frames_skipped
+    }
+
+    /// Carves one frame: `camera_m` is the camera position, `points_m` the frame's measured
+    /// surface points (map frame), `floor_z_m` the floor height in use (`None`: not carved).
+    pub fn carve(&mut self, camera_m: [f64; 3], points_m: &[[f32; 3]], floor_z_m: Option<f32>) {
+        let Some(floor_z_m) = floor_z_m.filter(|z| z.is_finite()) else {
+            self.frames_skipped += 1;
+            return;
+        };
+        if !camera_m.iter().all(|v| v.is_finite()) || points_m.is_empty() {
+            self.frames_skipped += 1;
+            return;
+        }
+        let inv = 1.0 / self.resolution_m;
+        let (lo, hi) = (floor_z_m + self.band_min_height_m, floor_z_m + self.band_max_height_m);
+        let (cx, cy, cz) = (camera_m[0], camera_m[1], camera_m[2] as f32);
+        // The frame's horizontal reach and bounds.
+        let (mut min_xy, mut max_xy, mut range_m) = ([cx, cy], [cx, cy], 0.0f64);
+        for p in points_m {
+            let (x, y) = (f64::from(p[0]), f64::from(p[1]));
+            if !(x.is_finite() && y.is_finite() && p[2].is_finite()) {
+                continue;
+            }
+            min_xy = [min_xy[0].min(x), min_xy[1].min(y)];
+            max_xy = [max_xy[0].max(x), max_xy[1].max(y)];
+            range_m = range_m.max((x - cx).abs() + (y - cy).abs());
+        }
+        let cell = |v: f64| (v * inv).floor() as i64;
+        let (lo_cell, hi_cell) = ([cell(min_xy[0]), cell(min_xy[1])], [cell(max_xy[0]), cell(max_xy[1])]);
+        if !self.ensure(lo_cell, hi_cell) {
+            self.frames_skipped += 1;
+            return;
+        }
+        self.stamp = self.stamp.wrapping_add(1).max(1);
+        self.floor_z_m = floor_z_m;
+        // Diamond-angle bins (no atan2): 4 units around the circle, a bin at most twice as wide
+        // in angle as in diamond units; sized so a bin is within a cell at the frame's range.
+        let n_bins = ((8.0 * range_m * inv).ceil() as usize).clamp(8, 1 << 15);
+        self.bins.clear();
+        self.bins.resize(n_bins, BinRanges::default());
+        self.touched.clear();
+        let join_m = 0.5 * self.resolution_m as f32;
+        let bins_per_unit = n_bins as f32 / 4.0;
+        for p in points_m {
+            if !p.iter().all(|v| v.is_finite()) {
+                continue;
+            }
+            let (dx, dy, dz) = ((f64::from(p[0]) - cx) as f32, (f64::from(p[1]) - cy) as f32, p[2] - cz);
+            if p[2] >= lo && p[2] <= hi {
+                self.mark_hit(cell(f64::from(p[0])), cell(f64::from(p[1])));
+            }
+            // Part of the ray (s in 0..1 from camera to point) inside the band.
+            let (s0, s1) = if dz.abs() < 1e-6 {
+                if cz >= lo && cz <= hi {
+                    (0.0, 1.0)
+                } else {
+                    continue;
+                }
+            } else {
+                let (a, b) = ((lo - cz) / dz, (hi - cz) / dz);
+                (a.min(b).max(0.0), a.max(b).min(1.0))
+            };
+            if s0 >= s1 {
+                continue;
+            }
+            let d = (dx * dx + dy * dy).sqrt();
+            if d < 1e-6 {
+                continue;
+            }
+            let bin = ((diamond_angle(dx, dy) * bins_per_unit) as usize).min(n_bins - 1);
+            let b = &mut self.bins[bin];
+            if b.n == 0 {
+                self.touched.push(bin as u32);
+            }
+            b.add(s0 * d, s1 * d, join_m);
+        }
+        let touched = std::mem::take(&mut self.touched);
+        for &bin in &touched {
+            let ranges = self.bins[bin as usize];
+            let dir = diamond_direction((bin as f32 + 0.5) / bins_per_unit);
+            for &(r0, r1) in &ranges.r[..ranges.n as usize] {
+                let (r0, r1) = (f64::from(r0), f64::from(r1));
+                let a = [cx + dir[0] * r0, cy + dir[1] * r0];
+                let b = [cx + dir[0] * r1, cy + dir[1] * r1];
+                let max_cells = (4.0 * ((r1 - r0) * inv + 2.0)) as usize;
+                let (ox, oy, stamp) = (self.origin_cell[0], self.origin_cell[1], self.stamp);
+                let (w, h) = (self.width as i64, self.height as i64);
+                let (free, free_stamp) = (&mut self.free, &mut self.free_stamp);
+                for_cells_on_segment(a, b, inv, max_cells, |x, y| {
+                    let (c, r) = (x - ox, y - oy);
+                    if c >= 0 && r >= 0 && c < w && r < h {
+                        let i = (r * w + c) as usize;
+                        if free_stamp[i] != stamp {
+                            free_stamp[i] = stamp;
+                            free[i] = free[i].saturating_add(1);
+                        }
+                    }
+                });
+            }
+        }
+        self.touched = touched;
+        self.frames_carved += 1;
+    }
+
+    fn mark_hit(&mut self, x: i64, y: i64) {
+        let (c, r) = (x - self.origin_cell[0], y - self.origin_cell[1]);
+        if c >= 0 && r >= 0 && (c as usize) < self.width && (r as usize) < self.height {
+            let i = r as usize * self.width + c as usize;
+            if self.hit_stamp[i] != self.stamp {
+                self.hit_stamp[i] = self.stamp;
+                self.hit[i] = self.hit[i].saturating_add(1);
+            }
+        }
+    }
+
+    /// Grows the storage to hold cells `lo..=hi`; false (nothing changed) when that would make a
+    /// side longer than `max_extent_m`.
+    fn ensure(&mut self, lo: [i64; 2], hi: [i64; 2]) -> bool {
+        let max_cells = (self.max_extent_m / self.resolution_m).ceil() as i64;
+        let (cur_lo, cur_hi) = if self.width == 0 {
+            (lo, hi)
+        } else {
+            let o = self.origin_cell;
+            (o, [o[0] + self.width as i64 - 1, o[1] + self.height as i64 - 1])
+        };
+        let need_lo = [lo[0].min(cur_lo[0]), lo[1].min(cur_lo[1])];
+        let need_hi = [hi[0].max(cur_hi[0]), hi[1].max(cur_hi[1])];
+        if (0..2).any(|k| need_hi[k] - need_lo[k] + 1 > max_cells) {
+            return false;
+        }
+        if self.width > 0 && need_lo == cur_lo && need_hi == cur_hi {
+            return true;
+        }
+        // Grow with a margin, the whole never beyond max_extent_m.
+        let mut new_lo = [0i64; 2];
+        let mut new_hi = [0i64; 2];
+        for k in 0..2 {
+            let slack = (max_cells - (need_hi[k] - need_lo[k] + 1)).max(0);
+            let margin = FREE_GROW_MARGIN_CELLS.min(slack / 2);
+            let grow_lo = if need_lo[k] < cur_lo[k] || self.width == 0 { margin } else { 0 };
+            let grow_hi = if need_hi[k] > cur_hi[k] || self.width == 0 { margin } else { 0 };
+            new_lo[k] = need_lo[k] - grow_lo;
+            new_hi[k] = need_hi[k] + grow_hi;
+        }
+        let (nw, nh) = ((new_hi[0] - new_lo[0] + 1) as usize, (new_hi[1] - new_lo[1] + 1) as usize);
+        let mut free = vec![0u16; nw * nh];
+        let mut hit = vec![0u16; nw * nh];
+        let mut free_stamp = vec![0u32; nw * nh];
+        let mut hit_stamp = vec![0u32; nw * nh];
+        if self.width > 0 {
+            let (dc, dr) = ((self.origin_cell[0] - new_lo[0]) as usize, (self.origin_cell[1] - new_lo[1]) as usize);
+            for r in 0..self.height {
+                let (src, dst) = (r * self.width, (r + dr) * nw + dc);
+                free[dst..dst + self.width].copy_from_slice(&self.free[src..src + self.width]);
+                hit[dst..dst + self.width].copy_from_slice(&self.hit[src..src + self.width]);
+                free_stamp[dst..dst + self.width].copy_from_slice(&self.free_stamp[src..src + self.width]);
+                hit_stamp[dst..dst + self.width].copy_from_slice(&self.hit_stamp[src..src + self.width]);
+            }
+        }
+        (self.free, self.hit, self.free_stamp, self.hit_stamp) = (free, hit, free_stamp, hit_stamp);
+        (self.origin_cell, self.width, self.height) = (new_lo, nw, nh);
+        true
+    }
+
+    /// The observed cells as the map file's grid, cropped to the cells with a count (`None`
+    /// when nothing was carved).
+    pub fn to_grid(&self) -> Option<o3dsim_msgs::map::FreeSpaceGrid> {
+        let (mut lo, mut hi) = ([usize::MAX; 2], [0usize; 2]);
+        for r in 0..self.height {
+            for c in 0..self.width {
+                let i = r * self.width + c;
+                if self.free[i] > 0 || self.hit[i] > 0 {
+                    lo = [lo[0].min(c), lo[1].min(r)];
+                    hi = [hi[0].max(c), hi[1].max(r)];
+                }
+            }
+        }
+        if lo[0] == usize::MAX {
+            return None;
+        }
+        let (w, h) = (hi[0] - lo[0] + 1, hi[1] - lo[1] + 1);
+        let mut free_frames = Vec::with_capacity(w * h);
+        let mut hit_frames = Vec::with_capacity(w * h);
+        for r in lo[1]..=hi[1] {
+            let row = r * self.width;
+            free_frames.extend_from_slice(&self.free[row + lo[0]..=row + hi[0]]);
+            hit_frames.extend_from_slice(&self.hit[row + lo[0]..=row + hi[0]]);
+        }
+        let res = self.resolution_m;
+        Some(o3dsim_msgs::map::FreeSpaceGrid {
+            resolution_m: res as f32,
+            origin_xy_m: [
+                ((self.origin_cell[0] + lo[0] as i64) as f64 * res) as f32,
+                ((self.origin_cell[1] + lo[1] as i64) as f64 * res) as f32,
+            ],
+            width_cells: w as u32,
+            height_cells: h as u32,
+            floor_z_m: self.floor_z_m,
+            band_min_height_m: self.band_min_height_m,
+            band_max_height_m: self.band_max_height_m,
+            free_frames,
+            hit_frames,
+        })
+    }
+}
+
+/// Pseudo-angle of `(x, y)` in `[0, 4)`, monotonic in the true angle counter-clockwise from +x
+/// (no trigonometry).
+fn diamond_angle(x: f32, y: f32) -> f32 {
+    let a = if y >= 0.0 {
+        if x >= 0.0 {
+            y / (x + y)
+        } else {
+            1.0 - x / (-x + y)
+        }
+    } else if x < 0.0 {
+        2.0 - y / (-x - y)
+    } else {
+        3.0 + x / (x - y)
+    };
+    if a.is_finite() {
+        a.clamp(0.0, 3.999_999)
+    } else {
+        0.0
+    }
+}
+
+/// Unit direction of a diamond angle (inverse of [`diamond_angle`]).
+fn diamond_direction(a: f32) -> [f64; 2] {
+    let a = f64::from(a.rem_euclid(4.0));
+    let (x, y) = if a < 1.0 {
+        (1.0 - a, a)
+    } else if a < 2.0 {
+        (1.0 - a, 2.0 - a)
+    } else if a < 3.0 {
+        (a - 3.0, 2.0 - a)
+    } else {
+        (a - 3.0, a - 4.0)
+    };
+    let n = x.hypot(y);
+    [x / n, y / n]
+}
+
+#[cfg(test)]
+mod free_space_tests {
+    use super::*;
+
+    #[test]
+    fn segment_cells_are_contiguous_and_end_at_the_end() {
+        let mut cells = Vec::new();
+        for_cells_on_segment([0.02, 0.03], [0.47, 0.21], 20.0, 100, |x, y| cells.push((x, y)));
+        assert_eq!(cells.first(), Some(&(0, 0)));
+        assert_eq!(cells.last(), Some(&(9, 4)));
+        for w in cells.windows(2) {
+            let (dx, dy) = ((w[1].0 - w[0].0).abs(), (w[1].1 - w[0].1).abs());
+            assert_eq!(dx + dy, 1, "4-connected steps only: {cells:?}");
+        }
+        // 9 steps in x and 4 in y: 14 cells.
+        assert_eq!(cells.len(), 14, "{cells:?}");
+        let mut back = Vec::new();
+        for_cells_on_segment([0.47, 0.21], [0.02, 0.03], 20.0, 100, |x, y| back.push((x, y)));
+        assert_eq!(back.first(), Some(&(9, 4)));
+        assert_eq!(back.last(), Some(&(0, 0)));
+        // Non-finite input visits nothing; the cap is honoured.
+        let mut n = 0;
+        for_cells_on_segment([f64::NAN, 0.0], [1.0, 1.0], 20.0, 100, |_, _| n += 1);
+        assert_eq!(n, 0);
+        for_cells_on_segment([0.0, 0.0], [10.0, 0.0], 20.0, 7, |_, _| n += 1);
+        assert_eq!(n, 7);
+    }
+
+    #[test]
+    fn diamond_angle_round_trips() {
+        for k in 0..64 {
+            let a = k as f64 * std::f64::consts::TAU / 64.0 + 0.01;
+            let (x, y) = (a.cos() as f32, a.sin() as f32);
+            let d = diamond_direction(diamond_angle(x, y));
+            assert!((d[0] - f64::from(x)).abs() < 1e-4 && (d[1] - f64::from(y)).abs() < 1e-4, "{a}: {d:?}");
+        }
+    }
+
+    /// A camera at (0, 0, 1) m above a floor at z = 0, seeing a wall at x = 2.02 m (0..2 m high)
+    /// and the floor in front of it, through rays fanning over +-0.3 rad.
+    fn wall_scene() -> Vec<[f32; 3]> {
+        let mut pts = Vec::new();
+        for i in 0..=60 {
+            let a = -0.3 + 0.01 * i as f32;
+            for k in 0..=20 {
+                let z = 0.1 * k as f32;
+                pts.push([2.02, 2.02 * a.tan(), z]);
+            }
+            for k in 1..=15 {
+                let r = 0.1 * k as f32;
+                pts.push([r * a.cos(), r * a.sin(), 0.0]);
+            }
+        }
+        pts
+    }
+
+    #[test]
+    fn rays_carve_the_band_up_to_the_wall_and_not_behind_it() {
+        let mut carver = FreeSpaceCarver::new(0.05, 0.05, 1.8, 200.0);
+        carver.carve([0.0, 0.0, 1.0], &wall_scene(), None);
+        assert_eq!((carver.frames_carved(), carver.frames_skipped()), (0, 1), "no floor: not carved");
+        assert!(carver.to_grid().is_none());
+        carver.carve([0.0, 0.0, 1.0], &wall_scene(), Some(0.0));
+        carver.carve([0.0, 0.0, 1.0], &wall_scene(), Some(0.0));
+        let g = carver.to_grid().expect("carved");
+        assert_eq!(g.floor_z_m, 0.0);
+        let at = |x: f64, y: f64| g.cell_of(x, y).map(|c| c[1] as usize * g.width_cells as usize + c[0] as usize);
+        let free = |x: f64, y: f64| at(x, y).map_or(0, |i| g.free_frames[i]);
+        let hits = |x: f64, y: f64| at(x, y).map_or(0, |i| g.hit_frames[i]);
+        // Between the camera and the wall: free in both frames (once per frame).
+        for x in [0.1, 0.5, 1.0, 1.5, 1.9] {
+            assert_eq!(free(x, 0.02), 2, "x = {x}");
+        }
+        // The wall's points in the band are hits; nothing behind the wall is free.
+        assert_eq!(hits(2.03, 0.02), 2);
+        assert_eq!(free(2.2, 0.02), 0);
+        assert!(g.cell_of(2.2, 0.02).is_none(), "the grid ends at the last observed cell");
+        // Floor points (z = 0, below the band) are no hits; the sides outside the fan not free.
+        assert_eq!(hits(1.0, 0.02), 0);
+        assert_eq!(free(1.0, 0.9), 0);
+    }
+
+    #[test]
+    fn bin_ranges_merge_overlaps_and_never_bridge_gaps() {
+        let mut b = BinRanges::default();
+        b.add(1.0, 2.0, 0.025);
+        b.add(1.9, 2.5, 0.025);
+        b.add(2.51, 3.0, 0.025);
+        assert_eq!(&b.r[..b.n as usize], &[(1.0, 3.0)], "overlapping and touching ranges merge");
+        b.add(4.0, 4.5, 0.025);
+        b.add(0.1, 0.2, 0.025);
+        b.add(5.0, 5.05, 0.025);
+        assert_eq!(b.n, 4);
+        // A fifth disjoint range: the shortest of all goes; nothing is joined across a gap.
+        b.add(6.0, 7.0, 0.025);
+        let mut r = b.r[..b.n as usize].to_vec();
+        r.sort_by(|x, y| x.0.total_cmp(&y.0));
+        assert_eq!(r, vec![(0.1, 0.2), (1.0, 3.0), (4.0, 4.5), (6.0, 7.0)]);
+    }
+
+    #[test]
+    fn rays_from_above_the_band_do_not_carve_the_obstacle_between() {
+        // A camera 1.3 m above the floor, a 0.8 m box at x 2.0..2.5, floor seen before and
+        // behind it; the band ends at 0.5 m: floor rays count only near their ends.
+        let mut pts = Vec::new();
+        for i in 0..=40 {
+            let y = -0.2 + 0.01 * i as f32;
+            for k in 0..=140 {
+                // The box's shadow on the floor ends at 2.5 * 1.3 / (1.3 - 0.8) = 6.5 m.
+                let x = 1.0 + 0.05 * k as f32;
+                if !(x > 2.0 && x < 6.5) {
+                    pts.push([x, y, 0.0]);
+                }
+            }
+            for k in 0..=10 {
+                pts.push([2.0 + 0.05 * k as f32, y, 0.8]);
+            }
+        }
+        let mut carver = FreeSpaceCarver::new(0.05, 0.05, 0.5, 200.0);
+        carver.carve([0.0, 0.0, 1.3], &pts, Some(0.0));
+        let g = carver.to_grid().expect("carved");
+        let at = |c: [u32; 2]| c[1] as usize * g.width_cells as usize + c[0] as usize;
+        let free = |x: f64| g.cell_of(x, 0.02).map_or(0, |c| g.free_frames[at(c)]);
+        assert_eq!(free(1.9), 1, "floor just before the box");
+        assert_eq!(free(6.8), 1, "floor behind the box's shadow");
+        // Rays to the floor at 6.5 m dip below 0.5 m only after 6.5 * 0.8 / 1.3 = 4 m.
+        for x in [2.05, 2.2, 2.45, 3.0, 3.9] {
+            assert_eq!(free(x), 0, "x = {x}: under the box top");
+        }
+        assert_eq!(free(0.5), 0, "under the camera the rays are above the band");
+    }
+
+    #[test]
+    fn a_frame_beyond_the_extent_is_not_carved() {
+        let mut carver = FreeSpaceCarver::new(0.05, 0.05, 1.8, 20.0);
+        carver.carve([0.0, 0.0, 1.0], &wall_scene(), Some(0.0));
+        let before = carver.to_grid();
+        // A bad pose 1 km away: the grid would be 1 km wide.
+        let far: Vec<[f32; 3]> = wall_scene().iter().map(|p| [p[0] + 1000.0, p[1], p[2]]).collect();
+        carver.carve([1000.0, 0.0, 1.0], &far, Some(0.0));
+        assert_eq!((carver.frames_carved(), carver.frames_skipped()), (1, 1));
+        assert_eq!(carver.to_grid(), before);
+        // A pose next to it that grows the grid keeps every count.
+        let near: Vec<[f32; 3]> = wall_scene().iter().map(|p| [p[0] - 3.0, p[1] + 2.0, p[2]]).collect();
+        carver.carve([-3.0, 2.0, 1.0], &near, Some(0.0));
+        let g = carver.to_grid().expect("carved");
+        let i = |x: f64, y: f64| g.cell_of(x, y).map(|c| c[1] as usize * g.width_cells as usize + c[0] as usize);
+        assert_eq!(i(1.0, 0.02).map(|i| g.free_frames[i]), Some(1));
+        assert_eq!(i(-2.0, 2.02).map(|i| g.free_frames[i]), Some(1));
+    }
+}

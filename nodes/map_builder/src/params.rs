@@ -98,6 +98,19 @@ pub struct FusionParams {
     /// The floor is the lowest 3 cm slab of the scene samples (map frame, z up) holding at least
     /// this share of them and lying below the camera (0..1).
     pub floor_min_share: f32,
+    /// Cell size of the observed free space carved by the depth rays (the scene cloud's samples)
+    /// for navigation, m (0 = not carved).
+    pub free_space_resolution_m: f32,
+    /// Lower edge of the height band above the estimated floor in which a ray counts as free
+    /// space: ray parts below it (grazing the floor) do not, m.
+    pub free_space_min_height_m: f32,
+    /// Upper edge of that band, m. A ray passing h above the floor shows only that nothing
+    /// taller than h stands in the cells it crosses: higher passes go over furniture whose top
+    /// faces are sampled sparsely at grazing angles, and would carve those gaps free.
+    pub free_space_max_height_m: f32,
+    /// Largest side of the free-space grid, m: a frame that would stretch it further (a bad
+    /// pose) is not carved.
+    pub free_space_max_extent_m: f32,
 }
 
 impl Default for FusionParams {
@@ -129,6 +142,10 @@ impl Default for FusionParams {
             nn_backend: NnBackend::VoxelHash,
             floor_clearance_m: 0.025,
             floor_min_share: 0.05,
+            free_space_resolution_m: 0.05,
+            free_space_min_height_m: 0.05,
+            free_space_max_height_m: 0.5,
+            free_space_max_extent_m: 200.0,
         }
     }
 }
@@ -249,6 +266,15 @@ impl FusionParams {
         }
         if !(self.floor_min_share > 0.0 && self.floor_min_share <= 1.0) {
             return bad("floor_min_share", "must be in (0, 1]");
+        }
+        if !(self.free_space_resolution_m.is_finite() && self.free_space_resolution_m >= 0.0) {
+            return bad("free_space_resolution_m", "must be >= 0 (0 = off)");
+        }
+        if !(self.free_space_min_height_m.is_finite() && self.free_space_max_height_m > self.free_space_min_height_m) {
+            return bad("free_space_max_height_m", "need free_space_min_height_m < free_space_max_height_m");
+        }
+        if !(self.free_space_max_extent_m.is_finite() && self.free_space_max_extent_m >= self.free_space_resolution_m) {
+            return bad("free_space_max_extent_m", "must be finite and at least free_space_resolution_m");
         }
         if self.scene_pixel_stride == 0 {
             return bad("scene_pixel_stride", "must be >= 1");

@@ -148,3 +148,69 @@ fn map_from_fusion_survives_a_file_round_trip_and_renders() {
     let cloud = map_builder::viz::scene_cloud(&back, 0);
     assert_eq!(cloud.width as usize, back.scene.points_m.len());
 }
+
+/// The synthetic room (6 x 5 m inside walls at |x| = 3, |y| = 2.5, floor at z = 0) from 24
+/// orbit views: the map keeps every camera pose and the free space its rays crossed.
+#[test]
+fn the_map_keeps_the_trajectory_and_the_observed_free_space() {
+    let scene = SynthScene::living_room(10);
+    let intr = intr(160, 120);
+    let frames: Vec<_> = scene.frames(24, intr, 0.0).collect();
+    let perceive = |f: &o3dsim_msgs::frame::PosedFrame| scene.gt_detections(f, 50);
+    let (map, stats) = build_map(frames.clone(), perceive, &FusionParams::default(), |_| {}).unwrap();
+    assert_eq!(map.trajectory.len(), 24);
+    for (k, (pose, frame)) in map.trajectory.iter().zip(&frames).enumerate() {
+        assert_eq!((pose.frame_index, pose.stamp_ns), (k as u32, frame.stamp_ns));
+        let t = frame.world_from_camera.translation.vector;
+        assert!((f64::from(pose.map_from_camera_translation_m[0]) - t.x).abs() < 1e-5);
+        // The heading is the optical axis on the floor: orbit poses look towards the centre.
+        let yaw = pose.heading_yaw_rad();
+        let to_centre = (-t.y).atan2(-t.x);
+        let diff = (yaw - to_centre).rem_euclid(std::f64::consts::TAU);
+        assert!(diff.min(std::f64::consts::TAU - diff) < 0.8, "frame {k}: heading {yaw:.2} vs {to_centre:.2}");
+    }
+    assert_eq!(stats.free_space_frames, 24, "the floor is in view from the first frame");
+    let free = map.free_space.as_ref().expect("free space carved");
+    assert!(free.floor_z_m.abs() < 0.02, "floor at z = 0: {}", free.floor_z_m);
+    let at = |x: f64, y: f64| free.cell_of(x, y).map(|c| c[1] as usize * free.width_cells as usize + c[0] as usize);
+    let free_n = |x: f64, y: f64| at(x, y).map_or(0, |i| free.free_frames[i]);
+    let hit_n = |x: f64, y: f64| at(x, y).map_or(0, |i| free.hit_frames[i]);
+    // Open floor between the furniture (inside the orbit and outside it) is free, seen often.
+    for (x, y) in [(0.8, 0.0), (-0.9, 0.9), (0.0, -1.0), (2.2, 0.9)] {
+        assert!(free_n(x, y) >= 3, "({x}, {y}) free in {} frames", free_n(x, y));
+    }
+    // Beyond the walls nothing is free; the walls and furniture are hit.
+    for (x, y) in [(3.3, 0.0), (-3.3, 1.0), (0.0, 2.8), (1.0, -2.8)] {
+        assert_eq!(free_n(x, y), 0, "({x}, {y}) behind a wall");
+    }
+    assert!(hit_n(2.97, 0.9) + hit_n(3.02, 0.9) > 0, "the wall at x = 3 m is not hit");
+    // The table's sides (below the band's top) are hit; its top (0.75 m, above) is not carved
+    // free even though rays pass over it.
+    let table = scene.objects().find(|b| b.label == "table").expect("a table");
+    let cells = (0..free.height_cells).flat_map(|r| (0..free.width_cells).map(move |c| [c, r]));
+    let (mut table_hits, mut table_free) = (0, 0);
+    for c in cells {
+        let xy = free.cell_center_m(c);
+        let i = c[1] as usize * free.width_cells as usize + c[0] as usize;
+        if table.contains(&[xy[0] as f32, xy[1] as f32, 0.3], 0.05) {
+            table_hits += usize::from(free.hit_frames[i] > 0);
+        }
+        if table.contains(&[xy[0] as f32, xy[1] as f32, 0.3], -0.1) {
+            table_free += usize::from(free.free_frames[i] > 0);
+        }
+    }
+    assert!(table_hits > 5, "table sides hit in {table_hits} cells");
+    assert_eq!(table_free, 0, "cells under the table top carved free");
+    // The file keeps both.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.o3dsim");
+    map.save_atomic(&path).unwrap();
+    let back = Map::load(&path).unwrap();
+    assert_eq!((back.trajectory, back.free_space), (map.trajectory, map.free_space));
+
+    // Switched off: no free space, the trajectory still kept.
+    let off = FusionParams { free_space_resolution_m: 0.0, ..FusionParams::default() };
+    let (map, _) = build_map(frames, |f| scene.gt_detections(f, 50), &off, |_| {}).unwrap();
+    assert!(map.free_space.is_none());
+    assert_eq!(map.trajectory.len(), 24);
+}

@@ -135,6 +135,12 @@ fn assert_same_map(online: &Map, offline: &Map, what: &str) {
         assert!(d <= CENTROID_TOL_M, "{what}: {} #{} centroid {:?} vs offline {:?} ({d:.4} m)", off.label, on.id, on.centroid_m, off.centroid_m);
         assert_eq!(on.num_detections, off.num_detections, "{what}: detections of {} #{}", off.label, on.id);
     }
+    // The trajectory and the ray-carved free space are built online as offline.
+    assert_eq!(online.trajectory.len(), offline.trajectory.len(), "{what}: trajectory poses");
+    let free_cells = |m: &Map| m.free_space.as_ref().map(|f| f.free_frames.iter().filter(|n| **n > 0).count());
+    let (on, off) = (free_cells(online), free_cells(offline));
+    let (on, off) = (on.unwrap_or_else(|| panic!("{what}: no free space online")), off.expect("offline free space"));
+    assert!(off > 0 && on.abs_diff(off) * 50 <= off, "{what}: {on} free cells online vs {off} offline");
 }
 
 #[test]

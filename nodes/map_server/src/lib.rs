@@ -247,9 +247,10 @@ pub fn instance_array(map: &Map, header: Header) -> InstanceArray {
     InstanceArray { header, instances: map.instances.iter().map(MapInstance::to_ros).collect() }
 }
 
-/// Builds the occupancy grid from the map's scene cloud (see goal_planner's [`Grid::from_points`]).
+/// Builds the occupancy grid from the map's scene cloud, observed free space and trajectory
+/// (see goal_planner's [`Grid::from_map`]), the grid the goal planner plans on.
 pub fn build_grid(map: &Map, params: &GridParams) -> Result<Grid, PlanError> {
-    Grid::from_points(&map.scene.points_m, params)
+    Grid::from_map(map, params)
 }
 
 /// The messages of one loaded map, built once per load.

@@ -1,14 +1,19 @@
 //! `o3dsim goal <map> "<phrase>"`: offline language goal. Loads an `.o3dsim` map, ranks its
 //! instances against the phrase (clip_query), builds the occupancy grid and plans a reachable
 //! goal next to the best match (goal_planner), prints instance, score, goal pose and path
-//! length, and optionally draws the grid, path and goal (`--png`) or exports the grid as a Nav2
-//! map_server YAML+PGM pair (`--export-grid`). No ROS needed.
+//! length, and optionally draws the map picture (`--png`: grid, instances, trajectory, path,
+//! start and goal; the same renderer as `o3dsim map render`) or exports the grid as a Nav2
+//! map_server YAML+PGM pair (`--export-grid`). The start defaults to the map's last trajectory
+//! pose (where the robot stood when recording ended). No ROS needed.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clip_query::{ClipQueryNodeParams, EmbeddingSpace, Encoder, QueryOutcome};
-use goal_planner::{GoalPlan, GoalPlanner, GoalPlannerNodeParams, Grid, OccupancyLayer, Pose2D, RenderMark, Target, TargetKind, TargetObject};
+use goal_planner::{
+    GoalPlan, GoalPlanner, GoalPlannerNodeParams, Grid, MapPicture, OccupancyLayer, PictureOptions, Pose2D, RenderMark,
+    Target, TargetKind, TargetObject,
+};
 use o3dsim_msgs::map::Map;
 
 /// Arguments of `o3dsim goal`.
@@ -24,16 +29,17 @@ pub struct GoalArgs {
     /// Second object phrase (go_between only), e.g. --and "the tv".
     #[arg(long = "and")]
     pub and_phrase: Option<String>,
-    /// Robot start "x,y,yaw" in map (m, m, rad); default: start_pose of the goal_planner params.
+    /// Robot start "x,y,yaw" in map (m, m, rad); default: the map's last trajectory pose (the
+    /// camera's position and heading), else start_pose of the goal_planner params.
     #[arg(long, allow_hyphen_values = true)]
     pub start: Option<String>,
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
-    /// Draw the top-down grid, path and goal into this PNG.
+    /// Draw the map picture (grid, instances, trajectory, path, start, goal, legend) into this PNG.
     #[arg(long)]
     pub png: Option<PathBuf>,
-    /// Pixels per grid cell in the PNG.
+    /// Pixels per grid cell in the PNG (raised for small maps).
     #[arg(long, default_value_t = 4)]
     pub png_scale: u32,
     /// Write the raw grid as a Nav2 map_server pair: this YAML plus a PGM next to it.
@@ -60,7 +66,7 @@ pub struct GoalArgs {
 }
 
 /// Reads a ROS params file given explicitly (must exist) or at its default path (optional).
-fn read_params(given: &Option<PathBuf>, default: &str) -> Result<Option<String>> {
+pub(crate) fn read_params(given: &Option<PathBuf>, default: &str) -> Result<Option<String>> {
     match given {
         Some(p) => Ok(Some(std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?)),
         None if Path::new(default).is_file() => Ok(Some(std::fs::read_to_string(default).with_context(|| format!("reading {default}"))?)),
@@ -188,9 +194,16 @@ pub fn run(args: GoalArgs) -> Result<()> {
         let f = goal_planner::write_map_server_files(&grid, y, OccupancyLayer::Raw)?;
         warnings.push(format!("grid exported to {} + {}", f.yaml_path.display(), f.pgm_path.display()));
     }
-    let start = match &args.start {
-        Some(s) => parse_start(s)?,
-        None => Pose2D::new(gp.start_pose[0], gp.start_pose[1], gp.start_pose[2]),
+    let (start, start_source) = match (&args.start, map.trajectory.last()) {
+        (Some(s), _) => (parse_start(s)?, "--start"),
+        (None, Some(last)) => {
+            let xy = last.xy_m();
+            (Pose2D::new(xy[0], xy[1], last.heading_yaw_rad()), "the map's last trajectory pose")
+        }
+        (None, None) => {
+            let p = gp.start_pose;
+            (Pose2D::new(p[0], p[1], p[2]), "start_pose of the goal_planner params (the map has no trajectory)")
+        }
     };
     let planner = GoalPlanner::new(grid, gp.planner.clone())?;
 
@@ -202,9 +215,20 @@ pub fn run(args: GoalArgs) -> Result<()> {
     });
 
     if let Some(png) = &args.png {
-        let marks = instance_marks(&map);
         let ok_plan = plan.as_ref().and_then(|p| p.as_ref().ok());
-        crate::out::save_image(&goal_planner::render_top_down(planner.grid(), ok_plan, &marks, args.png_scale), png)?;
+        let outcome = match &plan {
+            Some(Ok(p)) => format!("goal ({:.2}, {:.2}), path {:.2} m", p.goal.x_m, p.goal.y_m, p.path_length_m),
+            Some(Err(e)) => format!("no goal: {e}"),
+            None => "no instance matches".to_string(),
+        };
+        let title = [
+            args.map.file_name().map_or(args.map.display().to_string(), |n| n.to_string_lossy().into_owned()),
+            format!("{} \"{}\"", kind, phrases.join("\" + \"")),
+            outcome,
+        ];
+        let picture = MapPicture { map: Some(&map), plan: ok_plan, start: Some(start), title: &title };
+        let opts = PictureOptions { pixels_per_cell: args.png_scale, ..PictureOptions::default() };
+        crate::out::save_image(&goal_planner::render_map(planner.grid(), &picture, &opts), png)?;
     }
 
     let g = planner.grid();
@@ -221,6 +245,7 @@ pub fn run(args: GoalArgs) -> Result<()> {
         let out = serde_json::json!({
             "map": args.map.display().to_string(),
             "start": start,
+            "start_source": start_source,
             "space": space.name(),
             "queries": outcomes,
             "plan": plan_json,
@@ -249,7 +274,7 @@ pub fn run(args: GoalArgs) -> Result<()> {
             let top: Vec<String> = o.ranked.iter().take(5).map(|r| format!("{} #{} {:.3}", r.label, r.id, r.score)).collect();
             println!("  ranked ({} space, threshold {:.3}): {}", o.space, o.threshold, top.join(", "));
         }
-        println!("start: x={:.2} y={:.2} yaw={:.2} rad", start.x_m, start.y_m, start.yaw_rad);
+        println!("start: x={:.2} y={:.2} yaw={:.2} rad ({start_source})", start.x_m, start.y_m, start.yaw_rad);
         if let Some(Ok(p)) = &plan {
             let names: Vec<String> = p
                 .instance_ids

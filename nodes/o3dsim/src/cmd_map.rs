@@ -20,16 +20,21 @@ pub enum MapCmd {
         #[arg(long)]
         json: bool,
     },
-    /// Render a top-down PNG: scene cloud as occupancy, instance boxes in distinct colours, labels.
+    /// Render the top-down map picture (the same as `o3dsim goal --png`): the occupancy grid
+    /// (observed free space, unknown, occupied, inflated), instances outlined with label and
+    /// id, the sensor trajectory, a scale bar and a legend.
     Render {
         /// The `.o3dsim` map file.
         map: PathBuf,
         /// Output PNG.
         #[arg(short, long, default_value = "top.png")]
         output: PathBuf,
-        /// Scale, pixels per metre.
+        /// Scale, pixels per metre (raised for small maps).
         #[arg(long, default_value_t = 100.0)]
         px_per_m: f32,
+        /// goal_planner params YAML for the grid (default: params/goal_planner.yaml when present).
+        #[arg(long)]
+        planner_params: Option<PathBuf>,
     },
     /// Export PointCloud2 (scene, instances) and a MarkerArray (boxes, labels) to MCAP for Foxglove/RViz.
     Export {
@@ -64,7 +69,7 @@ pub enum MapCmd {
 pub fn run(cmd: MapCmd) -> anyhow::Result<()> {
     match cmd {
         MapCmd::Info { map, json } => info(&map, json),
-        MapCmd::Render { map, output, px_per_m } => render(&map, &output, px_per_m),
+        MapCmd::Render { map, output, px_per_m, planner_params } => render(&map, &output, px_per_m, &planner_params),
         MapCmd::Export { map, output } => export(&map, &output),
         MapCmd::Synth { output, frames, objects, width, params } => synth(&output, frames, objects, width, params.as_deref()),
     }
@@ -86,6 +91,20 @@ pub fn info_json(map: &Map) -> serde_json::Value {
         "created": h.created,
         "scene_points": map.scene.points_m.len(),
         "scene_voxel_size_m": map.scene.voxel_size_m,
+        "trajectory_poses": map.trajectory.len(),
+        "last_pose": map.trajectory.last().map(|p| serde_json::json!({
+            "xy_m": p.xy_m(), "z_m": p.map_from_camera_translation_m[2], "heading_yaw_rad": p.heading_yaw_rad(),
+        })),
+        "free_space": map.free_space.as_ref().map(|f| serde_json::json!({
+            "resolution_m": f.resolution_m,
+            "width_cells": f.width_cells,
+            "height_cells": f.height_cells,
+            "origin_xy_m": f.origin_xy_m,
+            "floor_z_m": f.floor_z_m,
+            "band_m": [f.band_min_height_m, f.band_max_height_m],
+            "free_cells": f.free_frames.iter().filter(|n| **n > 0).count(),
+            "hit_cells": f.hit_frames.iter().filter(|n| **n > 0).count(),
+        })),
         "embedding_spaces": map.embedding_spaces(),
         "instances": map.instances.iter().map(|i| serde_json::json!({
             "id": i.id,
@@ -129,12 +148,43 @@ fn info(path: &Path, json: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn render(path: &Path, output: &Path, px_per_m: f32) -> anyhow::Result<()> {
+fn render(path: &Path, output: &Path, px_per_m: f32, planner_params: &Option<PathBuf>) -> anyhow::Result<()> {
     let map = load(path)?;
-    let opts = map_builder::render::RenderOptions { px_per_m, ..Default::default() };
-    let img = map_builder::render::render_top_down(&map, &opts);
+    let gp = match crate::cmd_goal::read_params(planner_params, "params/goal_planner.yaml")? {
+        Some(t) => {
+            goal_planner::GoalPlannerNodeParams::from_ros_yaml(&t, "goal_planner").context("goal_planner params")?
+        }
+        None => goal_planner::GoalPlannerNodeParams::default(),
+    };
+    let grid = goal_planner::Grid::from_map(&map, &gp.grid).context("building the occupancy grid")?;
+    let s = grid.stats();
+    let name = path.file_name().map_or(path.display().to_string(), |n| n.to_string_lossy().into_owned());
+    let title = [
+        name,
+        format!("{} instances, {} poses", map.instances.len(), map.trajectory.len()),
+        format!("{} free / {} unknown cells", s.cells_free, s.cells_unknown),
+    ];
+    let last = map.trajectory.last().map(|p| {
+        let xy = p.xy_m();
+        goal_planner::Pose2D::new(xy[0], xy[1], p.heading_yaw_rad())
+    });
+    let picture = goal_planner::MapPicture { map: Some(&map), start: last, title: &title, ..Default::default() };
+    let pixels_per_cell = (f64::from(px_per_m) * grid.resolution_m()).round().max(1.0) as u32;
+    let opts = goal_planner::PictureOptions { pixels_per_cell, ..Default::default() };
+    let img = goal_planner::render_map(&grid, &picture, &opts);
     crate::out::save_image(&img, output)?;
-    println!("wrote {} ({}x{} px, {} instances)", output.display(), img.width(), img.height(), map.instances.len());
+    println!(
+        "wrote {} ({}x{} px, {} instances, grid {}x{} cells: {} free, {} unknown, {} occupied)",
+        output.display(),
+        img.width(),
+        img.height(),
+        map.instances.len(),
+        grid.width_cells(),
+        grid.height_cells(),
+        s.cells_free,
+        s.cells_unknown,
+        s.cells_occupied
+    );
     Ok(())
 }
 
