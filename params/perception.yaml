@@ -56,5 +56,5 @@ perception:
       resize_px: 256             # shortest side after bicubic resize
 
     minilm:                      # all-MiniLM-L6-v2 label text embeddings when no CLIP text tower
-      model_dir: ""              # empty = $O3DSIM_MINILM_DIR or .cache/minilm (scripts/fetch_minilm.sh)
+      model_dir: ""              # empty = $O3DSIM_HOME/minilm (scripts/fetch_minilm.sh)
       enabled: true              # false = no label text embeddings

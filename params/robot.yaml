@@ -2,6 +2,8 @@
 # Each node runs as its own process with its own params file; a crashed node is restarted with
 # exponential backoff; Ctrl-C stops all. Paths are relative to this file: the map built on the
 # GPU server goes to maps/map.o3dsim (docker/compose.yaml mounts maps/). The demo: params/demo.yaml.
+# The nodes inherit the launcher's environment: they find ONNX Runtime, MiniLM and models in
+# $O3DSIM_HOME (onnxruntime/, minilm/, models/; /opt/o3dsim in the Docker image; see README).
 # The nodes die with the launcher (even on SIGKILL), and a second launch of this file is refused
 # while one runs. Per node: name, executable, params_file, parameters, remappings, args, enabled,
 # respawn, and on_exhausted: `stop` (default: a node that used up max_restarts stops the launch,

@@ -21,7 +21,12 @@ status=0
 "$bin_dir/o3dsim" command --map bags/demo/demo.o3dsim --png "$png" --wait-bridge-s 60 "$@" || status=$?
 stop
 trap - EXIT
-echo "-- node logs (info lines of the bridge and the map server) --"
-grep -E "\[ *(llm_bridge|map_server|clip_query)\].*(ready|loaded|serving|published|goal|error|ERROR)" "$log" | sed -e 's/\x1b\[[0-9;]*m//g' | head -40 || true
+# The commands' outcomes are printed above; from the nodes' own logs, their start-up lines and
+# any ERROR (a clean stop has none).
+errors=$(grep -c " ERROR " "$log" || true)
+echo "-- node logs: $(wc -l <"$log") lines, $errors ERROR; the nodes' start-up lines: --"
+grep -E "\[ *(llm_bridge|map_server|clip_query)\].*( ready | map loaded )" "$log" \
+  | sed -e 's/\x1b\[[0-9;]*m//g' | head -20 || true
+grep " ERROR " "$log" | sed -e 's/\x1b\[[0-9;]*m//g' | head -20 || true
 [[ $status -eq 0 ]] || { echo "node log: $log" >&2; exit "$status"; }
 rm -f "$log"

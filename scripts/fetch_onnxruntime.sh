@@ -2,16 +2,18 @@
 # Fetch the ONNX Runtime shared library that `ort` (load-dynamic) opens at run time.
 #
 # Downloads the `onnxruntime` wheel from PyPI (no other package is installed) and
-# unpacks `onnxruntime/capi/libonnxruntime.so.*` into the cache folder, with a stable
-# symlink `libonnxruntime.so`. The perception crate looks there when ORT_DYLIB_PATH is
-# unset. Idempotent: does nothing when the library is already in place.
+# unpacks `onnxruntime/capi/libonnxruntime.so.*` into the data folder, with a stable
+# symlink `libonnxruntime.so`. The binaries look there when ORT_DYLIB_PATH is unset.
+# Idempotent: does nothing when the library is already in place. Says what it fetches.
 #
-# Cache folder: $O3DSIM_CACHE/onnxruntime if O3DSIM_CACHE is set, else <repo>/.cache/onnxruntime.
+# Data folder: $O3DSIM_HOME/onnxruntime if O3DSIM_HOME is set (an installation; the binaries
+# look there first), else $O3DSIM_CACHE/onnxruntime, else <repo>/.cache/onnxruntime (the source
+# checkout's, which its binaries fall back to).
 # Version: $ORT_VERSION (default 1.32.0; `ort` 2.0.0-rc.15 with api-31 needs >= 1.31).
 set -euo pipefail
 
 repo_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-cache_root="${O3DSIM_CACHE:-$repo_root/.cache}"
+cache_root="${O3DSIM_HOME:-${O3DSIM_CACHE:-$repo_root/.cache}}"
 dest="$cache_root/onnxruntime"
 version="${ORT_VERSION:-1.32.0}"
 stamp="$dest/.version"
@@ -25,7 +27,8 @@ mkdir -p "$dest"
 tmp="$(mktemp -d)"
 trap 'rm -rf "$tmp"' EXIT
 
-python3 -m pip download --quiet --no-deps --only-binary=:all: \
+echo "fetching ONNX Runtime: PyPI package onnxruntime==$version (wheel, no dependencies) into $dest"
+python3 -m pip download --progress-bar off --disable-pip-version-check --no-deps --only-binary=:all: \
     "onnxruntime==$version" -d "$tmp"
 wheel="$(ls "$tmp"/onnxruntime-*.whl | head -n1)"
 python3 - "$wheel" "$dest" <<'PY'

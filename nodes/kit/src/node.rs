@@ -188,10 +188,72 @@ pub struct NodeCtx {
     namespace: String,
     args: RosArgs,
     params: Params,
-    context: Context,
+    // Fields drop top to bottom, and this order is what makes a clean stop quiet: the node
+    // first (its own Drop tells the spinner to stop, once), then the spinner thread is waited
+    // for (it drops its parameter services and discovery readers while the DDS participant is
+    // still up), then the context, the participant's last owner. Dropped the other way round,
+    // ros2-client logs `Cannot notify spin task to stop` (a second stop message) and RustDDS
+    // `Cannot remove Writer` (writers dropped after the participant's event loop ended).
     node: ros2_client::Node,
+    _spinner: SpinnerThread, // held for its Drop (see above)
+    context: Context,
     shutdown: Shutdown,
     domain_id: u16,
+}
+
+/// How long dropping a [`NodeCtx`] waits for the spinner thread to wind down before leaving it
+/// to the process exit.
+const SPINNER_STOP_WAIT: Duration = Duration::from_secs(2);
+
+/// The ros2-client spinner's thread, waited for on drop (see the field order of [`NodeCtx`]).
+struct SpinnerThread {
+    finished: Option<std::sync::mpsc::Receiver<()>>,
+    handle: Option<std::thread::JoinHandle<()>>,
+}
+
+impl SpinnerThread {
+    /// Runs the node's spinner (graph and parameter services) on its own thread.
+    fn start(node: &mut ros2_client::Node) -> SpinnerThread {
+        let none = SpinnerThread { finished: None, handle: None };
+        let spinner = match node.spinner() {
+            Ok(s) => s,
+            Err(e) => {
+                tracing::warn!("no ros2 spinner (graph/parameter services off): {e:?}");
+                return none;
+            }
+        };
+        let (tx, rx) = std::sync::mpsc::channel();
+        let spawned = std::thread::Builder::new().name("ros2-spinner".into()).spawn(move || {
+            if let Err(e) = smol::block_on(spinner.spin()) {
+                tracing::warn!("ros2 spinner stopped: {e:?}");
+            }
+            let _ = tx.send(());
+        });
+        match spawned {
+            Ok(handle) => SpinnerThread { finished: Some(rx), handle: Some(handle) },
+            Err(e) => {
+                tracing::warn!("cannot start the ros2 spinner thread: {e}");
+                none
+            }
+        }
+    }
+}
+
+impl Drop for SpinnerThread {
+    fn drop(&mut self) {
+        let (Some(finished), Some(handle)) = (self.finished.take(), self.handle.take()) else {
+            return;
+        };
+        match finished.recv_timeout(SPINNER_STOP_WAIT) {
+            // Done (or its thread panicked and dropped the sender): join to reap it.
+            Ok(()) | Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                let _ = handle.join();
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                tracing::warn!("ros2 spinner did not stop within {SPINNER_STOP_WAIT:?}; left to the process exit");
+            }
+        }
+    }
 }
 
 impl NodeCtx {
@@ -218,21 +280,10 @@ impl NodeCtx {
         let node_name =
             NodeName::new(&namespace, &name).map_err(|e| NodeError::Name { name: format!("{namespace}/{name}"), why: format!("{e:?}") })?;
         let mut node = context.new_node(node_name, NodeOptions::new().enable_rosout(true)).map_err(dds("node"))?;
-        match node.spinner() {
-            Ok(spinner) => {
-                let spawned = std::thread::Builder::new().name("ros2-spinner".into()).spawn(move || {
-                    if let Err(e) = smol::block_on(spinner.spin()) {
-                        tracing::warn!("ros2 spinner stopped: {e:?}");
-                    }
-                });
-                if let Err(e) = spawned {
-                    tracing::warn!("cannot start the ros2 spinner thread: {e}");
-                }
-            }
-            Err(e) => tracing::warn!("no ros2 spinner (graph/parameter services off): {e:?}"),
-        }
+        let spinner = SpinnerThread::start(&mut node);
         tracing::info!(node = %format!("{}/{}", namespace.trim_end_matches('/'), name), domain_id, "node started");
-        Ok(NodeCtx { name, namespace, args, params, context, node, shutdown: Shutdown::install(), domain_id })
+        let shutdown = Shutdown::install();
+        Ok(NodeCtx { name, namespace, args, params, node, _spinner: spinner, context, shutdown, domain_id })
     }
 
     /// Node name (after `__node:=`).
@@ -312,7 +363,8 @@ impl NodeCtx {
 
 impl Drop for NodeCtx {
     fn drop(&mut self) {
-        self.node.stop_spinner();
-        tracing::info!(node = %self.name, "node stopped");
+        // The node, spinner and participant are stopped by the fields' drops, in field order
+        // (see the struct). Not `stop_spinner()` here: the node's Drop sends the stop too.
+        tracing::info!(node = %self.name, "node stopping");
     }
 }

@@ -57,10 +57,8 @@ enum MapTop {
 }
 
 fn main() -> std::process::ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,rustdds=error,ros2_client=warn".into()))
-        .with_writer(std::io::stderr)
-        .init();
+    // The nodes' filter: o3dsim at info, dependencies at warn, the DDS stack at error (RUST_LOG overrides).
+    o3dsim_kit::logging::init("info");
     let cli = Cli::parse();
     // Commands that only read and write files: SIGINT/SIGTERM removes the temporary files of
     // unfinished atomic writes (a bag being imported, a map being saved) and exits. The DDS

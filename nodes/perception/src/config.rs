@@ -107,7 +107,7 @@ pub struct ClipTextParams {
 #[serde(default)]
 pub struct MinilmParams {
     /// Folder with config.json, model.safetensors, tokenizer.json; empty = `$O3DSIM_MINILM_DIR`
-    /// or `<cache>/minilm`.
+    /// or `$O3DSIM_HOME/minilm` (see [`crate::runtime::data_path`]).
     pub model_dir: String,
     /// Whether to compute label text embeddings at all.
     pub enabled: bool,
@@ -178,8 +178,9 @@ impl Default for GroundingDinoParams {
 impl Default for CenternetParams {
     fn default() -> Self {
         Self {
-            model_path: "../shared/models/centernet/centernet_mobilenetv3_coco80.onnx".into(),
-            labels_path: "../shared/models/centernet/labels.txt".into(),
+            // Installed: $O3DSIM_HOME/models/...; a source checkout falls back to ../shared/models.
+            model_path: "$O3DSIM_HOME/models/centernet/centernet_mobilenetv3_coco80.onnx".into(),
+            labels_path: "$O3DSIM_HOME/models/centernet/labels.txt".into(),
             input_size_px: 512,
             score_threshold: 0.25,
         }
@@ -298,11 +299,15 @@ impl PerceptionParams {
             .map_err(|e| PerceptionError::Params { path: path.to_path_buf(), message: e.to_string() })
     }
 
-    /// Resolves a configured path: `None` for an empty string (role off), absolute paths as
-    /// they are, relative ones against `base_dir`.
+    /// Resolves a configured path: `None` for an empty string (role off), `$O3DSIM_HOME/...`
+    /// through [`crate::runtime::expand_home`], absolute paths as they are, relative ones
+    /// against `base_dir`.
     pub fn resolve(&self, configured: &str) -> Option<PathBuf> {
         if configured.trim().is_empty() {
             return None;
+        }
+        if let Some(p) = crate::runtime::expand_home(configured) {
+            return Some(p);
         }
         let p = Path::new(configured);
         Some(if p.is_absolute() { p.to_path_buf() } else { self.base_dir.join(p) })
@@ -326,5 +331,17 @@ mod tests {
         // A misspelt key in the DINOv2 section is refused, not ignored.
         let bad = "perception:\n  ros__parameters:\n    dinov2: {resize: 256}\n";
         assert!(PerceptionParams::from_yaml_str(bad, Path::new(".")).is_err());
+    }
+
+    #[test]
+    fn default_model_paths_live_in_the_data_folder_not_the_working_directory() {
+        let d = PerceptionParams { base_dir: PathBuf::from("/somewhere/else"), ..PerceptionParams::default() };
+        let model = d.resolve(&d.centernet.model_path).expect("a default detector model");
+        assert!(!model.starts_with("/somewhere/else"), "{}", model.display());
+        assert!(model.ends_with("models/centernet/centernet_mobilenetv3_coco80.onnx"), "{}", model.display());
+        let labels = d.resolve(&d.centernet.labels_path).expect("default labels");
+        assert!(labels.ends_with("models/centernet/labels.txt"), "{}", labels.display());
+        // Other relative paths still resolve against the params file's base folder.
+        assert_eq!(d.resolve("m.onnx"), Some(PathBuf::from("/somewhere/else/m.onnx")));
     }
 }

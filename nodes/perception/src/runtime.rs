@@ -2,6 +2,7 @@
 //! model's inputs and outputs fit its role, and running it on plain arrays.
 
 use std::collections::HashMap;
+use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
 
@@ -12,30 +13,102 @@ use ort::value::{Tensor, TensorElementType, ValueType};
 
 use crate::error::{PerceptionError, Result};
 
-/// File name of the ONNX Runtime library inside the cache folder.
+/// File name of the ONNX Runtime library inside the data folder.
 pub const ORT_LIBRARY_FILE: &str = "libonnxruntime.so";
 
-/// Root of the on-disk cache for fetched runtime files: `$O3DSIM_CACHE` if set, else
-/// `<repo>/.cache` (the repository root as seen when this crate was compiled).
-pub fn cache_root() -> PathBuf {
-    match std::env::var_os("O3DSIM_CACHE") {
-        Some(dir) if !dir.is_empty() => PathBuf::from(dir),
-        _ => repo_root().join(".cache"),
-    }
+/// Environment variable naming o3dsim's data folder (runtime library, text model, models).
+pub const HOME_ENV: &str = "O3DSIM_HOME";
+
+/// o3dsim's data folder, where installed binaries find the ONNX Runtime library
+/// (`onnxruntime/`), the MiniLM text model (`minilm/`) and detector/embedder models (`models/`):
+/// `$O3DSIM_HOME`, else `$XDG_DATA_HOME/o3dsim`, else `$HOME/.local/share/o3dsim`; `None` when
+/// none of the three is set.
+pub fn o3dsim_home() -> Option<PathBuf> {
+    home_from(&|k| std::env::var_os(k))
 }
 
-/// The repository root (two folders above this crate's manifest), used to resolve the
-/// default cache and relative model paths in tests.
+/// [`o3dsim_home`] over an arbitrary environment (testable without touching the process's).
+fn home_from(env: &dyn Fn(&str) -> Option<OsString>) -> Option<PathBuf> {
+    let set = |k: &str| env(k).filter(|v| !v.is_empty()).map(PathBuf::from);
+    set(HOME_ENV)
+        .or_else(|| set("XDG_DATA_HOME").map(|d| d.join("o3dsim")))
+        .or_else(|| set("HOME").map(|h| h.join(".local").join("share").join("o3dsim")))
+}
+
+/// Where a data item (`onnxruntime/libonnxruntime.so`, `minilm`, `models/...`) is looked for,
+/// first match wins:
+/// 1. `$O3DSIM_HOME/<rel>` when `O3DSIM_HOME` is set (no fallback: a set home is authoritative);
+/// 2. `$O3DSIM_CACHE/<rel>` when `O3DSIM_CACHE` is set (the fetch scripts' older variable);
+/// 3. the XDG default home (see [`o3dsim_home`]) when the item is there;
+/// 4. a source checkout's `<repo>/.cache/<rel>` (and `<repo>/../shared/<rel>` for `models/`),
+///    when this binary runs from the checkout it was built in and the item is there;
+/// 5. else the XDG default home, so that "not found" errors name where to install it.
+pub fn data_path(rel: impl AsRef<Path>) -> PathBuf {
+    data_path_from(rel.as_ref(), &|k| std::env::var_os(k), &source_checkout_candidates)
+}
+
+/// [`data_path`] over an arbitrary environment and source-checkout candidates.
+fn data_path_from(
+    rel: &Path,
+    env: &dyn Fn(&str) -> Option<OsString>,
+    checkout: &dyn Fn(&Path) -> Vec<PathBuf>,
+) -> PathBuf {
+    let set = |k: &str| env(k).filter(|v| !v.is_empty()).map(PathBuf::from);
+    if let Some(home) = set(HOME_ENV) {
+        return home.join(rel);
+    }
+    if let Some(cache) = set("O3DSIM_CACHE") {
+        return cache.join(rel);
+    }
+    let home = home_from(env).map(|h| h.join(rel));
+    if let Some(h) = home.as_ref().filter(|h| h.exists()) {
+        return h.clone();
+    }
+    let candidates = checkout(rel);
+    if let Some(c) = candidates.iter().find(|c| c.exists()) {
+        return c.clone();
+    }
+    home.or_else(|| candidates.into_iter().next()).unwrap_or_else(|| rel.to_path_buf())
+}
+
+/// The source checkout's places for a data item: `<repo>/.cache/<rel>`, plus
+/// `<repo>/../shared/<rel>` for `models/...`. Empty when the checkout this binary was built in
+/// is gone (an installed binary), so that no build-folder path leaks into an installation.
+fn source_checkout_candidates(rel: &Path) -> Vec<PathBuf> {
+    let root = repo_root();
+    if !root.join("Cargo.toml").is_file() {
+        return Vec::new();
+    }
+    let mut out = vec![root.join(".cache").join(rel)];
+    if rel.starts_with("models") {
+        out.push(root.join("..").join("shared").join(rel));
+    }
+    out
+}
+
+/// Expands a configured path that starts with `$O3DSIM_HOME/` or `${O3DSIM_HOME}/` to
+/// [`data_path`] of the rest (parameter files name models that way); `None` for other paths.
+pub fn expand_home(configured: &str) -> Option<PathBuf> {
+    ["$O3DSIM_HOME/", "${O3DSIM_HOME}/"]
+        .iter()
+        .find_map(|prefix| configured.strip_prefix(prefix))
+        .map(data_path)
+}
+
+/// The repository root this crate was compiled in (two folders above its manifest): the
+/// source-checkout fallback of [`data_path`] and the base of relative model paths in tests.
+/// It does not exist for an installed binary.
 pub fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("..")
+    let manifest = Path::new(env!("CARGO_MANIFEST_DIR"));
+    manifest.parent().and_then(Path::parent).map_or_else(|| manifest.join("..").join(".."), Path::to_path_buf)
 }
 
 /// Where the ONNX Runtime library is looked for: `$ORT_DYLIB_PATH` if set, else
-/// `<cache_root>/onnxruntime/libonnxruntime.so` (filled by `scripts/fetch_onnxruntime.sh`).
+/// [`data_path`]`("onnxruntime/libonnxruntime.so")` (filled by `scripts/fetch_onnxruntime.sh`).
 pub fn ort_library_path() -> PathBuf {
     match std::env::var_os("ORT_DYLIB_PATH") {
         Some(p) if !p.is_empty() => PathBuf::from(p),
-        _ => cache_root().join("onnxruntime").join(ORT_LIBRARY_FILE),
+        _ => data_path(Path::new("onnxruntime").join(ORT_LIBRARY_FILE)),
     }
 }
 
@@ -261,4 +334,80 @@ impl OrtModel {
 /// Takes one named output out of a [`OrtModel::run`] result.
 pub(crate) fn take(map: &mut HashMap<String, ArrayD<f32>>, model: &OrtModel, name: &str) -> Result<ArrayD<f32>> {
     map.remove(name).ok_or_else(|| model.mismatch(format!("missing output `{name}`")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A fresh scratch folder under the system temp dir (perception has no tempfile dependency).
+    fn scratch(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("o3dsim_runtime_{}_{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).expect("scratch dir");
+        d
+    }
+
+    fn env_of(vars: &'static [(&'static str, &'static str)]) -> impl Fn(&str) -> Option<OsString> {
+        move |k| vars.iter().find(|(n, _)| *n == k).map(|(_, v)| OsString::from(v))
+    }
+
+    #[test]
+    fn home_is_o3dsim_home_then_xdg_then_local_share() {
+        let all = env_of(&[("O3DSIM_HOME", "/opt/o3"), ("XDG_DATA_HOME", "/x"), ("HOME", "/h")]);
+        assert_eq!(home_from(&all), Some(PathBuf::from("/opt/o3")));
+        let xdg = env_of(&[("O3DSIM_HOME", ""), ("XDG_DATA_HOME", "/x"), ("HOME", "/h")]);
+        assert_eq!(home_from(&xdg), Some(PathBuf::from("/x/o3dsim")));
+        let plain = env_of(&[("HOME", "/h")]);
+        assert_eq!(home_from(&plain), Some(PathBuf::from("/h/.local/share/o3dsim")));
+        assert_eq!(home_from(&env_of(&[])), None);
+    }
+
+    #[test]
+    fn a_set_home_wins_and_has_no_fallback() {
+        let dir = scratch("set_home");
+        let checkout = dir.join("checkout/.cache/minilm");
+        std::fs::create_dir_all(&checkout).expect("mkdir");
+        let c = checkout.clone();
+        let candidates = move |_: &Path| vec![c.clone()];
+        // O3DSIM_HOME set but empty of the item: still the home path (errors name it), not the checkout.
+        let env = env_of(&[("O3DSIM_HOME", "/nonexistent/o3"), ("HOME", "/h")]);
+        assert_eq!(data_path_from(Path::new("minilm"), &env, &candidates), PathBuf::from("/nonexistent/o3/minilm"));
+        let env = env_of(&[("O3DSIM_CACHE", "/c"), ("HOME", "/h")]);
+        assert_eq!(data_path_from(Path::new("minilm"), &env, &candidates), PathBuf::from("/c/minilm"));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn unset_home_prefers_an_installed_item_then_the_checkout_then_names_the_home() {
+        let dir = scratch("unset_home");
+        let home = dir.join("home");
+        let checkout = dir.join("checkout/.cache/minilm");
+        std::fs::create_dir_all(&checkout).expect("mkdir");
+        let c = checkout.clone();
+        let candidates = move |_: &Path| vec![c.clone()];
+        let h = home.to_string_lossy().into_owned();
+        let env = move |k: &str| (k == "HOME").then(|| OsString::from(&h));
+        // Not installed: the checkout's copy.
+        assert_eq!(data_path_from(Path::new("minilm"), &env, &candidates), checkout);
+        // Installed in the XDG default home: that copy, before the checkout's.
+        let installed = home.join(".local/share/o3dsim/minilm");
+        std::fs::create_dir_all(&installed).expect("mkdir");
+        assert_eq!(data_path_from(Path::new("minilm"), &env, &candidates), installed);
+        // Neither (an installed binary, checkout gone): the home path, for the error message.
+        let none = |_: &Path| Vec::new();
+        let want = home.join(".local/share/o3dsim/onnxruntime/x.so");
+        assert_eq!(data_path_from(Path::new("onnxruntime/x.so"), &env, &none), want);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn only_home_prefixed_paths_expand() {
+        assert!(expand_home("models/a.onnx").is_none());
+        assert!(expand_home("/abs/$O3DSIM_HOME/a.onnx").is_none());
+        let a = expand_home("$O3DSIM_HOME/models/centernet/a.onnx").expect("expanded");
+        let b = expand_home("${O3DSIM_HOME}/models/centernet/a.onnx").expect("expanded");
+        assert_eq!(a, b);
+        assert!(a.ends_with("models/centernet/a.onnx"), "{}", a.display());
+    }
 }

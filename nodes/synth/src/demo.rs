@@ -28,12 +28,18 @@ pub struct Manifest {
     pub bag_bytes: u64,
 }
 
-/// Default cache folder of the demo: `$O3DSIM_DEMO_DIR`, else `bags/demo` of the source tree.
+/// Default cache folder of the demo: `$O3DSIM_DEMO_DIR`, else `bags/demo` of the source
+/// checkout this binary was built in (where `scripts/demo.sh` caches it) while that checkout
+/// exists, else `bags/demo` under the working directory (an installed binary).
 pub fn default_demo_dir() -> PathBuf {
-    if let Some(d) = std::env::var_os("O3DSIM_DEMO_DIR") {
+    if let Some(d) = std::env::var_os("O3DSIM_DEMO_DIR").filter(|d| !d.is_empty()) {
         return PathBuf::from(d);
     }
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../bags/demo")
+    let checkout = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    if checkout.join("Cargo.toml").is_file() && checkout.join("bags").is_dir() {
+        return checkout.join("bags/demo");
+    }
+    PathBuf::from("bags/demo")
 }
 
 /// Generates scene `seed` with `cfg` into `dir` unless an up-to-date copy is there; returns the
