@@ -13,7 +13,7 @@ llm_bridge:
     start_pose: [0.0, 0.0, 0.0]     # [m, m, rad] robot pose when TF has none (or use_tf_start is false)
     use_tf_start: true              # [bool] take the robot pose from TF (no TF = command fails, nothing sent)
     query_space: auto               # auto = labels, then clip_query's MiniLM text query vs the map's text embeddings; labels = labels only
-    minilm_model_dir: ""            # [path] MiniLM folder (empty = $O3DSIM_MINILM_DIR or <cache>/minilm)
+    minilm_model_dir: ""            # [path] MiniLM folder (empty = $O3DSIM_HOME/minilm)
     backend: rules                  # rules | llm | rules_then_llm; rules is offline and deterministic
     max_input_chars: 1000           # longer commands are rejected before any backend sees them
     limits:
@@ -21,7 +21,6 @@ llm_bridge:
       max_description_chars: 64     # longest noun phrase accepted as a description
       max_relations: 3              # most spatial relations on one reference
       max_depth: 3                  # deepest anchor nesting ("the chair by the table under the window" = 2)
-      max_ordinal: 20               # largest "n-th from the left"
     llm:
       base_url: "http://127.0.0.1:8080/v1"   # OpenAI-compatible endpoint; https built in (feature `tls`)
       model: "gpt-4o-mini"          # model name sent in the request

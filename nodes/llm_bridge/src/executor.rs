@@ -403,14 +403,13 @@ pub fn execute(
     let n = program.len();
     let fail = |on_event: &mut dyn FnMut(&StatusEvent), e: ExecError, step: usize| {
         match &e {
-            ExecError::Resolve {
-                source: source @ ResolveError::Ambiguous { candidates, .. },
-                ..
-            } => on_event(&StatusEvent::NeedsClarification {
-                step,
-                question: source.to_string(),
-                candidates: candidates.clone(),
-            }),
+            ExecError::Resolve { source, .. } if source.needs_clarification() => {
+                on_event(&StatusEvent::NeedsClarification {
+                    step,
+                    question: source.to_string(),
+                    candidates: source.candidates().to_vec(),
+                })
+            }
             ExecError::Canceled { .. } => on_event(&StatusEvent::Canceled { step }),
             _ => on_event(&StatusEvent::Failed {
                 step: Some(step),
@@ -466,6 +465,19 @@ pub fn execute(
                 Err(source) => return fail(on_event, ExecError::Resolve { step: k, source }, k),
             }
         }
+        // "between the chair and the chair" with one chair: one place, not two.
+        let refs = step.references();
+        for (x, a) in resolved.iter().enumerate() {
+            if let Some(y) = resolved.iter().skip(x + 1).position(|b| b.id == a.id) {
+                let source = ResolveError::SameInstanceTwice {
+                    first: refs[x].description.clone(),
+                    second: refs[x + 1 + y].description.clone(),
+                    id: a.id,
+                    label: a.label.clone(),
+                };
+                return fail(on_event, ExecError::Resolve { step: k, source }, k);
+            }
+        }
         let target = Target {
             primitive: step.kind(),
             objects: resolved,
@@ -493,7 +505,8 @@ pub fn execute(
             why,
             goal: pose,
         });
-        tracing::info!(step = k, of = n, ?goal, "executing");
+        // Per step: debug (the eval runs ~45 of them; the status topic and `o3dsim command` report each).
+        tracing::debug!(step = k, of = n, ?goal, "executing");
         let ctx = StepContext {
             cancel: cancel.clone(),
             deadline: Instant::now() + timeout,

@@ -313,8 +313,6 @@ pub struct ProgramLimits {
     pub max_relations: usize,
     /// Deepest nesting of anchors ("the chair next to the table under the window" = 2).
     pub max_depth: usize,
-    /// Largest ordinal index.
-    pub max_ordinal: u32,
 }
 
 impl Default for ProgramLimits {
@@ -324,7 +322,6 @@ impl Default for ProgramLimits {
             max_description_chars: 64,
             max_relations: 3,
             max_depth: 3,
-            max_ordinal: 20,
         }
     }
 }
@@ -382,16 +379,6 @@ pub enum ProgramError {
         description: String,
         /// What is wrong.
         why: String,
-    },
-    /// Ordinal 0 or above the limit.
-    #[error("step {step}: ordinal {index} out of range 1..={max}")]
-    BadOrdinal {
-        /// 1-based step number.
-        step: usize,
-        /// The index given.
-        index: u32,
-        /// Limit.
-        max: u32,
     },
     /// Too many relations or too deep a nesting.
     #[error("step {step}: reference too complex: {detail}")]
@@ -461,15 +448,6 @@ fn validate_reference(
             description: shown,
             why: format!("character {c:?} not allowed"),
         });
-    }
-    if let Some(ordinal) = reference.ordinal {
-        if ordinal.index == 0 || ordinal.index > limits.max_ordinal {
-            return Err(ProgramError::BadOrdinal {
-                step,
-                index: ordinal.index,
-                max: limits.max_ordinal,
-            });
-        }
     }
     if reference.relations.len() > limits.max_relations {
         return Err(ProgramError::TooComplex {
@@ -634,15 +612,12 @@ mod tests {
         let e = program_from_json(r#"[{"op":"go_to","target":{"description":"  "}}]"#, &limits)
             .unwrap_err();
         assert_eq!(e.to_string(), "step 1: empty description");
-        let e = program_from_json(
+        // Ordinal 0 is a valid program: the resolver answers it with the number of chairs.
+        program_from_json(
             r#"[{"op":"go_to","target":{"description":"chair","ordinal":{"index":0,"from":"left"}}}]"#,
             &limits,
         )
-        .unwrap_err();
-        assert!(
-            matches!(e, ProgramError::BadOrdinal { index: 0, .. }),
-            "{e}"
-        );
+        .expect("ordinal 0 reaches the resolver");
         let e = program_from_json(
             r#"[{"op":"go_to","target":{"description":"chair"},"shell":"rm"}]"#,
             &limits,

@@ -340,7 +340,8 @@ fn resolve_status(
                 ResolveError::NoMatch { .. } => GroundStatus::NoMatch,
                 ResolveError::Ambiguous { .. } => GroundStatus::Ambiguous,
                 ResolveError::RelationUnsatisfied { .. }
-                | ResolveError::OrdinalOutOfRange { .. } => GroundStatus::Unsatisfied,
+                | ResolveError::OrdinalOutOfRange { .. }
+                | ResolveError::SameInstanceTwice { .. } => GroundStatus::Unsatisfied,
             };
             (None, status, e.to_string())
         }

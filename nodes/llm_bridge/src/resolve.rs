@@ -43,17 +43,87 @@ pub enum ResolveError {
         /// The anchor description.
         anchor: String,
     },
-    /// An ordinal past the number of matching instances.
-    #[error("asked for {description} number {index} but only {count} match")]
+    /// An ordinal that names no position among the matching instances: past their number, 0,
+    /// negative or absurd ("the twentieth chair" of five). Answered with the count, never a
+    /// clamped pick.
+    #[error("{}", ordinal_question(.description, *.index, *.count, .candidates))]
     OrdinalOutOfRange {
         /// The description as given.
         description: String,
-        /// The ordinal asked for.
+        /// The ordinal asked for (0 for one that names no position: "-3rd", "1e9th").
         index: u32,
         /// How many match.
         count: usize,
+        /// (id, "label at (x, y)") of each matching instance.
+        candidates: Vec<(u32, String)>,
+    },
+    /// Two references of one step ("between the chair and the chair") are the same instance.
+    #[error("'{first}' and '{second}' are the same {label} (#{id}); which two things do you mean?")]
+    SameInstanceTwice {
+        /// The first description.
+        first: String,
+        /// The second description.
+        second: String,
+        /// The instance both resolved to.
+        id: u32,
+        /// Its label.
+        label: String,
     },
 }
+
+impl ResolveError {
+    /// True when the user can answer it (which one, which two): a robot asks back
+    /// (NEEDS_CLARIFICATION) instead of failing.
+    pub fn needs_clarification(&self) -> bool {
+        matches!(self, Self::Ambiguous { .. } | Self::OrdinalOutOfRange { .. } | Self::SameInstanceTwice { .. })
+    }
+
+    /// The instances the user can choose from, when [`Self::needs_clarification`].
+    pub fn candidates(&self) -> &[(u32, String)] {
+        match self {
+            Self::Ambiguous { candidates, .. } | Self::OrdinalOutOfRange { candidates, .. } => candidates,
+            _ => &[],
+        }
+    }
+}
+
+/// "there are only 5 chairs (asked for number 20); which one? candidates: ...".
+fn ordinal_question(description: &str, index: u32, count: usize, candidates: &[(u32, String)]) -> String {
+    let asked = match index {
+        0 => "that ordinal names no position".to_string(),
+        n => format!("asked for number {n}"),
+    };
+    let what = match count {
+        0 => format!("there is no {description}"),
+        1 => format!("there is only 1 {description}"),
+        n => format!("there are only {n} {}", plural(description)),
+    };
+    if candidates.is_empty() {
+        format!("{what} ({asked})")
+    } else {
+        format!("{what} ({asked}); which one? candidates: {}", format_candidates(candidates))
+    }
+}
+
+/// English plural of a noun phrase's last word ("chair" -> "chairs", "box" -> "boxes",
+/// "shelf unit" -> "shelf units"); already plural words stay.
+pub fn plural(description: &str) -> String {
+    let d = description.trim();
+    let last = d.rsplit(' ').next().unwrap_or(d);
+    let vowel_before_y = last.len() >= 2 && matches!(last.as_bytes()[last.len() - 2], b'a' | b'e' | b'i' | b'o' | b'u');
+    if last.ends_with("ss") || ["x", "z", "ch", "sh"].iter().any(|e| last.ends_with(e)) {
+        format!("{d}es")
+    } else if last.ends_with('s') {
+        d.to_string()
+    } else if last.ends_with('y') && !vowel_before_y {
+        format!("{}ies", &d[..d.len() - 1])
+    } else {
+        format!("{d}s")
+    }
+}
+
+/// Most candidates an ordinal question lists (in the ordinal's order).
+const MAX_LISTED_CANDIDATES: usize = 10;
 
 fn format_candidates(candidates: &[(u32, String)]) -> String {
     candidates
@@ -461,10 +531,13 @@ impl InstanceResolver for Resolver {
             keyed.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap_or(std::cmp::Ordering::Equal));
             let n = ordinal.index as usize;
             let Some(&(_, pick)) = keyed.get(n.wrapping_sub(1)) else {
+                let mut by_order: Vec<usize> = keyed.iter().map(|(_, i)| *i).collect();
+                by_order.truncate(MAX_LISTED_CANDIDATES);
                 return Err(ResolveError::OrdinalOutOfRange {
                     description: reference.description.clone(),
                     index: ordinal.index,
                     count: keyed.len(),
+                    candidates: by_order.iter().map(|&i| (objects[i].id, Self::describe(&objects[i]))).collect(),
                 });
             };
             let from = match ordinal.from {

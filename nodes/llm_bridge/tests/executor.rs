@@ -323,3 +323,67 @@ fn viewer_follows_the_robot() {
     .expect("runs");
     assert!((report.final_viewer.position[0] - nav.goals[1].pose.x_m).abs() < 1e-9);
 }
+
+/// The question the command ended with (its last event must be NEEDS_CLARIFICATION).
+fn clarification(text: &str) -> (String, Vec<u32>) {
+    let mut nav = FakeNav::ok();
+    let (r, events) = run(text, &mut nav, &CancelToken::new(), &ExecConfig::default());
+    assert!(r.is_err(), "{text}: {r:?}");
+    assert!(nav.goals.is_empty(), "{text}: moved");
+    match events.last() {
+        Some(StatusEvent::NeedsClarification { question, candidates, .. }) => {
+            (question.clone(), candidates.iter().map(|(id, _)| *id).collect())
+        }
+        other => panic!("{text}: ended with {other:?}"),
+    }
+}
+
+#[test]
+fn ordinals_that_name_no_position_are_answered_with_the_count() {
+    // Four chairs in the living room; never a clamped pick.
+    for text in [
+        "go to the fifth chair from the left",
+        "go to the twentieth chair from the left",
+        "go to the hundredth chair",
+        "go to the 1e9th chair",
+        "go to the -3rd chair",
+        "go to the zeroth chair",
+        "go to the 99999999999th chair from the right",
+    ] {
+        let (q, ids) = clarification(text);
+        assert!(q.starts_with("there are only 4 chairs ("), "{text}: {q}");
+        assert!(q.contains("which one? candidates: #"), "{text}: {q}");
+        let mut sorted = ids.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, vec![1, 2, 3, 4], "{text}: every chair offered");
+    }
+    let (q, _) = clarification("go to the fifth chair from the left");
+    assert!(q.contains("(asked for number 5)"), "{q}");
+    let (q, _) = clarification("go to the -3rd chair");
+    assert!(q.contains("(that ordinal names no position)"), "{q}");
+    // One of a kind: "only 1".
+    let (q, ids) = clarification("go to the second fridge");
+    assert!(q.starts_with("there is only 1 fridge (asked for number 2)"), "{q}");
+    assert_eq!(ids, vec![12]);
+    // In range still goes.
+    let mut nav = FakeNav::ok();
+    let (r, _) = run("go to the fourth chair from the left", &mut nav, &CancelToken::new(), &ExecConfig::default());
+    assert_eq!(r.expect("in range"), 1);
+}
+
+#[test]
+fn between_one_thing_and_itself_is_a_question() {
+    let (q, _) = clarification("stop between the fridge and the refrigerator");
+    assert_eq!(q, "'fridge' and 'refrigerator' are the same refrigerator (#12); which two things do you mean?");
+    // Two different things still go.
+    let mut nav = FakeNav::ok();
+    let (r, _) = run("stop between the fridge and the tv", &mut nav, &CancelToken::new(), &ExecConfig::default());
+    assert_eq!(r.expect("two things"), 1);
+}
+
+#[test]
+fn plurals_of_descriptions() {
+    for (one, many) in [("chair", "chairs"), ("box", "boxes"), ("shelf unit", "shelf units"), ("toy", "toys"), ("plant pot", "plant pots"), ("glass", "glasses"), ("bunny", "bunnies")] {
+        assert_eq!(llm_bridge::resolve::plural(one), many);
+    }
+}

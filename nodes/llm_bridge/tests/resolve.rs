@@ -42,7 +42,7 @@ fn egocentric_ordinals() {
     assert_eq!(pick("go to the rightmost table"), Ok(21));
     assert_eq!(pick("go to the nearest box"), Ok(51));
     let e = pick("go to the fifth chair from the left").unwrap_err();
-    assert_eq!(e.to_string(), "asked for chair number 5 but only 4 match");
+    assert!(e.to_string().starts_with("there are only 4 chairs (asked for number 5); which one?"), "{e}");
 }
 
 #[test]

@@ -27,5 +27,5 @@ pub use error::{PerceptionError, Result};
 pub use gt::detections_from_instance_ids;
 pub use overlay::{draw_overlay, summarize, DetectionSummary, FrameSummary};
 pub use pipeline::{Perceiver, RoleTimings};
-pub use text::{cosine, ClipTextEncoder, ClipTokenizer, MiniLmEncoder, TextEncoder};
+pub use text::{cosine, CachedTextEncoder, ClipTextEncoder, ClipTokenizer, MiniLmEncoder, TextEncoder};
 pub use types::{Detection, Mask};

@@ -2,7 +2,6 @@
 
 use std::collections::HashMap;
 use std::path::Path;
-use std::sync::Mutex;
 use std::time::Instant;
 
 use image::RgbImage;
@@ -16,7 +15,7 @@ use crate::gt::detections_from_instance_ids;
 use crate::preprocess::{box_rect, crop_box, rgb_image};
 use crate::segmenter::{DepthBoxSegmenter, SamSegmenter, Segmenter};
 use crate::tagger::{filter_tags, RamTagger, Tagger};
-use crate::text::{default_minilm_dir, ClipTextEncoder, MiniLmEncoder, TextEncoder};
+use crate::text::{default_minilm_dir, CachedTextEncoder, ClipTextEncoder, MiniLmEncoder, TextEncoder};
 use crate::types::{Detection, Mask};
 
 /// Milliseconds spent per role on one frame (0 for roles that are off).
@@ -51,8 +50,8 @@ pub struct Perceiver {
     depth_segmenter: DepthBoxSegmenter,
     clip_image: Option<Box<dyn ImageEmbedder>>,
     dinov2: Option<Box<dyn ImageEmbedder>>,
-    text: Option<Box<dyn TextEncoder>>,
-    text_cache: Mutex<HashMap<String, Vec<f32>>>,
+    /// Cached: every role (detections, ground truth, queries) embeds each distinct text once.
+    text: Option<CachedTextEncoder<Box<dyn TextEncoder>>>,
 }
 
 impl std::fmt::Debug for Perceiver {
@@ -144,7 +143,8 @@ impl Perceiver {
             tracing::warn!("text-prompted detector without tagger or tagger.add_classes: it will find nothing");
         }
         let depth_segmenter = DepthBoxSegmenter { band_m: params.depth_band_m };
-        Ok(Self { params, tagger, detector, sam, depth_segmenter, clip_image, dinov2, text, text_cache: Mutex::new(HashMap::new()) })
+        let text = text.map(CachedTextEncoder::new);
+        Ok(Self { params, tagger, detector, sam, depth_segmenter, clip_image, dinov2, text })
     }
 
     /// The parameters the pipeline was built from.
@@ -154,7 +154,7 @@ impl Perceiver {
 
     /// The text encoder (CLIP text tower or MiniLM), for embedding queries in the same space.
     pub fn text_encoder(&self) -> Option<&dyn TextEncoder> {
-        self.text.as_deref()
+        self.text.as_ref().map(|t| t as &dyn TextEncoder)
     }
 
     /// Detections for one RGB8 frame (`width * height * 3` bytes) with optional depth in
@@ -263,7 +263,7 @@ impl Perceiver {
     /// Ground-truth mode: detections from a simulator's instance-id image, with label text
     /// embeddings from the configured text encoder.
     pub fn perceive_ground_truth(&self, instance_ids: &[u32], width: u32, height: u32, labels: &HashMap<u32, String>) -> Result<Vec<Detection>> {
-        detections_from_instance_ids(instance_ids, width, height, labels, self.params.min_mask_px, self.text.as_deref())
+        detections_from_instance_ids(instance_ids, width, height, labels, self.params.min_mask_px, self.text_encoder())
     }
 
     fn crop(&self, image: &RgbImage, d: &Detection) -> RgbImage {
@@ -283,18 +283,7 @@ impl Perceiver {
 
     fn label_embeddings(&self, labels: &[String]) -> Result<HashMap<String, Vec<f32>>> {
         let Some(enc) = self.text.as_ref() else { return Ok(HashMap::new()) };
-        let mut cache = self
-            .text_cache
-            .lock()
-            .map_err(|_| PerceptionError::BadInput("text cache mutex poisoned".into()))?;
-        let mut missing: Vec<&str> = labels.iter().map(String::as_str).filter(|l| !cache.contains_key(*l)).collect();
-        missing.sort_unstable();
-        missing.dedup();
-        if !missing.is_empty() {
-            for (l, v) in missing.iter().zip(enc.embed(&missing)?) {
-                cache.insert((*l).to_string(), v);
-            }
-        }
-        Ok(labels.iter().filter_map(|l| cache.get(l).map(|v| (l.clone(), v.clone()))).collect())
+        let texts: Vec<&str> = labels.iter().map(String::as_str).collect();
+        Ok(labels.iter().cloned().zip(enc.embed(&texts)?).collect())
     }
 }

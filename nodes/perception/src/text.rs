@@ -33,6 +33,85 @@ impl<T: TextEncoder + ?Sized> TextEncoder for std::sync::Arc<T> {
     }
 }
 
+/// A boxed encoder is an encoder (the pipeline holds its configured one as `Box<dyn _>`).
+impl<T: TextEncoder + ?Sized> TextEncoder for Box<T> {
+    fn embed(&self, texts: &[&str]) -> Result<Vec<Vec<f32>>> {
+        (**self).embed(texts)
+    }
+    fn space(&self) -> &str {
+        (**self).space()
+    }
+}
+
+/// An encoder that embeds each distinct text once: map building asks for the same few labels
+/// every frame (MiniLM took ~25 ms of a ground-truth frame re-embedding them), a node for the
+/// same phrases again and again. At most `max_entries` texts are kept; past that the cache
+/// starts over (the label set of a map is far smaller).
+pub struct CachedTextEncoder<T> {
+    inner: T,
+    cache: std::sync::Mutex<std::collections::HashMap<String, Vec<f32>>>,
+    max_entries: usize,
+}
+
+impl<T: TextEncoder> CachedTextEncoder<T> {
+    /// Default bound on the number of cached texts.
+    pub const DEFAULT_MAX_ENTRIES: usize = 4096;
+
+    /// Wraps `inner` with a cache of at most [`Self::DEFAULT_MAX_ENTRIES`] texts.
+    pub fn new(inner: T) -> Self {
+        Self::with_capacity(inner, Self::DEFAULT_MAX_ENTRIES)
+    }
+
+    /// Wraps `inner` with a cache of at most `max_entries` texts (at least 1).
+    pub fn with_capacity(inner: T, max_entries: usize) -> Self {
+        Self { inner, cache: std::sync::Mutex::new(std::collections::HashMap::new()), max_entries: max_entries.max(1) }
+    }
+
+    /// The wrapped encoder.
+    pub fn inner(&self) -> &T {
+        &self.inner
+    }
+
+    /// Number of texts cached now.
+    pub fn cached(&self) -> usize {
+        self.cache.lock().map_or(0, |c| c.len())
+    }
+}
+
+impl<T: TextEncoder> TextEncoder for CachedTextEncoder<T> {
+    fn embed(&self, texts: &[&str]) -> Result<Vec<Vec<f32>>> {
+        // A poisoned lock only means another thread panicked mid-insert: the map is still whole.
+        let mut cache = self.cache.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        let mut missing: Vec<&str> = texts.iter().copied().filter(|t| !cache.contains_key(*t)).collect();
+        missing.sort_unstable();
+        missing.dedup();
+        let mut fresh: std::collections::HashMap<&str, Vec<f32>> = std::collections::HashMap::new();
+        if !missing.is_empty() {
+            let vecs = self.inner.embed(&missing)?;
+            if vecs.len() != missing.len() {
+                return Err(PerceptionError::BadInput(format!(
+                    "text encoder returned {} embeddings for {} texts",
+                    vecs.len(),
+                    missing.len()
+                )));
+            }
+            if cache.len() + missing.len() > self.max_entries {
+                cache.clear();
+            }
+            for (t, v) in missing.iter().zip(vecs) {
+                if cache.len() < self.max_entries {
+                    cache.insert((*t).to_string(), v.clone());
+                }
+                fresh.insert(t, v);
+            }
+        }
+        Ok(texts.iter().map(|t| fresh.get(t).or_else(|| cache.get(*t)).cloned().unwrap_or_default()).collect())
+    }
+    fn space(&self) -> &str {
+        self.inner.space()
+    }
+}
+
 /// CLIP's byte-level BPE tokenizer (OpenAI vocabulary), matching transformers'
 /// `CLIPTokenizer`: NFC, whitespace collapsed, lower case, `<|startoftext|>` ... `<|endoftext|>`.
 pub struct ClipTokenizer {
@@ -192,11 +271,12 @@ impl TextEncoder for ClipTextEncoder {
 }
 
 /// Where the MiniLM model folder is looked for: `$O3DSIM_MINILM_DIR`, else
-/// `<cache_root>/minilm` (filled by `scripts/fetch_minilm.sh`).
+/// [`crate::runtime::data_path`]`("minilm")` (`$O3DSIM_HOME/minilm`; filled by
+/// `scripts/fetch_minilm.sh`).
 pub fn default_minilm_dir() -> PathBuf {
     match std::env::var_os("O3DSIM_MINILM_DIR") {
         Some(d) if !d.is_empty() => PathBuf::from(d),
-        _ => crate::runtime::cache_root().join("minilm"),
+        _ => crate::runtime::data_path("minilm"),
     }
 }
 
@@ -317,4 +397,53 @@ pub fn cosine(a: &[f32], b: &[f32]) -> f32 {
     let na = a.iter().map(|x| x * x).sum::<f32>().sqrt();
     let nb = b.iter().map(|x| x * x).sum::<f32>().sqrt();
     if na == 0.0 || nb == 0.0 { 0.0 } else { dot / (na * nb) }
+}
+
+#[cfg(test)]
+mod cache_tests {
+    use super::*;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    /// Embeds a text as its length in a 2-vector and counts the texts it was asked for.
+    struct Counting(AtomicUsize);
+
+    impl TextEncoder for Counting {
+        fn embed(&self, texts: &[&str]) -> Result<Vec<Vec<f32>>> {
+            self.0.fetch_add(texts.len(), Ordering::SeqCst);
+            Ok(texts.iter().map(|t| vec![t.len() as f32, 1.0]).collect())
+        }
+        fn space(&self) -> &str {
+            "counting"
+        }
+    }
+
+    #[test]
+    fn each_distinct_text_is_embedded_once_and_answers_keep_their_order() {
+        let enc = CachedTextEncoder::new(Counting(AtomicUsize::new(0)));
+        let a = enc.embed(&["chair", "tv", "chair"]).expect("embed");
+        assert_eq!(a, vec![vec![5.0, 1.0], vec![2.0, 1.0], vec![5.0, 1.0]]);
+        assert_eq!(enc.inner().0.load(Ordering::SeqCst), 2, "duplicates in one call embedded once");
+        for _ in 0..100 {
+            enc.embed(&["tv", "chair"]).expect("embed");
+        }
+        assert_eq!(enc.inner().0.load(Ordering::SeqCst), 2, "later frames hit the cache");
+        let b = enc.embed(&["sofa", "tv"]).expect("embed");
+        assert_eq!(b, vec![vec![4.0, 1.0], vec![2.0, 1.0]]);
+        assert_eq!((enc.inner().0.load(Ordering::SeqCst), enc.cached(), enc.space()), (3, 3, "counting"));
+    }
+
+    #[test]
+    fn the_cache_is_bounded() {
+        let enc = CachedTextEncoder::with_capacity(Counting(AtomicUsize::new(0)), 2);
+        let texts: Vec<String> = (0..10).map(|i| "x".repeat(i + 1)).collect();
+        for t in &texts {
+            let v = enc.embed(&[t.as_str()]).expect("embed");
+            assert_eq!(v, vec![vec![t.len() as f32, 1.0]]);
+            assert!(enc.cached() <= 2, "{} cached", enc.cached());
+        }
+        // Asking for more texts at once than the bound still answers all of them.
+        let all: Vec<&str> = texts.iter().map(String::as_str).collect();
+        assert_eq!(enc.embed(&all).expect("embed").len(), 10);
+        assert!(enc.cached() <= 2);
+    }
 }
