@@ -15,6 +15,8 @@
 
 #![warn(missing_docs)]
 
+pub mod places;
+
 use std::fmt;
 use std::str::FromStr;
 
@@ -139,7 +141,9 @@ pub struct QueryParams {
     /// Minimum cosine for a match in the `clip` space (text vs image; CLIP ViT-B/32 matches
     /// typically score 0.25–0.33, unrelated text 0.12–0.22).
     pub clip_threshold: f32,
-    /// Minimum cosine for a match in the `text` space (text vs label embedding).
+    /// Minimum cosine for a match in the `text` space (text vs label embedding). 0.57 for
+    /// all-MiniLM-L6-v2: the tuning half of `tests/data/calibration.tsv` gets the fewest wrong
+    /// answers there (docs/grounding_calibration.md has the sweep).
     pub text_threshold: f32,
     /// Minimum label-word overlap (0..1) for a match in the `lexical` fallback.
     pub lexical_threshold: f32,
@@ -149,17 +153,22 @@ pub struct QueryParams {
     pub clip_prompt_template: String,
     /// Entries kept in the ranked list (0 = all).
     pub max_results: usize,
+    /// A query headed by a place or room-part noun ("the kitchen", "the corner of the room",
+    /// [`places::PLACE_NOUNS`]) is compared only with instances whose label has that head noun,
+    /// never matched to furniture by similarity (docs/grounding_calibration.md).
+    pub places_by_label_only: bool,
 }
 
 impl Default for QueryParams {
     fn default() -> Self {
         Self {
             clip_threshold: 0.24,
-            text_threshold: 0.55,
+            text_threshold: 0.57,
             lexical_threshold: 0.5,
             lexical_bonus: 0.02,
             clip_prompt_template: "a photo of a {}".into(),
             max_results: 10,
+            places_by_label_only: true,
         }
     }
 }
@@ -333,6 +342,12 @@ pub fn query(
     if space == EmbeddingSpace::Lexical {
         return Ok(rank_lexical(text, candidates, params));
     }
+    if let Some((place, kept)) = place_filter(text, candidates, params) {
+        if kept.is_empty() && !candidates.is_empty() {
+            // Nothing could answer: no need to run the encoder.
+            return Ok(no_place_instance(text, space, params.threshold(space), place));
+        }
+    }
     let prompt = params.encoder_text(text, space);
     let mut out = encoder.embed_texts(&[prompt.as_str()])?;
     let q = out.pop().ok_or_else(|| QueryError::BadQueryEmbedding("no vector returned".into()))?;
@@ -351,6 +366,12 @@ pub fn rank(
     if candidates.is_empty() {
         return Ok(no_instances(text, space, threshold));
     }
+    let place_only = place_filter(text, candidates, params);
+    let candidates = match &place_only {
+        Some((place, c)) if c.is_empty() => return Ok(no_place_instance(text, space, threshold, place)),
+        Some((_, c)) => c.as_slice(),
+        None => candidates,
+    };
     let q = normalized(query_embedding)
         .ok_or_else(|| QueryError::BadQueryEmbedding(format!("zero or non-finite vector of dimension {}", query_embedding.len())))?;
     let qw = words(text);
@@ -393,6 +414,12 @@ pub fn rank_lexical(text: &str, candidates: &[Candidate<'_>], params: &QueryPara
     if candidates.is_empty() {
         return no_instances(text, space, threshold);
     }
+    let place_only = place_filter(text, candidates, params);
+    let candidates = match &place_only {
+        Some((place, c)) if c.is_empty() => return no_place_instance(text, space, threshold, place),
+        Some((_, c)) => c.as_slice(),
+        None => candidates,
+    };
     let qw = words(text);
     let ranked = candidates
         .iter()
@@ -404,6 +431,32 @@ pub fn rank_lexical(text: &str, candidates: &[Candidate<'_>], params: &QueryPara
         })
         .collect();
     finish(text, space, threshold, ranked, 0, params.max_results)
+}
+
+/// For a place-headed query (with `places_by_label_only`): the place noun and the candidates
+/// labelled with it; `None` for any other query.
+fn place_filter<'a>(text: &str, candidates: &[Candidate<'a>], params: &QueryParams) -> Option<(&'static str, Vec<Candidate<'a>>)> {
+    if !params.places_by_label_only {
+        return None;
+    }
+    let place = places::place_head(text)?;
+    let kept: Vec<Candidate<'a>> = candidates.iter().copied().filter(|c| places::label_is_place(c.label, place)).collect();
+    debug!(place, kept = kept.len(), "place query: only instances labelled with the place are compared");
+    Some((place, kept))
+}
+
+fn no_place_instance(text: &str, space: EmbeddingSpace, threshold: f32, place: &str) -> QueryOutcome {
+    QueryOutcome {
+        query: text.to_string(),
+        space,
+        threshold,
+        ranked: Vec::new(),
+        matched: false,
+        message: format!(
+            "no instance matches '{text}': '{place}' names a place or room part and no instance is labelled as one"
+        ),
+        skipped: 0,
+    }
 }
 
 fn no_instances(text: &str, space: EmbeddingSpace, threshold: f32) -> QueryOutcome {
@@ -606,6 +659,30 @@ mod tests {
         assert_eq!(o.space, EmbeddingSpace::Lexical);
         assert!(!rank_lexical("unicorn", &cands(), &p).matched);
         assert_eq!(words("Glass-Doors"), vec!["glass", "door"]);
+    }
+
+    #[test]
+    fn places_match_only_instances_labelled_with_them() {
+        // The toy encoder puts "kitchen" on the table axis: cosine 1 with the table, yet no match.
+        let p = QueryParams { text_threshold: 0.5, ..QueryParams::default() };
+        let o = query("the kitchen", EmbeddingSpace::Text, &Toy, &cands(), &p).unwrap();
+        assert!(!o.matched && o.ranked.is_empty(), "{}", o.message);
+        assert!(o.message.contains("names a place"), "{}", o.message);
+        let o = rank("the corner of the room", &TABLE, EmbeddingSpace::Text, &cands(), &p).unwrap();
+        assert!(!o.matched, "{}", o.message);
+        assert!(!rank_lexical("the kitchen", &[Candidate { id: 1, label: "kitchen cabinet", embedding: None }], &p).matched);
+        // Without the guard the similarity alone decides (and picks the table).
+        let open = QueryParams { places_by_label_only: false, ..p.clone() };
+        assert!(query("the kitchen", EmbeddingSpace::Text, &Toy, &cands(), &open).unwrap().matched);
+        // An instance that really is the place still answers, by its embedding.
+        let wall = [0.0f32, 0.0, 1.0, 0.0];
+        let mut c = cands();
+        c.push(Candidate { id: 11, label: "shower wall", embedding: Some(&wall) });
+        let o = query("the walls", EmbeddingSpace::Text, &Toy, &c, &p).unwrap();
+        assert!(o.matched, "{}", o.message);
+        assert_eq!(o.ranked.iter().map(|r| r.id).collect::<Vec<_>>(), vec![11]);
+        // Furniture named after a place is furniture: "floor lamp" is a lamp.
+        assert!(query("the floor lamp", EmbeddingSpace::Text, &Toy, &c, &p).unwrap().ranked.len() > 1);
     }
 
     #[test]

@@ -105,6 +105,7 @@ const PHRASE_SYNONYMS: &[(&str, &str)] = &[
     ("couch", "sofa"),
     ("settee", "sofa"),
     ("television", "tv"),
+    ("telly", "tv"),
     ("tv screen", "tv"),
     ("television set", "tv"),
     ("tv set", "tv"),
@@ -134,12 +135,14 @@ const PHRASE_SYNONYMS: &[(&str, &str)] = &[
     ("lamp shade", "lamp"),
     ("laptop computer", "laptop"),
     ("wc", "toilet"),
+    ("rucksack", "backpack"),
 ];
 
 /// Single-word synonyms inside longer phrases ("leather couch" → "leather sofa").
 const WORD_SYNONYMS: &[(&str, &str)] = &[
     ("couch", "sofa"),
     ("television", "tv"),
+    ("telly", "tv"),
     ("refrigerator", "fridge"),
     ("trashcan", "trash can"),
     ("cupboard", "cabinet"),
@@ -242,6 +245,7 @@ mod tests {
     fn synonyms_and_plurals() {
         assert_eq!(normalize_phrase("The Couches"), "sofa");
         assert_eq!(normalize_phrase("television"), "tv");
+        assert_eq!(normalize_phrase("the telly"), "tv");
         assert_eq!(normalize_phrase("TV"), "tv");
         assert_eq!(normalize_phrase("refrigerator"), "fridge");
         assert_eq!(normalize_phrase("kitchen cabinets"), "kitchen cabinet");

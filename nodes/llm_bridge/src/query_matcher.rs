@@ -2,6 +2,9 @@
 //! query's embedding similarity against the map's instance embeddings, so a description no
 //! label names ("the thing to sit on") can still match, with clip_query's absolute threshold
 //! (a description that matches nothing stays unmatched: "no instance matches 'unicorn'").
+//! Places and room parts ("the kitchen", "the corner of the room") never reach furniture this
+//! way: clip_query's place rule compares them only with instances labelled so (a "wall"
+//! instance answers "the wall"); see docs/grounding_calibration.md.
 
 use std::collections::HashMap;
 
