@@ -32,23 +32,29 @@ fn sr3d_accuracy_floor() {
     );
     assert_eq!(results.len(), cases.len());
     println!("Sr3D {:.3} {:?}", summary.accuracy(), summary.groups);
-    // Measured 0.980 overall (closest 0.99, farthest 1.00, between 0.97); floors leave a margin.
+    // Measured 0.980 overall (480 of 490); the floor is 0.02 below. Per group, at most one
+    // answer fewer than measured (a group of 9 cannot hold a 0.02 margin).
     assert!(
-        summary.accuracy() >= 0.93,
+        summary.accuracy() >= 0.96,
         "Sr3D accuracy fell to {:.3}: {:?}",
         summary.accuracy(),
         summary.groups
     );
-    for (group, floor) in [
-        ("closest", 0.95),
-        ("farthest", 0.95),
-        ("between", 0.9),
-        ("supported-by", 0.9),
-        ("left", 0.85),
-        ("right", 0.85),
+    for (group, measured, total) in [
+        ("above", 22, 25),
+        ("below", 14, 15),
+        ("between", 56, 58),
+        ("closest", 165, 166),
+        ("farthest", 149, 149),
+        ("front", 13, 14),
+        ("left", 9, 9),
+        ("right", 17, 18),
+        ("supported-by", 17, 17),
+        ("supporting", 16, 17),
     ] {
-        let acc = summary.group_accuracy(group).unwrap_or(0.0);
-        assert!(acc >= floor, "Sr3D '{group}' accuracy {acc:.3} < {floor}");
+        let (correct, n) = summary.groups.get(group).copied().unwrap_or((0, 0));
+        assert_eq!(n, total, "Sr3D '{group}': {n} cases, expected {total}");
+        assert!(correct + 1 >= measured, "Sr3D '{group}': {correct} of {n} correct, measured {measured}");
     }
     // Every template parses: no parse errors at all.
     assert!(
@@ -70,12 +76,17 @@ fn nr3d_accuracy_floor() {
         &resolver,
     );
     println!("Nr3D {:.3} {:?}", summary.accuracy(), summary.groups);
-    // Free-form language: measured 0.516 (easy 0.66, hard 0.38); the floor only guards regressions.
+    // Free-form language: measured 0.524 (262 of 500; easy 160/240, hard 102/260), the same
+    // figure as the README; the floor is 0.02 below.
     assert!(
-        summary.accuracy() >= 0.46,
+        summary.accuracy() >= 0.504,
         "Nr3D accuracy fell to {:.3}",
         summary.accuracy()
     );
+    for (group, floor) in [("easy", 0.646), ("hard", 0.372)] {
+        let acc = summary.group_accuracy(group).unwrap_or(0.0);
+        assert!(acc >= floor, "Nr3D '{group}' accuracy {acc:.3} < {floor}");
+    }
 }
 
 #[test]

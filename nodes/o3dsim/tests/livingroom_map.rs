@@ -63,6 +63,10 @@ fn livingroom1_map_has_one_chair_and_one_tv() {
     let tvs = with_label(&info, "tv");
     assert_eq!(chairs.len(), 1, "exactly one chair instance:\n{build}");
     assert_eq!(tvs.len(), 1, "exactly one tv instance:\n{build}");
+    // Measured: 3 instances (chair, tv and a vase on the sideboard); a second chair or a tenth
+    // instance is a regression even while one chair and one tv exist.
+    let instances = info["instances"].as_array().map_or(0, Vec::len);
+    assert!(instances <= 4, "{instances} instances, at most 4 expected:\n{build}");
 
     // The chair: fused from most of the ~150 frames that detect it, a dense cloud, the size of a
     // lounge chair (each side 0.4..1.5 m, gravity-aligned box).
