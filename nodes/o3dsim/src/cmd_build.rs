@@ -33,6 +33,10 @@ pub struct BuildArgs {
     /// Print one line of statistics per frame.
     #[arg(long)]
     pub verbose: bool,
+    /// Print a JSON summary on stdout (instances, fusion statistics, the per-stage frame budget)
+    /// instead of the text summary.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Builds and saves a map, printing a summary.
@@ -48,7 +52,7 @@ pub fn run_build(a: BuildArgs) -> anyhow::Result<()> {
     let bar = indicatif::ProgressBar::new_spinner();
     bar.set_style(indicatif::ProgressStyle::with_template("{spinner} fusing frame {pos} {msg}").unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()));
     let t0 = std::time::Instant::now();
-    let (map, stats) = pipeline::build_map_from_bag(&a.bag, &cfg, |p| {
+    let (map, stats, times) = pipeline::build_map_from_bag(&a.bag, &cfg, |p| {
         let r = &p.report;
         bar.set_position(r.frame_index as u64 + 1);
         bar.set_message(format!("({} instances)", r.instances));
@@ -62,6 +66,29 @@ pub fn run_build(a: BuildArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     map.save_atomic_checked(&a.output, &[&a.bag]).with_context(|| format!("saving {}", a.output.display()))?;
     let size = std::fs::metadata(&a.output).map(|m| m.len()).unwrap_or(0);
+    let budget = times.per_frame_ms();
+    if a.json {
+        let summary = serde_json::json!({
+            "map": a.output.display().to_string(),
+            "bytes": size,
+            "frames": stats.frames,
+            "detections": stats.detections,
+            "instances": map.instances.iter().map(|i| serde_json::json!({
+                "id": i.id, "label": i.label, "points": i.points_m.len(), "detections": i.num_detections,
+                "centroid": i.centroid_m,
+            })).collect::<Vec<_>>(),
+            "wall_s": t0.elapsed().as_secs_f64(),
+            "stages_ms_per_frame": budget.iter().map(|(k, v)| (k.to_string(), serde_json::json!(v))).collect::<serde_json::Map<_, _>>(),
+            "stages_ms_total": times,
+            "fusion": {
+                "lift_ms": stats.lift_ms, "dbscan_ms": stats.dbscan_ms, "associate_ms": stats.associate_ms,
+                "refine_ms": stats.refine_ms, "scene_ms": stats.scene_ms, "free_space_ms": stats.free_space_ms,
+                "merged": stats.merged, "created": stats.created, "refine_merges": stats.refine_merges, "filtered": stats.filtered,
+            },
+        });
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+        return Ok(());
+    }
     println!(
         "{}: {} instances from {} frames ({} detections) in {:.1} s; fusion {:.1} ms/frame; {:.1} MiB",
         a.output.display(),
@@ -76,6 +103,9 @@ pub fn run_build(a: BuildArgs) -> anyhow::Result<()> {
         let c = inst.centroid_m;
         println!("  #{:<3} {:<16} {:>6} points {:>4} detections  at ({:.2}, {:.2}, {:.2})", inst.id, inst.label, inst.points_m.len(), inst.num_detections, c[0], c[1], c[2]);
     }
+    let total: f64 = budget.iter().map(|(_, v)| v).sum();
+    let rows: Vec<String> = budget.iter().filter(|(_, v)| *v >= 0.05).map(|(k, v)| format!("{k} {v:.1}")).collect();
+    println!("frame budget {total:.1} ms/frame: {}", rows.join(", "));
     Ok(())
 }
 

@@ -55,8 +55,63 @@ pub fn perceiver(path: &Path, ground_truth: bool) -> anyhow::Result<Perceiver> {
     Perceiver::from_params(params).context("loading the perception models")
 }
 
-/// Builds a map from a bag; `progress` is called after each fused frame.
-pub fn build_map_from_bag(bag_path: &Path, cfg: &BuildConfig, mut progress: impl FnMut(&Progress)) -> anyhow::Result<(Map, FusionStats)> {
+/// Where a map build's time went, summed over the fused frames (the frame budget): reading and
+/// decoding the bag into posed frames, each perception role, and fusion.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct StageTimes {
+    /// Frames perceived and fused.
+    pub frames: usize,
+    /// Reading the bag, decoding colour and depth, pairing and posing frames, ms.
+    pub read_decode_ms: f64,
+    /// Perception per role (detector mode; in ground-truth mode only `total_ms` and `text_ms`).
+    pub perception: perception::RoleTimings,
+    /// O3D-SIM fusion (lift + DBSCAN, association and merging, refinement, scene cloud, free space), ms.
+    pub fusion_ms: f64,
+    /// Wall time of the whole build, ms.
+    pub wall_ms: f64,
+}
+
+impl StageTimes {
+    /// The per-frame budget as `(stage, ms per frame)` rows, in pipeline order.
+    pub fn per_frame_ms(&self) -> Vec<(&'static str, f64)> {
+        let n = self.frames.max(1) as f64;
+        let p = &self.perception;
+        let rows = [
+            ("read + decode", self.read_decode_ms),
+            ("tagger", p.tagger_ms),
+            ("detector", p.detector_ms),
+            ("masks", p.segmenter_ms),
+            ("clip image", p.clip_image_ms),
+            ("dinov2", p.dinov2_ms),
+            ("text", p.text_ms),
+            ("perception other", (p.total_ms - p.tagger_ms - p.detector_ms - p.segmenter_ms - p.clip_image_ms - p.dinov2_ms - p.text_ms).max(0.0)),
+            ("fusion", self.fusion_ms),
+            ("setup + other", (self.wall_ms - self.read_decode_ms - p.total_ms - self.fusion_ms).max(0.0)),
+        ];
+        rows.into_iter().map(|(k, v)| (k, v / n)).collect()
+    }
+}
+
+/// An iterator adapter that adds the time spent in the inner `next` to a shared counter.
+struct Timed<'a, I> {
+    inner: I,
+    ms: &'a std::cell::Cell<f64>,
+}
+
+impl<I: Iterator> Iterator for Timed<'_, I> {
+    type Item = I::Item;
+    fn next(&mut self) -> Option<I::Item> {
+        let t0 = std::time::Instant::now();
+        let item = self.inner.next();
+        self.ms.set(self.ms.get() + t0.elapsed().as_secs_f64() * 1e3);
+        item
+    }
+}
+
+/// Builds a map from a bag; `progress` is called after each fused frame. Also says where the
+/// time went ([`StageTimes`]).
+pub fn build_map_from_bag(bag_path: &Path, cfg: &BuildConfig, mut progress: impl FnMut(&Progress)) -> anyhow::Result<(Map, FusionStats, StageTimes)> {
+    let wall = std::time::Instant::now();
     let bag = BagReader::open(bag_path)?;
     let labels = label_table(&bag)?;
     let ground_truth = cfg.ground_truth.unwrap_or(!labels.is_empty());
@@ -71,14 +126,31 @@ pub fn build_map_from_bag(bag_path: &Path, cfg: &BuildConfig, mut progress: impl
     let mut failures = 0usize;
     let sync = SyncConfig::default();
     let mut frame_iter = rgbd_ingest::frames_from_bag(&bag, &sync);
-    let frames = frame_iter.by_ref().take(cfg.max_frames.unwrap_or(usize::MAX));
+    let read_ms = std::cell::Cell::new(0.0);
+    let frames = Timed { inner: frame_iter.by_ref().take(cfg.max_frames.unwrap_or(usize::MAX)), ms: &read_ms };
+    let mut roles = perception::RoleTimings::default();
     let perceive = |f: &o3dsim_msgs::frame::PosedFrame| {
         let (w, h) = (f.intrinsics.width, f.intrinsics.height);
+        let t0 = std::time::Instant::now();
         let result = match (&f.instance_ids, ground_truth) {
             (Some(ids), true) => perceiver.perceive_ground_truth(ids, w, h, &labels),
             (None, true) => Ok(Vec::new()),
-            (_, false) => perceiver.perceive(&f.color_rgb8, w, h, Some(&f.depth_m)),
+            (_, false) => perceiver.perceive_timed(&f.color_rgb8, w, h, Some(&f.depth_m)).map(|(d, t)| {
+                roles.tagger_ms += t.tagger_ms;
+                roles.detector_ms += t.detector_ms;
+                roles.segmenter_ms += t.segmenter_ms;
+                roles.clip_image_ms += t.clip_image_ms;
+                roles.dinov2_ms += t.dinov2_ms;
+                roles.text_ms += t.text_ms;
+                d
+            }),
         };
+        let ms = t0.elapsed().as_secs_f64() * 1e3;
+        roles.total_ms += ms;
+        if ground_truth {
+            // Masks from the id image and the (cached) label embeddings.
+            roles.text_ms += ms;
+        }
         result.unwrap_or_else(|e| {
             failures += 1;
             tracing::warn!(stamp_ns = f.stamp_ns, "perception failed on a frame: {e}");
@@ -106,5 +178,12 @@ pub fn build_map_from_bag(bag_path: &Path, cfg: &BuildConfig, mut progress: impl
     if failures > 0 {
         tracing::warn!(failures, "frames whose perception failed were fused without detections");
     }
-    Ok((map, stats))
+    let times = StageTimes {
+        frames: stats.frames,
+        read_decode_ms: read_ms.get(),
+        perception: roles,
+        fusion_ms: stats.total_ms(),
+        wall_ms: wall.elapsed().as_secs_f64() * 1e3,
+    };
+    Ok((map, stats, times))
 }

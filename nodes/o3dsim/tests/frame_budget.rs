@@ -1,0 +1,39 @@
+//! `o3dsim map build --json` reports where each frame's time goes (issue 19): reading and
+//! decoding, each perception role, fusion, and the rest, per frame and in total. Checked for
+//! its accounting (the stages add up to the wall time), never for how fast they are.
+
+mod common;
+
+use common::*;
+use serde_json::Value;
+
+#[test]
+fn map_build_json_reports_the_per_stage_frame_budget() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let scene = dir.path().join("scene");
+    let s = scene.to_str().expect("utf-8");
+    o3dsim_ok(&["synth", "--seed", "7", "--frames", "12", "--width", "160", "--height", "120", "-o", s]);
+    let bag = scene.join("scene.mcap");
+    let map = dir.path().join("m.o3dsim");
+    let out = o3dsim_ok(&["map", "build", bag.to_str().expect("utf-8"), "-o", map.to_str().expect("utf-8"), "--json"]);
+    let v: Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("map build --json ({e}):\n{out}"));
+    assert_eq!(v["frames"], 12, "{out}");
+    assert!(v["instances"].as_array().is_some_and(|a| !a.is_empty()), "{out}");
+    let per_frame = v["stages_ms_per_frame"].as_object().expect("stages_ms_per_frame");
+    let names: Vec<&str> = per_frame.keys().map(String::as_str).collect();
+    for stage in ["read + decode", "detector", "masks", "text", "fusion", "setup + other"] {
+        assert!(names.contains(&stage), "no '{stage}' stage in {names:?}");
+    }
+    let ms: Vec<f64> = per_frame.values().map(|x| x.as_f64().expect("ms")).collect();
+    assert!(ms.iter().all(|m| m.is_finite() && *m >= 0.0), "{per_frame:?}");
+    // Ground-truth mode: no detector ran, the text stage (masks from ids + label embeddings) did.
+    assert_eq!(per_frame["detector"], 0.0, "{out}");
+    assert!(per_frame["text"].as_f64().unwrap_or(0.0) > 0.0, "{out}");
+    // The stages are the wall time, split.
+    let total = &v["stages_ms_total"];
+    let wall_ms = total["wall_ms"].as_f64().expect("wall_ms");
+    let sum_ms: f64 = ms.iter().sum::<f64>() * 12.0;
+    assert!((sum_ms - wall_ms).abs() <= 1e-6 * wall_ms.max(1.0) + 1e-3, "stages sum to {sum_ms} ms, wall {wall_ms} ms");
+    assert!(total["fusion_ms"].as_f64().unwrap_or(0.0) > 0.0, "{out}");
+    assert!(total["read_decode_ms"].as_f64().unwrap_or(0.0) > 0.0, "{out}");
+}
