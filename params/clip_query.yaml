@@ -4,7 +4,7 @@ clip_query:
   ros__parameters:
     map_path: ""                   # [path] .o3dsim map whose instances are ranked (read once at start)
     frame_id: map                  # [frame] frame of the published QueryResult
-    service_mapping: enhanced      # [enhanced|cyclone|basic] request/reply wire mapping of /o3dsim/query
+    service_mapping: auto          # [auto|enhanced|cyclone|basic] request/reply wire mapping of /o3dsim/query (auto: from RMW_IMPLEMENTATION, cyclonedds -> cyclone, else enhanced)
     embedding_space: auto          # [auto|clip|text|lexical] auto = clip if the map has CLIP image embeddings and a CLIP text tower is configured, else text
     clip_text_model_path: ""       # [path] CLIP text tower ONNX (empty = no clip space)
     minilm_model_dir: ""           # [path] MiniLM folder for the text space (empty = $O3DSIM_HOME/minilm)

@@ -10,7 +10,7 @@ o3dsim_launch:
     max_restarts: 3           # then the node's on_exhausted (default stop) ends the launch, exit status 1
     stop_timeout_s: 5.0
   nodes:
-    - name: map_server        # map as latched PointCloud2 / MarkerArray / InstanceArray / OccupancyGrid (RViz, Foxglove, Nav2)
+    - name: o3dsim_map_server # map as latched PointCloud2 / MarkerArray / InstanceArray / OccupancyGrid on /o3dsim/map (RViz, Foxglove, Nav2)
       executable: map_server
       params_file: map_server.yaml
       parameters: {map_path: ../bags/demo/demo.o3dsim}

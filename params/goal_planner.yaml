@@ -7,7 +7,7 @@ goal_planner:
     nav2_distro: jazzy             # [jazzy|humble] NavigateToPose result layout
     nav2_action: navigate_to_pose  # [name] action name (relative names resolve in the node's namespace)
     minilm_model_dir: ""           # [path] MiniLM folder for phrase ranking (empty = $O3DSIM_HOME/minilm)
-    service_mapping: enhanced      # [enhanced|cyclone|basic] request/reply wire mapping of the action's services
+    service_mapping: auto          # [auto|enhanced|cyclone|basic] request/reply wire mapping of the action's services (auto: from RMW_IMPLEMENTATION, cyclonedds -> cyclone, else enhanced)
     map_frame: map                 # [frame] frame of the grid and of the goals sent to Nav2
     robot_frame: base_link         # [frame] robot pose is looked up as TF map -> robot_frame
     use_tf_start: true             # [bool] take the start from TF; false = always use start_pose

@@ -7,7 +7,7 @@ llm_bridge:
     nav2_distro: jazzy              # jazzy | humble: NavigateToPose result layout
     nav2_action: navigate_to_pose   # action name (relative names resolve in the node's namespace)
     nav2_server_timeout_s: 5.0      # [s] no goal response in this long = no Nav2 server, the step fails
-    service_mapping: enhanced       # enhanced (rmw_fastrtps/cyclonedds ROS 2) | cyclone | basic: request/reply wire mapping
+    service_mapping: auto           # auto (from RMW_IMPLEMENTATION: rmw_cyclonedds_cpp -> cyclone, fastrtps/unset -> enhanced) | enhanced | cyclone | basic: request/reply wire mapping
     map_frame: map                  # [frame] frame of the goals (REP 105)
     robot_frame: base_link          # [frame] robot pose = TF map -> robot_frame, for egocentric words and the BFS start
     start_pose: [0.0, 0.0, 0.0]     # [m, m, rad] robot pose when TF has none (or use_tf_start is false)

@@ -12,7 +12,7 @@ map_builder:
     ground_truth: false          # detections from /semantic/instance_ids + /semantic/labels (simulators) instead of the networks
     save_every_frames: 100       # also save every N fused frames (0 = never)
     publish_every_frames: 10     # hand the map to map_server on /o3dsim/map_update every N fused frames (0 = on save requests only)
-    service_mapping: enhanced    # ~/save_map request/reply wire mapping: enhanced (rmw_fastrtps, rmw_cyclonedds), cyclone or basic
+    service_mapping: auto        # ~/save_map request/reply wire mapping: auto (from RMW_IMPLEMENTATION: rmw_cyclonedds_cpp -> cyclone, fastrtps/unset -> enhanced), enhanced, cyclone or basic
     label_wait_frames: 300       # ground truth: frames held until /semantic/labels arrives (oldest dropped beyond this)
     # The fusion:
     voxel_size_m: 0.025          # voxel size of instance clouds, m (paper: 0.025)

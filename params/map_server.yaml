@@ -1,8 +1,12 @@
 # map_server: serves an .o3dsim map as PointCloud2, MarkerArray, InstanceArray and OccupancyGrid.
 # Defaults match map_server::MapServerParams (grid: same keys as goal_planner.yaml).
-map_server:
+# The ROS node is o3dsim_map_server (not Nav2's map_server, whose /map_server/load_map would
+# clash): its service is /o3dsim_map_server/load_map and the grid is on /o3dsim/map (remap with
+# `-r /o3dsim/map:=/map`, or `remappings: {/o3dsim/map: /map}` in a launch file, to feed /map
+# when no SLAM or Nav2 map server publishes there).
+o3dsim_map_server:
   ros__parameters:
-    service_mapping: enhanced      # [enhanced|cyclone|basic] request/reply wire mapping of ~/load_map (enhanced = rmw_fastrtps/rmw_cyclonedds)
+    service_mapping: auto          # [auto|enhanced|cyclone|basic] request/reply wire mapping of ~/load_map (auto: from RMW_IMPLEMENTATION, rmw_cyclonedds_cpp -> cyclone, else enhanced)
     map_path: ""                   # [path] .o3dsim file to load at start (reloaded on request; a corrupt file keeps the old map)
     maps_dir: ""                   # [path] the only folder ~/load_map may name files in ("" = folder of map_path, else the working dir)
     max_map_bytes: 1073741824      # [bytes] largest map file a load request reads (a wrong name cannot exhaust memory)

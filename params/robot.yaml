@@ -23,10 +23,11 @@ o3dsim_launch:
       executable: map_builder
       params_file: map_builder.yaml
       enabled: false
-    - name: map_server
+    - name: o3dsim_map_server # not Nav2's map_server: service /o3dsim_map_server/load_map, grid on /o3dsim/map
       executable: map_server
       params_file: map_server.yaml
       parameters: {map_path: ../maps/map.o3dsim}
+      # remappings: {/o3dsim/map: /map}   # feed /map only when no SLAM / Nav2 map server publishes it
     - name: clip_query
       executable: clip_query
       params_file: clip_query.yaml

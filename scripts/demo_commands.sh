@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Part of ./scripts/demo.sh, run inside ../shared/tools/netns-lo: starts the query-side nodes
-# (params/demo.yaml: map_server, clip_query, llm_bridge) as separate processes, sends the demo's
+# (params/demo.yaml: o3dsim_map_server, clip_query, llm_bridge) as separate processes, sends the demo's
 # commands over DDS with `o3dsim command`, prints each outcome and the goals heard on
 # /goal_pose, draws them on the map, then stops the nodes.
 # usage: scripts/demo_commands.sh BIN_DIR OUT_PNG COMMAND...
@@ -25,7 +25,7 @@ trap - EXIT
 # any ERROR (a clean stop has none).
 errors=$(grep -c " ERROR " "$log" || true)
 echo "-- node logs: $(wc -l <"$log") lines, $errors ERROR; the nodes' start-up lines: --"
-grep -E "\[ *(llm_bridge|map_server|clip_query)\].*( ready | map loaded )" "$log" \
+grep -E "\[ *(llm_bridge|o3dsim_map_server|clip_query)\].*( ready | map loaded )" "$log" \
   | sed -e 's/\x1b\[[0-9;]*m//g' | head -20 || true
 grep " ERROR " "$log" | sed -e 's/\x1b\[[0-9;]*m//g' | head -20 || true
 [[ $status -eq 0 ]] || { echo "node log: $log" >&2; exit "$status"; }

@@ -164,7 +164,7 @@ fn main() -> anyhow::Result<()> {
         serde_yaml::from_value(ctx.params().nested()).context("clip_query parameters (params/clip_query.yaml)")?;
     let map_path: String = ctx.param("map_path", String::new())?;
     let frame_id: String = ctx.param("frame_id", "map".to_string())?;
-    let mapping = o3dsim_kit::node::service_mapping(&ctx.param("service_mapping", "enhanced".to_string())?)?;
+    let mapping = ctx.service_mapping()?;
     // The served map (map_server's /o3dsim/map_snapshot), or a file given in map_path until
     // map_server serves one.
     let mut cache = EncoderCache::default();

@@ -157,7 +157,7 @@ fn main() -> anyhow::Result<()> {
     let nav2_distro: String = ctx.param("nav2_distro", "jazzy".to_string())?;
     let nav2_action: String = ctx.param("nav2_action", "navigate_to_pose".to_string())?;
     let minilm_dir: String = ctx.param("minilm_model_dir", String::new())?;
-    let mapping = o3dsim_kit::node::service_mapping(&ctx.param("service_mapping", "enhanced".to_string())?)?;
+    let mapping = ctx.service_mapping()?;
     let (use_topic, use_action) = match nav2_mode.as_str() {
         "topic" => (true, false),
         "action" => (false, true),

@@ -22,7 +22,7 @@ use std::time::{Duration, Instant};
 
 use o3dsim_msgs::RosMessage;
 use ros2_client::qos::QosProfile;
-use ros2_client::{Context, ContextOptions, MessageTypeName, Name, NodeName, NodeOptions};
+use ros2_client::{Context, MessageTypeName, Name, NodeName, NodeOptions};
 
 use crate::params::{normalize_namespace, remap_name, ParamError, Params, RosArgs};
 
@@ -55,7 +55,7 @@ pub enum NodeError {
     #[error("nav2_distro {0:?} is not jazzy or humble")]
     Nav2Distro(String),
     /// The `service_mapping` parameter names no mapping.
-    #[error("service_mapping {0:?} is not enhanced, cyclone or basic")]
+    #[error("service_mapping {0:?} is not auto, enhanced, cyclone or basic")]
     ServiceMapping(String),
     /// DDS refused to create the participant, node, topic, publisher or subscription.
     #[error("DDS {what}: {message}")]
@@ -162,6 +162,161 @@ pub fn service_mapping(name: &str) -> Result<ros2_client::ServiceMapping, NodeEr
         "basic" => Ok(ros2_client::ServiceMapping::Basic),
         other => Err(NodeError::ServiceMapping(other.to_string())),
     }
+}
+
+/// The request/reply mapping a node uses, where it came from, and what to warn about.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct MappingChoice {
+    /// The mapping for the node's services and actions.
+    pub mapping: ros2_client::ServiceMapping,
+    /// Why: `service_mapping parameter`, `RMW_IMPLEMENTATION=...` or `default`.
+    pub source: String,
+    /// A warning to log: the `RMW_IMPLEMENTATION` names an rmw whose mapping is not known here.
+    pub warning: Option<String>,
+}
+
+/// Decides the request/reply mapping from the `service_mapping` parameter (`param`; `None`, empty
+/// or `auto` = not set) and the `RMW_IMPLEMENTATION` value (`rmw`, passed in, not read here).
+/// An explicit parameter wins; else `rmw_cyclonedds_cpp` gives `cyclone`, `rmw_fastrtps_cpp` and
+/// `rmw_fastrtps_dynamic_cpp` give `enhanced`, any other rmw gives `enhanced` with a warning
+/// naming it, and no (or an empty) `RMW_IMPLEMENTATION` gives `enhanced` (Jazzy's default rmw is
+/// Fast DDS). An unknown parameter value is an error.
+pub fn decide_service_mapping(param: Option<&str>, rmw: Option<&str>) -> Result<MappingChoice, NodeError> {
+    let choice = |mapping, source: String, warning| Ok(MappingChoice { mapping, source, warning });
+    if let Some(p) = param.map(str::trim).filter(|p| !p.is_empty() && *p != "auto") {
+        return choice(service_mapping(p)?, "service_mapping parameter".into(), None);
+    }
+    let Some(rmw) = rmw.map(str::trim).filter(|r| !r.is_empty()) else {
+        return choice(ros2_client::ServiceMapping::Enhanced, "default".into(), None);
+    };
+    let source = format!("RMW_IMPLEMENTATION={rmw}");
+    match rmw {
+        "rmw_cyclonedds_cpp" => choice(ros2_client::ServiceMapping::Cyclone, source, None),
+        "rmw_fastrtps_cpp" | "rmw_fastrtps_dynamic_cpp" => choice(ros2_client::ServiceMapping::Enhanced, source, None),
+        other => {
+            let warning = format!(
+                "RMW_IMPLEMENTATION={other:?} has no known request/reply mapping here; using enhanced \
+                 (set the service_mapping parameter to enhanced, cyclone or basic to choose)"
+            );
+            choice(ros2_client::ServiceMapping::Enhanced, source, Some(warning))
+        }
+    }
+}
+
+/// How far automatic DDS discovery reaches: Jazzy's `ROS_AUTOMATIC_DISCOVERY_RANGE`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DiscoveryRange {
+    /// `OFF`: announce nothing and advertise no address.
+    Off,
+    /// `LOCALHOST`: this machine only (loopback).
+    Localhost,
+    /// `SUBNET` (Jazzy's default): multicast on every interface.
+    Subnet,
+    /// `SYSTEM_DEFAULT`: the middleware's default, for RustDDS the same as `SUBNET`.
+    SystemDefault,
+}
+
+/// The discovery variables of a node's environment, as values (see [`DiscoveryEnv::from_env`]).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct DiscoveryEnv {
+    /// `ROS_AUTOMATIC_DISCOVERY_RANGE`.
+    pub automatic_discovery_range: Option<String>,
+    /// `ROS_STATIC_PEERS` (`;`-separated hosts).
+    pub static_peers: Option<String>,
+    /// `ROS_LOCALHOST_ONLY` (deprecated in Jazzy; `1` still means localhost).
+    pub localhost_only: Option<String>,
+}
+
+impl DiscoveryEnv {
+    /// Reads the three variables from the process environment.
+    pub fn from_env() -> DiscoveryEnv {
+        let var = |k: &str| std::env::var(k).ok();
+        DiscoveryEnv {
+            automatic_discovery_range: var("ROS_AUTOMATIC_DISCOVERY_RANGE"),
+            static_peers: var("ROS_STATIC_PEERS"),
+            localhost_only: var("ROS_LOCALHOST_ONLY"),
+        }
+    }
+}
+
+/// What the DDS participant is built with, decided by [`decide_discovery`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DiscoveryPlan {
+    /// The range in effect.
+    pub range: DiscoveryRange,
+    /// RustDDS `with_only_networks`: the interface addresses used for multicast and advertised
+    /// as locators (`None` = every interface, `Some(empty)` = none).
+    pub only_networks: Option<Vec<std::net::IpAddr>>,
+    /// RustDDS `same_host_loopback`: also announce to the well-known SPDP ports on 127.0.0.1.
+    pub same_host_loopback: bool,
+    /// The `ROS_STATIC_PEERS` entries (not honoured: RustDDS 0.15 has no initial-peers option).
+    pub static_peers: Vec<String>,
+    /// What to log as warnings (invalid values, what is not honoured).
+    pub warnings: Vec<String>,
+}
+
+/// Decides the participant's discovery settings from the Jazzy variables, as far as RustDDS
+/// 0.15's `DomainParticipantBuilder` allows (`with_only_networks`, `same_host_loopback`; it has
+/// no initial-peers list). As rcl does: the values are case-sensitive, unset or empty means
+/// `SUBNET`, an invalid value means `LOCALHOST` (with a warning), and `ROS_LOCALHOST_ONLY=1`
+/// wins over both variables (with a deprecation warning).
+pub fn decide_discovery(env: &DiscoveryEnv) -> DiscoveryPlan {
+    let mut warnings = Vec::new();
+    let static_peers: Vec<String> = env
+        .static_peers
+        .as_deref()
+        .unwrap_or("")
+        .split(';')
+        .filter(|p| !p.trim().is_empty())
+        .map(|p| p.trim().to_string())
+        .collect();
+    let localhost_only = env.localhost_only.as_deref().map(str::trim) == Some("1");
+    let range = if localhost_only {
+        warnings.push(
+            "ROS_LOCALHOST_ONLY is deprecated but still honoured: discovery range LOCALHOST; \
+             ROS_AUTOMATIC_DISCOVERY_RANGE and ROS_STATIC_PEERS are ignored"
+                .to_string(),
+        );
+        DiscoveryRange::Localhost
+    } else {
+        match env.automatic_discovery_range.as_deref().unwrap_or("") {
+            "" | "SUBNET" => DiscoveryRange::Subnet,
+            "SYSTEM_DEFAULT" => DiscoveryRange::SystemDefault,
+            "LOCALHOST" => DiscoveryRange::Localhost,
+            "OFF" => DiscoveryRange::Off,
+            other => {
+                warnings.push(format!(
+                    "invalid ROS_AUTOMATIC_DISCOVERY_RANGE={other:?} (OFF, LOCALHOST, SUBNET or SYSTEM_DEFAULT), assuming LOCALHOST"
+                ));
+                DiscoveryRange::Localhost
+            }
+        }
+    };
+    if !static_peers.is_empty() && !localhost_only {
+        let reach = match range {
+            DiscoveryRange::Subnet | DiscoveryRange::SystemDefault => "they are found only if multicast reaches them",
+            DiscoveryRange::Localhost | DiscoveryRange::Off => "they will not be discovered",
+        };
+        warnings.push(format!(
+            "ROS_STATIC_PEERS={:?} is not honoured (RustDDS 0.15 has no initial-peers option): {reach}",
+            static_peers.join(";")
+        ));
+    }
+    let (only_networks, same_host_loopback) = match range {
+        DiscoveryRange::Subnet | DiscoveryRange::SystemDefault => (None, true),
+        DiscoveryRange::Localhost => (Some(vec![std::net::IpAddr::V4(std::net::Ipv4Addr::LOCALHOST)]), true),
+        DiscoveryRange::Off => (Some(Vec::new()), false),
+    };
+    DiscoveryPlan { range, only_networks, same_host_loopback, static_peers, warnings }
+}
+
+/// A DDS participant on `domain_id` built as `plan` says.
+fn build_participant(domain_id: u16, plan: &DiscoveryPlan) -> Result<rustdds::DomainParticipant, NodeError> {
+    let mut builder = rustdds::DomainParticipantBuilder::new(domain_id).same_host_loopback(plan.same_host_loopback);
+    if let Some(nets) = &plan.only_networks {
+        builder = builder.with_only_networks(nets.iter().copied());
+    }
+    builder.build().map_err(dds("participant"))
 }
 
 /// The `ROS_DOMAIN_ID` from the environment (0 when unset or empty).
@@ -276,12 +431,16 @@ impl NodeCtx {
         let namespace = normalize_namespace(args.namespace.as_deref().unwrap_or("/"));
         let params = Params::load(&args, &namespace, &name)?;
         let domain_id = domain_id_from_env()?;
-        let context = Context::with_options(ContextOptions::new().domain_id(domain_id)).map_err(dds("participant"))?;
+        let discovery = decide_discovery(&DiscoveryEnv::from_env());
+        for w in &discovery.warnings {
+            tracing::warn!("{w}");
+        }
+        let context = Context::from_domain_participant(build_participant(domain_id, &discovery)?).map_err(dds("context"))?;
         let node_name =
             NodeName::new(&namespace, &name).map_err(|e| NodeError::Name { name: format!("{namespace}/{name}"), why: format!("{e:?}") })?;
         let mut node = context.new_node(node_name, NodeOptions::new().enable_rosout(true)).map_err(dds("node"))?;
         let spinner = SpinnerThread::start(&mut node);
-        tracing::info!(node = %format!("{}/{}", namespace.trim_end_matches('/'), name), domain_id, "node started");
+        tracing::info!(node = %format!("{}/{}", namespace.trim_end_matches('/'), name), domain_id, discovery = ?discovery.range, "node started");
         let shutdown = Shutdown::install();
         Ok(NodeCtx { name, namespace, args, params, node, _spinner: spinner, context, shutdown, domain_id })
     }
@@ -316,6 +475,20 @@ impl NodeCtx {
         let v = self.params.get(name, default)?;
         tracing::debug!(param = name, value = %serde_json::to_string(&v).unwrap_or_default(), "parameter");
         Ok(v)
+    }
+
+    /// The request/reply mapping of this node's services and actions
+    /// ([`decide_service_mapping`] of the `service_mapping` parameter and `RMW_IMPLEMENTATION`);
+    /// logs the choice, and a warning for an rmw it does not know.
+    pub fn service_mapping(&self) -> Result<ros2_client::ServiceMapping, NodeError> {
+        let param: Option<String> = self.param("service_mapping", None)?;
+        let rmw = std::env::var("RMW_IMPLEMENTATION").ok();
+        let choice = decide_service_mapping(param.as_deref(), rmw.as_deref())?;
+        if let Some(w) = &choice.warning {
+            tracing::warn!("{w}");
+        }
+        tracing::info!(mapping = ?choice.mapping, source = %choice.source, "request/reply mapping");
+        Ok(choice.mapping)
     }
 
     /// The fully qualified topic name after namespace expansion and `-r` remapping.
@@ -366,5 +539,83 @@ impl Drop for NodeCtx {
         // The node, spinner and participant are stopped by the fields' drops, in field order
         // (see the struct). Not `stop_spinner()` here: the node's Drop sends the stop too.
         tracing::info!(node = %self.name, "node stopping");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ros2_client::ServiceMapping::{Basic, Cyclone, Enhanced};
+
+    #[test]
+    fn service_mapping_follows_rmw_implementation_unless_the_parameter_says() {
+        let m = |param, rmw| decide_service_mapping(param, rmw).unwrap();
+        // The rmw's own mapping.
+        assert_eq!(m(None, Some("rmw_cyclonedds_cpp")).mapping, Cyclone);
+        assert_eq!(m(None, Some("rmw_fastrtps_cpp")).mapping, Enhanced);
+        assert_eq!(m(None, Some("rmw_fastrtps_dynamic_cpp")).mapping, Enhanced);
+        assert_eq!(m(Some("auto"), Some(" rmw_cyclonedds_cpp ")).mapping, Cyclone);
+        assert_eq!(m(Some(""), Some("rmw_cyclonedds_cpp")).source, "RMW_IMPLEMENTATION=rmw_cyclonedds_cpp");
+        for known in ["rmw_cyclonedds_cpp", "rmw_fastrtps_cpp", "rmw_fastrtps_dynamic_cpp"] {
+            assert_eq!(m(None, Some(known)).warning, None, "{known}");
+        }
+        // Unset or empty: Jazzy's default, Fast DDS.
+        let d = m(None, None);
+        assert_eq!((d.mapping, d.source.as_str(), d.warning.is_none()), (Enhanced, "default", true));
+        assert_eq!(m(None, Some("")).mapping, Enhanced);
+        // Another rmw: enhanced, with a warning that names it.
+        let other = m(None, Some("rmw_connextdds"));
+        assert_eq!(other.mapping, Enhanced);
+        assert!(other.warning.as_deref().is_some_and(|w| w.contains("rmw_connextdds")), "{other:?}");
+        // An explicit parameter wins over the environment, and is checked.
+        assert_eq!(m(Some("enhanced"), Some("rmw_cyclonedds_cpp")).mapping, Enhanced);
+        assert_eq!(m(Some("basic"), Some("rmw_fastrtps_cpp")).mapping, Basic);
+        let p = m(Some("cyclone"), Some("rmw_zenoh_cpp"));
+        assert_eq!((p.mapping, p.source.as_str(), p.warning), (Cyclone, "service_mapping parameter", None));
+        assert!(matches!(decide_service_mapping(Some("fast"), None), Err(NodeError::ServiceMapping(v)) if v == "fast"));
+    }
+
+    fn env(range: Option<&str>, peers: Option<&str>, localhost_only: Option<&str>) -> DiscoveryEnv {
+        DiscoveryEnv {
+            automatic_discovery_range: range.map(String::from),
+            static_peers: peers.map(String::from),
+            localhost_only: localhost_only.map(String::from),
+        }
+    }
+
+    #[test]
+    fn discovery_follows_the_jazzy_variables_as_far_as_rustdds_allows() {
+        use std::net::{IpAddr, Ipv4Addr};
+        let lo = Some(vec![IpAddr::V4(Ipv4Addr::LOCALHOST)]);
+        // Unset, empty, SUBNET, SYSTEM_DEFAULT: RustDDS's defaults (every interface).
+        for r in [None, Some(""), Some("SUBNET"), Some("SYSTEM_DEFAULT")] {
+            let p = decide_discovery(&env(r, None, None));
+            assert_eq!((p.only_networks.clone(), p.same_host_loopback, p.warnings.len()), (None, true, 0), "{r:?}");
+        }
+        assert_eq!(decide_discovery(&env(None, None, None)).range, DiscoveryRange::Subnet);
+        assert_eq!(decide_discovery(&env(Some("SYSTEM_DEFAULT"), None, None)).range, DiscoveryRange::SystemDefault);
+        // LOCALHOST: loopback only, same-host SPDP on.
+        let p = decide_discovery(&env(Some("LOCALHOST"), None, None));
+        assert_eq!((p.range, p.only_networks, p.same_host_loopback), (DiscoveryRange::Localhost, lo.clone(), true));
+        // OFF: no interface, no same-host announcements.
+        let p = decide_discovery(&env(Some("OFF"), None, None));
+        assert_eq!((p.range, p.only_networks, p.same_host_loopback), (DiscoveryRange::Off, Some(vec![]), false));
+        // Case-sensitive as in rcl: anything else is LOCALHOST, with a warning naming it.
+        let p = decide_discovery(&env(Some("localhost"), None, None));
+        assert_eq!((p.range, p.only_networks.clone()), (DiscoveryRange::Localhost, lo.clone()));
+        assert!(p.warnings.iter().any(|w| w.contains("\"localhost\"")), "{:?}", p.warnings);
+        // ROS_STATIC_PEERS: parsed as rcl does, not honoured, said so.
+        let p = decide_discovery(&env(Some("LOCALHOST"), Some(";192.168.1.5;; robot2.local ;"), None));
+        assert_eq!(p.static_peers, vec!["192.168.1.5", "robot2.local"]);
+        assert_eq!(p.only_networks, lo.clone(), "static peers change nothing");
+        assert!(p.warnings.iter().any(|w| w.contains("192.168.1.5;robot2.local") && w.contains("not be discovered")), "{:?}", p.warnings);
+        let p = decide_discovery(&env(None, Some("10.0.0.2"), None));
+        assert!(p.warnings.iter().any(|w| w.contains("multicast reaches them")), "{:?}", p.warnings);
+        assert!(decide_discovery(&env(None, Some(" ; "), None)).warnings.is_empty());
+        // ROS_LOCALHOST_ONLY=1 wins over both, with a deprecation warning; 0 changes nothing.
+        let p = decide_discovery(&env(Some("SUBNET"), Some("10.0.0.2"), Some("1")));
+        assert_eq!((p.range, p.only_networks), (DiscoveryRange::Localhost, lo));
+        assert!(p.warnings.len() == 1 && p.warnings[0].contains("deprecated"), "{:?}", p.warnings);
+        assert_eq!(decide_discovery(&env(Some("OFF"), None, Some("0"))).range, DiscoveryRange::Off);
     }
 }

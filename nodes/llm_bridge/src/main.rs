@@ -333,7 +333,7 @@ fn main() -> anyhow::Result<()> {
     let use_tf: bool = ctx.param("use_tf_start", true)?;
     let query_space: String = ctx.param("query_space", "auto".to_string())?;
     let minilm_dir: String = ctx.param("minilm_model_dir", String::new())?;
-    let mapping = o3dsim_kit::node::service_mapping(&ctx.param("service_mapping", "enhanced".to_string())?)?;
+    let mapping = ctx.service_mapping()?;
     let (use_topic, use_action) = match nav2_mode.as_str() {
         "topic" => (true, false),
         "action" => (false, true),

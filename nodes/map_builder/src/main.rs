@@ -53,7 +53,7 @@ struct NodeParams {
     /// on save requests and at the end).
     publish_every_frames: u64,
     /// Request/reply wire mapping of `~/save_map`.
-    service_mapping: String,
+    service_mapping: ros2_client::ServiceMapping,
     /// Ground-truth mode: frames held (oldest dropped beyond this) until the label table arrives.
     label_wait_frames: usize,
 }
@@ -69,7 +69,7 @@ impl NodeParams {
             ground_truth: ctx.param("ground_truth", false)?,
             save_every_frames: ctx.param("save_every_frames", 100u64)?,
             publish_every_frames: ctx.param("publish_every_frames", 10u64)?,
-            service_mapping: ctx.param("service_mapping", "enhanced".to_string())?,
+            service_mapping: ctx.service_mapping()?,
             label_wait_frames: ctx.param("label_wait_frames", 300usize)?,
         })
     }
@@ -198,7 +198,7 @@ fn main() -> anyhow::Result<()> {
             Err(e) => tracing::warn!("map update not encoded: {e}"),
         }
     };
-    let mapping = o3dsim_kit::node::service_mapping(&np.service_mapping)?;
+    let mapping = np.service_mapping;
     let service_name = ctx.resolve_topic("~/save_map");
     let name = Name::parse(&service_name).map_err(|e| anyhow::anyhow!("service name {service_name}: {e:?}"))?;
     let server = ctx

@@ -20,6 +20,18 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 use tracing::{info, warn};
 
+/// The ROS node name the map server runs under unless `-r __node:=` renames it. Not `map_server`:
+/// that is Nav2's map server, whose `/map_server/load_map` (`nav2_msgs/srv/LoadMap`) would clash
+/// with ours (`o3dsim_msgs/srv/LoadMap`). Also the key of its entry in `params/map_server.yaml`.
+pub const NODE_NAME: &str = "o3dsim_map_server";
+
+/// Where the occupancy grid is published by default. Not `/map`, which SLAM or Nav2's map server
+/// own on a robot; `-r /o3dsim/map:=/map` puts it there when nothing else publishes one.
+pub const GRID_TOPIC: &str = "/o3dsim/map";
+
+/// The reload service, relative to the node (`/o3dsim_map_server/load_map` by default).
+pub const LOAD_MAP_SERVICE: &str = "~/load_map";
+
 /// Why a map could not be (re)loaded; the previously served map stays in place.
 #[derive(Debug, Error)]
 pub enum MapServerError {
@@ -575,7 +587,13 @@ mod tests {
     #[test]
     fn params_yaml_matches_defaults() {
         let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../params/map_server.yaml")).unwrap();
-        assert_eq!(MapServerParams::from_ros_yaml(&text, "map_server").unwrap(), MapServerParams::default());
+        assert_eq!(MapServerParams::from_ros_yaml(&text, NODE_NAME).unwrap(), MapServerParams::default());
+        // The file's entry is the node's (an entry under another name would be ignored, and this
+        // comparison with the defaults would pass without reading anything).
+        let doc: serde_yaml::Value = serde_yaml::from_str(&text).unwrap();
+        let entry = doc.get(NODE_NAME).and_then(|n| n.get("ros__parameters")).expect("an o3dsim_map_server entry");
+        assert!(entry.get("grid").is_some() && entry.get("markers").is_some(), "{entry:?}");
+        assert!(doc.get("map_server").is_none(), "Nav2's node name: its entry would not apply to ours");
     }
 
     #[test]

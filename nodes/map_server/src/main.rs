@@ -1,4 +1,5 @@
-//! `map_server` node: serves an `.o3dsim` map on latched (transient-local) topics and reloads it
+//! `map_server` executable, ROS node `o3dsim_map_server` ([`map_server::NODE_NAME`], not Nav2's
+//! `map_server`): serves an `.o3dsim` map on latched (transient-local) topics and reloads it
 //! on request.
 //!
 //! | kind    | name                        | type                              |
@@ -6,11 +7,12 @@
 //! | pub     | `/o3dsim/scene_cloud`       | `sensor_msgs/msg/PointCloud2`     |
 //! | pub     | `/o3dsim/instance_markers`  | `visualization_msgs/msg/MarkerArray` (DELETEALL first) |
 //! | pub     | `/o3dsim/instances`         | `o3dsim_msgs/msg/InstanceArray`   |
-//! | pub     | `/map`                      | `nav_msgs/msg/OccupancyGrid`      |
-//! | service | `~/load_map`                | `o3dsim_msgs/srv/LoadMap` (empty path = reload) |
+//! | pub     | `/o3dsim/map`               | `nav_msgs/msg/OccupancyGrid` (`-r /o3dsim/map:=/map` to put it on `/map`) |
+//! | service | `~/load_map` = `/o3dsim_map_server/load_map` | `o3dsim_msgs/srv/LoadMap` (empty path = reload) |
 //!
-//! Parameters: `params/map_server.yaml` (`map_path`, `frame_id`, `publish_inflated_grid`,
-//! `markers.*`, `grid.*`) plus `service_mapping` (`enhanced` default, `cyclone`, `basic`).
+//! Parameters: `params/map_server.yaml`, entry `o3dsim_map_server` (`map_path`, `frame_id`, `publish_inflated_grid`,
+//! `markers.*`, `grid.*`) plus `service_mapping` (`auto`: from `RMW_IMPLEMENTATION`; `enhanced`,
+//! `cyclone`, `basic`).
 //! A map that fails to load (missing, truncated, corrupt) is rejected with the reason and the
 //! previous map keeps being served.
 //!
@@ -60,7 +62,7 @@ impl MapPublishers {
         report("map_snapshot", self.snapshot.publish(m.snapshot.clone()).map_err(|e| format!("{e:?}")));
         match &m.grid {
             Some(g) => report("map", self.grid.publish(g.clone()).map_err(|e| format!("{e:?}"))),
-            None => warn!(reason = served.grid_error.as_deref().unwrap_or("?"), "no occupancy grid for this map; /map not updated"),
+            None => warn!(reason = served.grid_error.as_deref().unwrap_or("?"), "no occupancy grid for this map; grid topic not updated"),
         }
         info!(
             path = %served.path.display(),
@@ -76,21 +78,21 @@ impl MapPublishers {
 
 fn main() -> anyhow::Result<()> {
     o3dsim_kit::logging::init("info");
-    let (mut ctx, _rest) = NodeCtx::from_env("map_server")?;
+    let (mut ctx, _rest) = NodeCtx::from_env(map_server::NODE_NAME)?;
     let params: MapServerParams =
         serde_yaml::from_value(ctx.params().nested()).context("map_server parameters (params/map_server.yaml)")?;
-    let mapping = o3dsim_kit::node::service_mapping(&ctx.param("service_mapping", "enhanced".to_string())?)?;
+    let mapping = ctx.service_mapping()?;
     let pubs = MapPublishers {
         cloud: ctx.publisher("/o3dsim/scene_cloud", qos::latched())?,
         markers: ctx.publisher("/o3dsim/instance_markers", qos::latched())?,
         instances: ctx.publisher("/o3dsim/instances", qos::latched())?,
-        grid: ctx.publisher("/map", qos::latched())?,
+        grid: ctx.publisher(map_server::GRID_TOPIC, qos::latched())?,
         snapshot: ctx.publisher(o3dsim_kit::map_follow::SNAPSHOT_TOPIC, qos::latched())?,
     };
     // The online map_builder hands its growing map over here; each valid update is served as
     // the next version.
     let updates = ctx.subscription::<MapSnapshot>(o3dsim_kit::map_follow::UPDATE_TOPIC, qos::latched())?;
-    let service_name = ctx.resolve_topic("~/load_map");
+    let service_name = ctx.resolve_topic(map_server::LOAD_MAP_SERVICE);
     let name = Name::parse(&service_name).map_err(|e| anyhow::anyhow!("service name {service_name}: {e:?}"))?;
     let service_qos = qos::reliable();
     let server = ctx

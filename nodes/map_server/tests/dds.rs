@@ -1,6 +1,8 @@
 //! The map_server node across processes: late-joining subscribers get every latched topic, and a
-//! corrupt map reload is refused while the previous map keeps being served.
-//! Opens DDS: `../shared/tools/netns-lo cargo test -p map_server --test dds`.
+//! corrupt map reload is refused while the previous map keeps being served. The names are the
+//! defaults (no `__node:=`): node `o3dsim_map_server`, grid on `/o3dsim/map`, so none of them
+//! clashes with Nav2's `map_server` or a SLAM node's `/map`.
+//! Opens DDS: `../shared/tools/netns-lo cargo test --workspace --exclude o3dsim_fuzz --test dds`.
 
 #[path = "dds_common.rs"]
 mod dds_common;
@@ -12,29 +14,27 @@ use o3dsim_msgs::srv::{LoadMapRequest, LoadMapResponse};
 use o3dsim_msgs::{InstanceArray, Marker, MarkerArray, OccupancyGrid, PointCloud2};
 use ros2_client::{Name, ServiceMapping, ServiceTypeName};
 
-fn spawn_server(domain: u16, map: &std::path::Path) -> ChildGuard {
-    spawn_node(
-        env!("CARGO_BIN_EXE_map_server"),
-        "map_server",
-        domain,
-        &[
-            "--params-file".into(),
-            repo_root().join("params/map_server.yaml").display().to_string(),
-            "-p".into(),
-            format!("map_path:={}", map.display()),
-        ],
-    )
+fn spawn_server(domain: u16, map: &std::path::Path, extra: &[&str]) -> ChildGuard {
+    let mut args = vec![
+        "--params-file".to_string(),
+        repo_root().join("params/map_server.yaml").display().to_string(),
+        "-p".into(),
+        format!("map_path:={}", map.display()),
+    ];
+    args.extend(extra.iter().map(|a| a.to_string()));
+    spawn_node(env!("CARGO_BIN_EXE_map_server"), "map_server", domain, &args)
 }
 
-/// Calls `/map_server/load_map` (resending until answered: the first request may precede
-/// discovery).
+/// Calls `/o3dsim_map_server/load_map`, the default node's service, spelled out here (not
+/// derived from the crate's constants) so a changed default fails this test (resending until
+/// answered: the first request may precede discovery).
 fn load_map(t: &mut TestNode, path: &str) -> LoadMapResponse {
     let q = reliable();
     let client = t
         .node
         .create_client::<Ros<LoadMapRequest>, Ros<LoadMapResponse>>(
             ServiceMapping::Enhanced,
-            &Name::parse("/map_server/load_map").expect("name"),
+            &Name::parse("/o3dsim_map_server/load_map").expect("name"),
             &ServiceTypeName::new("o3dsim_msgs", "LoadMap"),
             q.clone(),
             q,
@@ -62,14 +62,14 @@ fn late_subscriber_gets_latched_topics() {
     let domain = domain(0);
     let dir = tempfile::tempdir().expect("tempdir");
     let map = write_map(dir.path(), "room.o3dsim", 4);
-    let mut server = spawn_server(domain, &map);
+    let mut server = spawn_server(domain, &map, &[]);
     // Let the node start and publish before anyone subscribes.
     std::thread::sleep(Duration::from_millis(2500));
     let mut t = TestNode::new("late_listener", domain);
     let inst = t.sub::<InstanceArray>("/o3dsim/instances", latched());
     let markers = t.sub::<MarkerArray>("/o3dsim/instance_markers", latched());
     let cloud = t.sub::<PointCloud2>("/o3dsim/scene_cloud", latched());
-    let grid = t.sub::<OccupancyGrid>("/map", latched());
+    let grid = t.sub::<OccupancyGrid>("/o3dsim/map", latched());
     let to = Duration::from_secs(10);
     let i = wait_for(&inst, to, |_| true).expect("latched /o3dsim/instances");
     assert_eq!(i.instances.len(), 4);
@@ -80,7 +80,7 @@ fn late_subscriber_gets_latched_topics() {
     assert_eq!(m.markers.len(), 1 + 2 * 4);
     let c = wait_for(&cloud, to, |_| true).expect("latched /o3dsim/scene_cloud");
     assert!(c.width > 12_000, "cloud width {}", c.width);
-    let g = wait_for(&grid, to, |_| true).expect("latched /map");
+    let g = wait_for(&grid, to, |_| true).expect("latched /o3dsim/map");
     assert_eq!(g.data.len(), (g.info.width * g.info.height) as usize);
     assert!(g.data.contains(&0) && g.data.contains(&100));
     assert!(server.terminate(), "map_server did not exit on SIGTERM");
@@ -92,7 +92,7 @@ fn corrupt_reload_keeps_previous_map() {
     let domain = domain(1);
     let dir = tempfile::tempdir().expect("tempdir");
     let map = write_map(dir.path(), "room.o3dsim", 4);
-    let mut server = spawn_server(domain, &map);
+    let mut server = spawn_server(domain, &map, &[]);
     let mut t = TestNode::new("reload_client", domain);
 
     // A corrupt file (one flipped byte) is refused with the reason.
@@ -124,4 +124,61 @@ fn corrupt_reload_keeps_previous_map() {
     let r = load_map(&mut t, "");
     assert!(r.success && r.message.contains("small.o3dsim"), "{r:?}");
     assert!(server.terminate(), "map_server did not exit on SIGTERM");
+}
+
+#[test]
+fn grid_remaps_onto_map() {
+    o3dsim_kit::testing::require_netns();
+    let domain = domain(2);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let map = write_map(dir.path(), "room.o3dsim", 4);
+    // Where nothing else owns /map, a remapping puts the grid there; the parameters still come
+    // from the params file (its entry is the default node name, so `__node:=` is not used here).
+    let mut server = spawn_server(domain, &map, &["-r", "/o3dsim/map:=/map"]);
+    let mut t = TestNode::new("remap_listener", domain);
+    let grid = t.sub::<OccupancyGrid>("/map", latched());
+    let g = wait_for(&grid, Duration::from_secs(10), |_| true).expect("latched grid remapped onto /map");
+    assert_eq!(g.header.frame_id, "map");
+    assert!(g.data.contains(&0) && g.data.contains(&100));
+    // The service stays the node's.
+    let r = load_map(&mut t, "");
+    assert!(r.success && r.message.contains("room.o3dsim"), "{r:?}");
+    assert!(server.terminate(), "map_server did not exit on SIGTERM");
+}
+
+/// The map server started with `ROS_AUTOMATIC_DISCOVERY_RANGE=range` (and `extra_env`).
+fn spawn_server_with_range(domain: u16, map: &std::path::Path, range: &str) -> ChildGuard {
+    let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_map_server"));
+    cmd.env("ROS_DOMAIN_ID", domain.to_string())
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", range)
+        .env_remove("ROS_LOCALHOST_ONLY")
+        .env("RUST_LOG", std::env::var("RUST_LOG").unwrap_or_else(|_| "info".into()))
+        .args(["--ros-args", "-p", &format!("map_path:={}", map.display())]);
+    ChildGuard(cmd.spawn().expect("spawning map_server"), "map_server")
+}
+
+/// `ROS_AUTOMATIC_DISCOVERY_RANGE` as the kit applies it (`o3dsim_kit::node::decide_discovery`):
+/// with LOCALHOST the node is still found on this machine (here loopback is the only interface),
+/// with OFF it announces nothing and advertises no address, so a default peer never gets its
+/// latched map.
+#[test]
+fn discovery_range_localhost_is_found_here_and_off_is_not() {
+    o3dsim_kit::testing::require_netns();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let map = write_map(dir.path(), "room.o3dsim", 4);
+
+    let domain_lo = domain(3);
+    let mut server = spawn_server_with_range(domain_lo, &map, "LOCALHOST");
+    let mut t = TestNode::new("range_listener", domain_lo);
+    let inst = t.sub::<InstanceArray>("/o3dsim/instances", latched());
+    let i = wait_for(&inst, Duration::from_secs(10), |_| true).expect("LOCALHOST node found on this machine");
+    assert_eq!(i.instances.len(), 4);
+    assert!(server.terminate(), "map_server did not exit on SIGTERM");
+
+    let domain_off = domain(4);
+    let mut hidden = spawn_server_with_range(domain_off, &map, "OFF");
+    let mut t = TestNode::new("off_listener", domain_off);
+    let inst = t.sub::<InstanceArray>("/o3dsim/instances", latched());
+    assert!(wait_for(&inst, Duration::from_secs(8), |_| true).is_none(), "a node with discovery OFF was found");
+    assert!(hidden.terminate(), "map_server did not exit on SIGTERM");
 }

@@ -18,14 +18,15 @@ BIN = pathlib.Path(os.environ.get("O3DSIM_BIN_DIR", _RELEASE if (_RELEASE / "llm
 PARAMS = ROOT / "params"
 
 
-def node(name, **overrides):
+def node(executable, name=None, **overrides):
+    """The executable with its params/<executable>.yaml, as ROS node `name` (default: the same)."""
     return Node(
-        executable=str(BIN / name),
-        name=name,
+        executable=str(BIN / executable),
+        name=name or executable,
         output="screen",
         respawn=True,
         respawn_delay=1.0,
-        parameters=[str(PARAMS / f"{name}.yaml"), overrides],
+        parameters=[str(PARAMS / f"{executable}.yaml"), overrides],
     )
 
 
@@ -34,7 +35,10 @@ def generate_launch_description():
     return LaunchDescription([
         DeclareLaunchArgument("map_path", default_value=str(ROOT / "bags" / "demo" / "demo.o3dsim")),
         node("rgbd_ingest"),
-        node("map_server", map_path=map_path),
+        # Node o3dsim_map_server, not Nav2's map_server (its /map_server/load_map would clash);
+        # the grid is on /o3dsim/map: add remappings=[("/o3dsim/map", "/map")] to the Node to
+        # feed /map when no SLAM / Nav2 map server publishes there.
+        node("map_server", name="o3dsim_map_server", map_path=map_path),
         node("clip_query", map_path=map_path),
         node("goal_planner", map_path=map_path),
         node("llm_bridge", map_path=map_path),

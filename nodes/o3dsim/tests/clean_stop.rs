@@ -1,4 +1,4 @@
-//! A clean stop is quiet: the demo's query-side nodes (map_server, clip_query, llm_bridge),
+//! A clean stop is quiet: the demo's query-side nodes (o3dsim_map_server, clip_query, llm_bridge),
 //! started by `o3dsim launch` and stopped with Ctrl-C, log no ERROR line at the default log
 //! level (ros2-client's `Cannot notify spin task to stop` and RustDDS's `Cannot remove Writer`
 //! came from the order in which a node's parts were dropped, see `o3dsim_kit::node::NodeCtx`).
@@ -76,9 +76,11 @@ fn launched_nodes_stop_on_sigint_without_error_lines() {
     let status = launcher.0.wait().expect("launcher exit");
     let log = lines.join("\n");
     assert!(status.success(), "launcher exit {status:?}:\n{log}");
-    for node in ["map_server", "clip_query", "llm_bridge"] {
+    for node in ["o3dsim_map_server", "clip_query", "llm_bridge"] {
         let stopping = format!("node stopping node={node}");
-        let stopped = lines.iter().any(|l| l.starts_with(&format!("[{node}]")) && l.contains(&stopping));
+        // The launcher right-aligns the prefixes to the longest name: `[   clip_query]`.
+        let prefixed = |l: &str| l.strip_prefix('[').is_some_and(|r| r.trim_start().starts_with(&format!("{node}]")));
+        let stopped = lines.iter().any(|l| prefixed(l) && l.contains(&stopping));
         assert!(stopped, "{node} did not stop cleanly:\n{log}");
     }
     let errors: Vec<&String> = lines.iter().filter(|l| l.contains(" ERROR ") || l.contains("Cannot ")).collect();

@@ -1,5 +1,5 @@
 //! The README's demo path across processes: `o3dsim launch` starts the real query-side nodes
-//! (map_server, clip_query, llm_bridge) on a map built from a synthetic room, `o3dsim command`
+//! (o3dsim_map_server, clip_query, llm_bridge) on a map built from a synthetic room, `o3dsim command`
 //! sends spoken-style commands over DDS and reports what the bridge did and which goals it heard
 //! on `/goal_pose`; Ctrl-C on the launcher stops every node.
 //! Opens DDS: `../shared/tools/netns-lo cargo test -p o3dsim --test launch_dds`.
@@ -88,9 +88,11 @@ fn launched_nodes_answer_commands_over_dds() {
     };
     assert!(status.success(), "launcher exit {status:?}");
     let lines = lines.join().expect("launcher log");
-    for node in ["map_server", "clip_query", "llm_bridge"] {
+    for node in ["o3dsim_map_server", "clip_query", "llm_bridge"] {
         let summary = lines.iter().find(|l| l.starts_with(&format!("[launch] {node}:"))).unwrap_or_else(|| panic!("no summary for {node}: {lines:#?}"));
         assert!(summary.contains("started 1 time(s)"), "{node} restarted or never started: {summary}");
     }
-    assert!(lines.iter().any(|l| l.contains("[llm_bridge]") && l.contains("ready on /o3dsim/command")), "bridge log not prefixed");
+    // Prefixes are right-aligned to the longest node name (`o3dsim_map_server`).
+    let bridge_prefixed = |l: &str| l.strip_prefix('[').is_some_and(|r| r.trim_start().starts_with("llm_bridge]"));
+    assert!(lines.iter().any(|l| bridge_prefixed(l) && l.contains("ready on /o3dsim/command")), "bridge log not prefixed");
 }

@@ -708,7 +708,7 @@ fn run_launch(data: &[u8], scratch: &Scratch) -> bool {
 
 /// Node names the params target merges each input for (the nodes with a params file).
 const PARAM_NODES: &[&str] =
-    &["llm_bridge", "goal_planner", "map_builder", "map_server", "clip_query", "rgbd_ingest", "perception", "synth"];
+    &["llm_bridge", "goal_planner", "map_builder", map_server::NODE_NAME, "clip_query", "rgbd_ingest", "perception", "synth"];
 
 fn run_params(data: &[u8], _: &Scratch) -> bool {
     let text = String::from_utf8_lossy(data);
@@ -744,7 +744,7 @@ fn run_params(data: &[u8], _: &Scratch) -> bool {
             "map_builder" => {
                 let _ = map_builder::FusionParams::from_block(nested, "fuzz");
             }
-            "map_server" => {
+            map_server::NODE_NAME => {
                 let _ = serde_yaml::from_value::<map_server::MapServerParams>(nested);
             }
             "clip_query" => {
@@ -754,7 +754,7 @@ fn run_params(data: &[u8], _: &Scratch) -> bool {
         }
     }
     let _ = goal_planner::GoalPlannerNodeParams::from_ros_yaml(&text, "goal_planner");
-    let _ = map_server::MapServerParams::from_ros_yaml(&text, "map_server");
+    let _ = map_server::MapServerParams::from_ros_yaml(&text, map_server::NODE_NAME);
     let _ = map_builder::FusionParams::from_ros_yaml(&text, "fuzz");
     let _ = perception::PerceptionParams::from_yaml_str(&text, Path::new("/nonexistent"));
     accepted
