@@ -33,10 +33,8 @@ pub enum CdrError {
 
 /// Encodes a message as little-endian CDR with its encapsulation header.
 pub fn encode<T: serde::Serialize>(value: &T) -> Result<Vec<u8>, CdrError> {
-    let body = cdr_encoding::to_vec::<T, LittleEndian>(value).map_err(|source| CdrError::Payload {
-        type_name: std::any::type_name::<T>(),
-        source,
-    })?;
+    let body = cdr_encoding::to_vec::<T, LittleEndian>(value)
+        .map_err(|source| CdrError::Payload { type_name: std::any::type_name::<T>(), source })?;
     let mut out = Vec::with_capacity(body.len() + 4);
     out.extend_from_slice(&CDR_LE_HEADER);
     out.extend_from_slice(&body);
@@ -52,9 +50,7 @@ pub fn decode<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, CdrErro
     let map_err = |source| CdrError::Payload { type_name: std::any::type_name::<T>(), source };
     match [bytes[0], bytes[1]] {
         [0x00, 0x01] => cdr_encoding::from_bytes::<T, LittleEndian>(payload).map(|(v, _)| v).map_err(map_err),
-        [0x00, 0x00] => {
-            cdr_encoding::from_bytes::<T, byteorder::BigEndian>(payload).map(|(v, _)| v).map_err(map_err)
-        }
+        [0x00, 0x00] => cdr_encoding::from_bytes::<T, byteorder::BigEndian>(payload).map(|(v, _)| v).map_err(map_err),
         other => Err(CdrError::Encapsulation(other)),
     }
 }

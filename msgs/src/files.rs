@@ -156,13 +156,14 @@ pub fn read_regular(path: &Path, max_bytes: u64) -> Result<Vec<u8>, FileError> {
 /// Opens a regular file for reading, refusing symlinks, FIFOs, devices and directories without
 /// blocking on any of them.
 pub fn open_regular(path: &Path) -> Result<File, FileError> {
-    let file = OpenOptions::new()
-        .read(true)
-        .custom_flags(libc::O_NONBLOCK | libc::O_NOFOLLOW)
-        .open(path)
-        .map_err(|e| match std::fs::symlink_metadata(path) {
-            Ok(m) if !m.file_type().is_file() => FileError::NotRegular { path: path.to_path_buf(), kind: kind_of(&m) },
-            _ => io_err(path)(e),
+    let file =
+        OpenOptions::new().read(true).custom_flags(libc::O_NONBLOCK | libc::O_NOFOLLOW).open(path).map_err(|e| {
+            match std::fs::symlink_metadata(path) {
+                Ok(m) if !m.file_type().is_file() => {
+                    FileError::NotRegular { path: path.to_path_buf(), kind: kind_of(&m) }
+                }
+                _ => io_err(path)(e),
+            }
         })?;
     let meta = file.metadata().map_err(io_err(path))?;
     if !meta.file_type().is_file() {
@@ -245,7 +246,8 @@ impl AtomicFile {
         let path = tmp.path().to_path_buf();
         let result = (|| {
             tmp.as_file().sync_all().map_err(io_err(&self.target))?;
-            std::fs::set_permissions(tmp.path(), std::fs::Permissions::from_mode(mode)).map_err(io_err(&self.target))?;
+            std::fs::set_permissions(tmp.path(), std::fs::Permissions::from_mode(mode))
+                .map_err(io_err(&self.target))?;
             check_output(&self.target, &[])?;
             tmp.persist(&self.target).map_err(|e| io_err(&self.target)(e.error))?;
             Ok(())
@@ -359,7 +361,10 @@ mod tests {
         let link = dir.path().join("link");
         std::os::unix::fs::symlink(&text, &link).unwrap();
         assert!(matches!(check_output(&link, &[]), Err(FileError::NotRegular { kind: "a symlink", .. })));
-        assert!(matches!(check_output(Path::new("/dev/full"), &[]), Err(FileError::NotRegular { kind: "a device", .. })));
+        assert!(matches!(
+            check_output(Path::new("/dev/full"), &[]),
+            Err(FileError::NotRegular { kind: "a device", .. })
+        ));
         assert!(matches!(check_output(dir.path(), &[]), Err(FileError::NotRegular { kind: "a directory", .. })));
         let same = dir.path().join(".").join("a.txt");
         assert!(matches!(check_output(&same, &[&text]), Err(FileError::SameAsInput { .. })));

@@ -536,13 +536,21 @@ fn split_prelude<'a>(bytes: &'a [u8], path: &Path) -> Result<(u16, u16, u32, &'a
         if !MAGIC.starts_with(bytes) {
             return Err(MapFileError::BadMagic { path: path_buf(), found: bytes.to_vec() });
         }
-        return Err(MapFileError::Truncated { path: path_buf(), expected: PRELUDE_LEN as u64, actual: bytes.len() as u64 });
+        return Err(MapFileError::Truncated {
+            path: path_buf(),
+            expected: PRELUDE_LEN as u64,
+            actual: bytes.len() as u64,
+        });
     }
     if bytes[..MAGIC.len()] != MAGIC {
         return Err(MapFileError::BadMagic { path: path_buf(), found: bytes[..MAGIC.len()].to_vec() });
     }
     if bytes.len() < PRELUDE_LEN {
-        return Err(MapFileError::Truncated { path: path_buf(), expected: PRELUDE_LEN as u64, actual: bytes.len() as u64 });
+        return Err(MapFileError::Truncated {
+            path: path_buf(),
+            expected: PRELUDE_LEN as u64,
+            actual: bytes.len() as u64,
+        });
     }
     let (major, minor) = (le_u16(bytes, 8), le_u16(bytes, 10));
     if major != FORMAT_MAJOR {
@@ -570,7 +578,8 @@ fn sections<'a>(body: &'a [u8], path: &Path) -> Result<Vec<([u8; 4], &'a [u8])>,
     let mut out = Vec::new();
     let mut at = 0usize;
     while at < body.len() {
-        let malformed = |reason: String| MapFileError::Malformed { path: path.to_path_buf(), section: "body".into(), reason };
+        let malformed =
+            |reason: String| MapFileError::Malformed { path: path.to_path_buf(), section: "body".into(), reason };
         if body.len() - at < SECTION_HEADER_LEN {
             return Err(malformed(format!("section header at byte {at} cut short")));
         }
@@ -603,7 +612,11 @@ fn find<'a>(secs: &[([u8; 4], &'a [u8])], tag: [u8; 4], path: &Path) -> Result<&
 impl Map {
     /// Encodes the map into the file format (prelude + sections); `path` only names errors.
     pub fn to_bytes(&self, path: &Path) -> Result<Vec<u8>, MapFileError> {
-        let enc = |section: &str, reason: String| MapFileError::Encode { path: path.to_path_buf(), section: section.into(), reason };
+        let enc = |section: &str, reason: String| MapFileError::Encode {
+            path: path.to_path_buf(),
+            section: section.into(),
+            reason,
+        };
         let head = serde_json::to_vec_pretty(&self.header).map_err(|e| enc("HEAD", e.to_string()))?;
         let inst = postcard::to_stdvec(&self.instances).map_err(|e| enc("INST", e.to_string()))?;
         let scen = postcard::to_stdvec(&self.scene).map_err(|e| enc("SCEN", e.to_string()))?;
@@ -643,7 +656,11 @@ impl Map {
             return Err(MapFileError::ChecksumMismatch { path: path.to_path_buf(), stored, computed });
         }
         let secs = sections(body, path)?;
-        let bad = |section: &str, reason: String| MapFileError::Malformed { path: path.to_path_buf(), section: section.into(), reason };
+        let bad = |section: &str, reason: String| MapFileError::Malformed {
+            path: path.to_path_buf(),
+            section: section.into(),
+            reason,
+        };
         let mut header: MapHeader =
             serde_json::from_slice(find(&secs, TAG_HEAD, path)?).map_err(|e| bad("HEAD", e.to_string()))?;
         header.format_major = major;
@@ -654,14 +671,26 @@ impl Map {
         }
         let instances: Vec<MapInstance> =
             postcard::from_bytes(find(&secs, TAG_INST, path)?).map_err(|e| bad("INST", e.to_string()))?;
-        let scene: SceneCloud = postcard::from_bytes(find(&secs, TAG_SCEN, path)?).map_err(|e| bad("SCEN", e.to_string()))?;
+        let scene: SceneCloud =
+            postcard::from_bytes(find(&secs, TAG_SCEN, path)?).map_err(|e| bad("SCEN", e.to_string()))?;
         for inst in &instances {
             if inst.colors_rgb8.len() != inst.points_m.len() {
-                return Err(bad("INST", format!("instance {} has {} points but {} colours", inst.id, inst.points_m.len(), inst.colors_rgb8.len())));
+                return Err(bad(
+                    "INST",
+                    format!(
+                        "instance {} has {} points but {} colours",
+                        inst.id,
+                        inst.points_m.len(),
+                        inst.colors_rgb8.len()
+                    ),
+                ));
             }
         }
         if scene.colors_rgb8.len() != scene.points_m.len() {
-            return Err(bad("SCEN", format!("{} points but {} colours", scene.points_m.len(), scene.colors_rgb8.len())));
+            return Err(bad(
+                "SCEN",
+                format!("{} points but {} colours", scene.points_m.len(), scene.colors_rgb8.len()),
+            ));
         }
         // Optional since 1.1: a 1.0 file has neither section.
         let optional = |tag: [u8; 4]| secs.iter().find(|(t, _)| *t == tag).map(|(_, p)| *p);
@@ -773,7 +802,10 @@ mod tests {
             sources: vec![DetectionSource { frame_index: 3, stamp_ns: 42, detection_index: 1, score: 0.9 }],
         };
         Map {
-            header: MapHeader { models: vec![ModelInfo { role: "text".into(), name: "onehot".into(), sha256: None }], ..Default::default() },
+            header: MapHeader {
+                models: vec![ModelInfo { role: "text".into(), name: "onehot".into(), sha256: None }],
+                ..Default::default()
+            },
             instances: vec![inst],
             scene: SceneCloud { voxel_size_m: 0.05, points_m: vec![[1.0, 2.0, 3.0]], colors_rgb8: vec![[9, 9, 9]] },
             trajectory: vec![TrajectoryPose {
@@ -965,7 +997,8 @@ mod tests {
 
     #[test]
     fn obb_footprint_rotates() {
-        let obb = Obb3 { center_m: [1.0, 1.0, 0.0], half_extents_m: [1.0, 0.5, 0.5], yaw_rad: std::f32::consts::FRAC_PI_2 };
+        let obb =
+            Obb3 { center_m: [1.0, 1.0, 0.0], half_extents_m: [1.0, 0.5, 0.5], yaw_rad: std::f32::consts::FRAC_PI_2 };
         let fp = obb.footprint_m();
         // x axis of the box points along world +y after a quarter turn.
         assert!((fp[1][0] - 1.5).abs() < 1e-5 && (fp[1][1] - 2.0).abs() < 1e-5, "{fp:?}");

@@ -413,7 +413,8 @@ ros_message!(PointCloud2, "sensor_msgs/msg/PointCloud2", "sensor_msgs__msg__Poin
 impl PointCloud2 {
     /// An unordered XYZRGB cloud (float32 x, y, z and the packed float32 `rgb` of PCL/RViz).
     pub fn xyz_rgb(header: Header, points: &[[f32; 3]], colors_rgb8: &[[u8; 3]]) -> Self {
-        let field = |name: &str, offset| PointField { name: name.into(), offset, datatype: PointField::FLOAT32, count: 1 };
+        let field =
+            |name: &str, offset| PointField { name: name.into(), offset, datatype: PointField::FLOAT32, count: 1 };
         let mut data = Vec::with_capacity(points.len() * 16);
         for (i, p) in points.iter().enumerate() {
             for v in p {

@@ -13,7 +13,9 @@ use crate::ros::{Header, MapSnapshot};
 #[derive(Debug, thiserror::Error)]
 pub enum SnapshotError {
     /// The bytes do not hash to the announced sha256 (a damaged or forged message).
-    #[error("map snapshot {version} from '{source_name}': sha256 mismatch (announced {announced}, computed {computed})")]
+    #[error(
+        "map snapshot {version} from '{source_name}': sha256 mismatch (announced {announced}, computed {computed})"
+    )]
     HashMismatch {
         /// The snapshot's version.
         version: u64,
@@ -54,7 +56,14 @@ pub fn snapshot_of(map: &Map, version: u64, source: &str, stamp_ns: i64) -> Resu
 }
 
 /// A snapshot message of already encoded map bytes.
-pub fn snapshot_of_bytes(data: Vec<u8>, num_instances: usize, frame_id: &str, version: u64, source: &str, stamp_ns: i64) -> MapSnapshot {
+pub fn snapshot_of_bytes(
+    data: Vec<u8>,
+    num_instances: usize,
+    frame_id: &str,
+    version: u64,
+    source: &str,
+    stamp_ns: i64,
+) -> MapSnapshot {
     MapSnapshot {
         header: Header::new(stamp_ns, frame_id.to_string()),
         version,
@@ -98,6 +107,9 @@ mod tests {
         bad.data[n - 1] ^= 1;
         assert!(matches!(map_of(&bad), Err(SnapshotError::HashMismatch { .. })));
         bad.sha256 = sha256_hex(&bad.data);
-        assert!(matches!(map_of(&bad), Err(SnapshotError::Map(_))), "a consistent hash of a corrupt map is still refused");
+        assert!(
+            matches!(map_of(&bad), Err(SnapshotError::Map(_))),
+            "a consistent hash of a corrupt map is still refused"
+        );
     }
 }

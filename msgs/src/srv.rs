@@ -78,7 +78,13 @@ mod tests {
 
     #[test]
     fn cdr_round_trip() {
-        let r = QueryResponse { ids: vec![3, 1], scores: vec![0.9, 0.2], labels: vec!["chair".into(), "sofa".into()], matched: true, message: "ok".into() };
+        let r = QueryResponse {
+            ids: vec![3, 1],
+            scores: vec![0.9, 0.2],
+            labels: vec!["chair".into(), "sofa".into()],
+            matched: true,
+            message: "ok".into(),
+        };
         let b = crate::cdr::encode(&r).unwrap();
         assert_eq!(crate::cdr::decode::<QueryResponse>(&b).unwrap(), r);
         let q = LoadMapRequest { path: String::new() };

@@ -48,7 +48,12 @@ impl EmbeddingSpace {
     }
     /// The space to use: `clip` when the map holds CLIP image embeddings and a CLIP text tower is
     /// available, else `text` when the map holds label embeddings and a text encoder is available.
-    pub fn choose(map_has_clip: bool, have_clip_text_tower: bool, map_has_text: bool, have_text_encoder: bool) -> Option<Self> {
+    pub fn choose(
+        map_has_clip: bool,
+        have_clip_text_tower: bool,
+        map_has_text: bool,
+        have_text_encoder: bool,
+    ) -> Option<Self> {
         if map_has_clip && have_clip_text_tower {
             Some(Self::Clip)
         } else if map_has_text && have_text_encoder {
@@ -372,8 +377,9 @@ pub fn rank(
         Some((_, c)) => c.as_slice(),
         None => candidates,
     };
-    let q = normalized(query_embedding)
-        .ok_or_else(|| QueryError::BadQueryEmbedding(format!("zero or non-finite vector of dimension {}", query_embedding.len())))?;
+    let q = normalized(query_embedding).ok_or_else(|| {
+        QueryError::BadQueryEmbedding(format!("zero or non-finite vector of dimension {}", query_embedding.len()))
+    })?;
     let qw = words(text);
     let mut skipped = 0usize;
     let mut ranked = Vec::with_capacity(candidates.len());
@@ -427,7 +433,13 @@ pub fn rank_lexical(text: &str, candidates: &[Candidate<'_>], params: &QueryPara
             let lw = words(c.label);
             let found = lw.iter().filter(|w| qw.contains(w)).count();
             let similarity = if lw.is_empty() { 0.0 } else { found as f32 / lw.len() as f32 };
-            RankedInstance { id: c.id, label: c.label.to_string(), score: similarity, similarity, lexical_hit: found == lw.len() && found > 0 }
+            RankedInstance {
+                id: c.id,
+                label: c.label.to_string(),
+                score: similarity,
+                similarity,
+                lexical_hit: found == lw.len() && found > 0,
+            }
         })
         .collect();
     finish(text, space, threshold, ranked, 0, params.max_results)
@@ -435,12 +447,17 @@ pub fn rank_lexical(text: &str, candidates: &[Candidate<'_>], params: &QueryPara
 
 /// For a place-headed query (with `places_by_label_only`): the place noun and the candidates
 /// labelled with it; `None` for any other query.
-fn place_filter<'a>(text: &str, candidates: &[Candidate<'a>], params: &QueryParams) -> Option<(&'static str, Vec<Candidate<'a>>)> {
+fn place_filter<'a>(
+    text: &str,
+    candidates: &[Candidate<'a>],
+    params: &QueryParams,
+) -> Option<(&'static str, Vec<Candidate<'a>>)> {
     if !params.places_by_label_only {
         return None;
     }
     let place = places::place_head(text)?;
-    let kept: Vec<Candidate<'a>> = candidates.iter().copied().filter(|c| places::label_is_place(c.label, place)).collect();
+    let kept: Vec<Candidate<'a>> =
+        candidates.iter().copied().filter(|c| places::label_is_place(c.label, place)).collect();
     debug!(place, kept = kept.len(), "place query: only instances labelled with the place are compared");
     Some((place, kept))
 }
@@ -479,7 +496,8 @@ fn finish(
     skipped: usize,
     max_results: usize,
 ) -> QueryOutcome {
-    ranked.sort_by(|a, b| b.score.total_cmp(&a.score).then(b.similarity.total_cmp(&a.similarity)).then(a.id.cmp(&b.id)));
+    ranked
+        .sort_by(|a, b| b.score.total_cmp(&a.score).then(b.similarity.total_cmp(&a.similarity)).then(a.id.cmp(&b.id)));
     // Matching uses the cosine alone: the best-scoring entry may not be the most similar one
     // when the lexical bonus reorders near ties, so test the maximum similarity.
     let best_sim = ranked.iter().map(|r| r.similarity).fold(f32::NEG_INFINITY, f32::max);
@@ -670,7 +688,9 @@ mod tests {
         assert!(o.message.contains("names a place"), "{}", o.message);
         let o = rank("the corner of the room", &TABLE, EmbeddingSpace::Text, &cands(), &p).unwrap();
         assert!(!o.matched, "{}", o.message);
-        assert!(!rank_lexical("the kitchen", &[Candidate { id: 1, label: "kitchen cabinet", embedding: None }], &p).matched);
+        assert!(
+            !rank_lexical("the kitchen", &[Candidate { id: 1, label: "kitchen cabinet", embedding: None }], &p).matched
+        );
         // Without the guard the similarity alone decides (and picks the table).
         let open = QueryParams { places_by_label_only: false, ..p.clone() };
         assert!(query("the kitchen", EmbeddingSpace::Text, &Toy, &cands(), &open).unwrap().matched);
@@ -687,7 +707,8 @@ mod tests {
 
     #[test]
     fn params_yaml_matches_defaults() {
-        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../params/clip_query.yaml")).unwrap();
+        let text =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../params/clip_query.yaml")).unwrap();
         let p = ClipQueryNodeParams::from_ros_yaml(&text, "clip_query").unwrap();
         assert_eq!(p, ClipQueryNodeParams::default());
         assert_eq!(p.space().unwrap(), None);

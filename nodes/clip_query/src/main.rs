@@ -21,19 +21,16 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use clip_query::{ClipQueryNodeParams, EmbeddingSpace, Encoder, QueryError, QueryOutcome};
-use o3dsim_kit::node::Ros;
-use o3dsim_kit::node::NodeCtx;
-use o3dsim_kit::qos;
 use o3dsim_kit::map_follow::MapFollower;
+use o3dsim_kit::node::NodeCtx;
+use o3dsim_kit::node::Ros;
+use o3dsim_kit::qos;
 use o3dsim_msgs::map::Map;
 use o3dsim_msgs::snapshot::MapVersion;
 use o3dsim_msgs::srv::{QueryRequest, QueryResponse};
 use o3dsim_msgs::{Header, QueryResult, StringMsg};
 use ros2_client::{Name, ServiceTypeName};
 use tracing::{error, info, warn};
-
-
-
 
 /// Text encoders opened once and shared by the engines of every map version.
 #[derive(Default)]
@@ -112,18 +109,22 @@ impl QueryEngine {
             Some(EmbeddingSpace::Clip) => {
                 (EmbeddingSpace::Clip, Some(open_clip().context("embedding_space clip needs clip_text_model_path")?))
             }
-            Some(EmbeddingSpace::Text) => (EmbeddingSpace::Text, Some(open_minilm().context("embedding_space text needs MiniLM")?)),
+            Some(EmbeddingSpace::Text) => {
+                (EmbeddingSpace::Text, Some(open_minilm().context("embedding_space text needs MiniLM")?))
+            }
             None => {
                 let clip = if has_clip { open_clip() } else { None };
                 match clip {
                     Some(e) => (EmbeddingSpace::Clip, Some(e)),
-                    None => match if has_text { open_minilm() } else { None } {
-                        Some(e) => (EmbeddingSpace::Text, Some(e)),
-                        None => {
-                            warn!(has_clip, has_text, "no usable encoder for the map's embeddings: falling back to lexical label matching");
-                            (EmbeddingSpace::Lexical, None)
+                    None => {
+                        match if has_text { open_minilm() } else { None } {
+                            Some(e) => (EmbeddingSpace::Text, Some(e)),
+                            None => {
+                                warn!(has_clip, has_text, "no usable encoder for the map's embeddings: falling back to lexical label matching");
+                                (EmbeddingSpace::Lexical, None)
+                            }
                         }
-                    },
+                    }
                 }
             }
         };
@@ -170,7 +171,8 @@ fn main() -> anyhow::Result<()> {
     let mut cache = EncoderCache::default();
     let mut engine: Option<QueryEngine> = None;
     if !map_path.is_empty() {
-        let v = o3dsim_kit::map_follow::version_from_file(Path::new(&map_path)).with_context(|| format!("loading map {map_path}"))?;
+        let v = o3dsim_kit::map_follow::version_from_file(Path::new(&map_path))
+            .with_context(|| format!("loading map {map_path}"))?;
         engine = Some(QueryEngine::new(&v, params.clone(), &mut cache)?);
     }
     let mut follower = MapFollower::new(&mut ctx)?;

@@ -60,7 +60,11 @@ impl Rates {
         slot.1 += 1;
     }
     fn pct(v: (usize, usize)) -> f64 {
-        if v.1 == 0 { 0.0 } else { 100.0 * v.0 as f64 / v.1 as f64 }
+        if v.1 == 0 {
+            0.0
+        } else {
+            100.0 * v.0 as f64 / v.1 as f64
+        }
     }
     fn negatives(&self) -> (usize, usize) {
         (self.places.0 + self.absent.0, self.places.1 + self.absent.1)
@@ -80,8 +84,12 @@ fn rates(rows: &[Row], ranked: &[Ranked], split: Split, guard: bool, t: f32) -> 
 #[test]
 fn minilm_no_match_threshold() {
     let dir = perception::text::default_minilm_dir();
-    let minilm = perception::text::MiniLmEncoder::open(&dir)
-        .unwrap_or_else(|e| panic!("MiniLM not usable in {} ({e}): run `bash scripts/fetch_minilm.sh` or set O3DSIM_MINILM_DIR", dir.display()));
+    let minilm = perception::text::MiniLmEncoder::open(&dir).unwrap_or_else(|e| {
+        panic!(
+            "MiniLM not usable in {} ({e}): run `bash scripts/fetch_minilm.sh` or set O3DSIM_MINILM_DIR",
+            dir.display()
+        )
+    });
     let encoder = Encoder(Box::new(minilm));
     let rows = rows();
     assert!(rows.len() >= 200, "calibration set too small: {}", rows.len());
@@ -110,14 +118,23 @@ fn minilm_no_match_threshold() {
     let phrases: Vec<&str> = rows.iter().map(|r| r.phrase.as_str()).collect();
     let q = encoder.embed_texts(&phrases).expect("embed phrases");
 
-    let full = |guard: bool| QueryParams { text_threshold: 0.0, max_results: 0, places_by_label_only: guard, ..QueryParams::default() };
+    let full = |guard: bool| QueryParams {
+        text_threshold: 0.0,
+        max_results: 0,
+        places_by_label_only: guard,
+        ..QueryParams::default()
+    };
     let ranked: Vec<Ranked> = rows
         .iter()
         .zip(&q)
         .map(|(row, qe)| {
             let (l, e) = &sets[&row.label_set];
-            let cands: Vec<Candidate<'_>> =
-                l.iter().zip(e).enumerate().map(|(i, (l, e))| Candidate { id: i as u32, label: l, embedding: Some(e) }).collect();
+            let cands: Vec<Candidate<'_>> = l
+                .iter()
+                .zip(e)
+                .enumerate()
+                .map(|(i, (l, e))| Candidate { id: i as u32, label: l, embedding: Some(e) })
+                .collect();
             let list = |guard: bool| {
                 clip_query::rank(&row.phrase, qe, EmbeddingSpace::Text, &cands, &full(guard))
                     .expect("rank")
@@ -131,7 +148,10 @@ fn minilm_no_match_threshold() {
         .collect();
 
     // The sweep.
-    println!("MiniLM (all-MiniLM-L6-v2) text space, {} rows; wrong = negative matched / positive not matched to its label", rows.len());
+    println!(
+        "MiniLM (all-MiniLM-L6-v2) text space, {} rows; wrong = negative matched / positive not matched to its label",
+        rows.len()
+    );
     println!("thr   | rule  | tune: place FM  absent FM  all-neg FM  pos miss | held: place FM  absent FM  all-neg FM  pos miss");
     // Hundredths as integers over 100, so 0.57 here is the same f32 as the literal 0.57.
     let thresholds: Vec<f32> = (45..=75).map(|k| k as f32 / 100.0).collect();
@@ -160,8 +180,13 @@ fn minilm_no_match_threshold() {
         let r = rates(&rows, &ranked, Split::Tune, true, t);
         r.negatives().0 + r.positives.0
     };
-    let best = thresholds.iter().copied().fold(thresholds[0], |b, t| if wrong_count(t) <= wrong_count(b) { t } else { b });
-    println!("tuning rows' choice: {best:.2} ({} wrong of {})", wrong_count(best), rows.iter().filter(|r| r.split == Split::Tune).count());
+    let best =
+        thresholds.iter().copied().fold(thresholds[0], |b, t| if wrong_count(t) <= wrong_count(b) { t } else { b });
+    println!(
+        "tuning rows' choice: {best:.2} ({} wrong of {})",
+        wrong_count(best),
+        rows.iter().filter(|r| r.split == Split::Tune).count()
+    );
     // Counts behind the rates (places include the referit rows that must match "wall"/"floor"/"ceiling").
     let a = rates(&rows, &ranked, Split::Tune, true, 0.5);
     let b = rates(&rows, &ranked, Split::Held, true, 0.5);
@@ -178,8 +203,12 @@ fn minilm_no_match_threshold() {
     let mut place_fm = Vec::new();
     for (row, rk) in rows.iter().zip(&ranked) {
         let (l, e) = &sets[&row.label_set];
-        let cands: Vec<Candidate<'_>> =
-            l.iter().zip(e).enumerate().map(|(i, (l, e))| Candidate { id: i as u32, label: l, embedding: Some(e) }).collect();
+        let cands: Vec<Candidate<'_>> = l
+            .iter()
+            .zip(e)
+            .enumerate()
+            .map(|(i, (l, e))| Candidate { id: i as u32, label: l, embedding: Some(e) })
+            .collect();
         let o = clip_query::query(&row.phrase, EmbeddingSpace::Text, &encoder, &cands, &params).expect("query");
         let pick = o.best().map(|b| b.label.as_str());
         assert_eq!(pick, chosen(&rk.guarded, t), "'{}': query() and the sweep disagree", row.phrase);

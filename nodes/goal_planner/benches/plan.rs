@@ -16,7 +16,10 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 
 use clip_query::{Candidate, EmbeddingSpace, QueryError, QueryParams, TextEmbedder};
-use goal_planner::{reference, CellState, GoalPlan, GoalPlanner, Grid, GridParams, PlanError, PlannerParams, Pose2D, Target, TargetObject};
+use goal_planner::{
+    reference, CellState, GoalPlan, GoalPlanner, Grid, GridParams, PlanError, PlannerParams, Pose2D, Target,
+    TargetObject,
+};
 use o3dsim_msgs::map::{Aabb3, Embedding, Map, MapInstance, ModelInfo, Obb3, SceneCloud};
 
 const DIM: usize = 384;
@@ -121,8 +124,12 @@ fn synthetic_map() -> Map {
         let n = pts.len().max(1) as f32;
         let c = pts.iter().fold([0.0f32; 3], |a, p| [a[0] + p[0] / n, a[1] + p[1] / n, a[2] + p[2] / n]);
         let mut embeddings = BTreeMap::new();
-        embeddings.insert("text".to_string(), Embedding { model: "toy-hash-384".into(), vector: word_vector(label, 0, 0.0) });
-        embeddings.insert("clip".to_string(), Embedding { model: "toy-hash-384".into(), vector: word_vector(label, k as u64 + 1, 0.6) });
+        embeddings
+            .insert("text".to_string(), Embedding { model: "toy-hash-384".into(), vector: word_vector(label, 0, 0.0) });
+        embeddings.insert(
+            "clip".to_string(),
+            Embedding { model: "toy-hash-384".into(), vector: word_vector(label, k as u64 + 1, 0.6) },
+        );
         instances.push(MapInstance {
             id: k as u32,
             label: label.to_string(),
@@ -132,13 +139,21 @@ fn synthetic_map() -> Map {
             points_m: pts,
             centroid_m: c,
             aabb: Aabb3 { min_m: [*x0, *y0, 0.0], max_m: [*x1, *y1, *h] },
-            obb: Obb3 { center_m: [(x0 + x1) / 2.0, (y0 + y1) / 2.0, h / 2.0], half_extents_m: [(x1 - x0) / 2.0, (y1 - y0) / 2.0, h / 2.0], yaw_rad: 0.0 },
+            obb: Obb3 {
+                center_m: [(x0 + x1) / 2.0, (y0 + y1) / 2.0, h / 2.0],
+                half_extents_m: [(x1 - x0) / 2.0, (y1 - y0) / 2.0, h / 2.0],
+                yaw_rad: 0.0,
+            },
             embeddings,
             sources: Vec::new(),
         });
     }
     let colors = vec![[160, 160, 160]; scene.len()];
-    let mut map = Map { instances, scene: SceneCloud { voxel_size_m: 0.05, points_m: scene, colors_rgb8: colors }, ..Map::default() };
+    let mut map = Map {
+        instances,
+        scene: SceneCloud { voxel_size_m: 0.05, points_m: scene, colors_rgb8: colors },
+        ..Map::default()
+    };
     map.header.models = vec![
         ModelInfo { role: "text".into(), name: "toy-hash-384".into(), sha256: None },
         ModelInfo { role: "clip".into(), name: "toy-hash-384".into(), sha256: None },
@@ -217,7 +232,9 @@ fn ms_since(t: Instant, c: u64) -> (f64, f64) {
 
 fn same_result(a: &Result<GoalPlan, PlanError>, b: &Result<GoalPlan, PlanError>) -> (bool, bool) {
     match (a, b) {
-        (Ok(a), Ok(b)) => (a.goal == b.goal && a.goal_cell == b.goal_cell, (a.path_length_m - b.path_length_m).abs() < 1e-9),
+        (Ok(a), Ok(b)) => {
+            (a.goal == b.goal && a.goal_cell == b.goal_cell, (a.path_length_m - b.path_length_m).abs() < 1e-9)
+        }
         (Err(a), Err(b)) => {
             let same = a.to_string() == b.to_string();
             (same, same)
@@ -309,9 +326,15 @@ fn bench_rooms(n: u32, room: u32, door: u32, per_room: u32, queries: usize, prep
         p50(&mask),
         planner.component_count()
     );
-    println!("   per query, go_to a random furniture block from a random start, {queries} queries, on-CPU p50 (wall p50):");
+    println!(
+        "   per query, go_to a random furniture block from a random start, {queries} queries, on-CPU p50 (wall p50):"
+    );
     println!("     reference  full Dijkstra flood + goal + backtrack : {r:9.3} ms ({:.3} ms)", p50(&ref_wall));
-    println!("     new        labels + rings around target + A*      : {nw:9.3} ms ({:.3} ms)   ratio {:.0}x", p50(&new_wall), r / nw.max(1e-9));
+    println!(
+        "     new        labels + rings around target + A*      : {nw:9.3} ms ({:.3} ms)   ratio {:.0}x",
+        p50(&new_wall),
+        r / nw.max(1e-9)
+    );
     println!(
         "   same goal {same_goal}/{queries}, same path length {same_len}/{queries}; {ok} plans (path p50 {:.1} m), {unreachable} unreachable; preparation repaid after {:.1} queries",
         if lengths.is_empty() { 0.0 } else { p50(&lengths) },
@@ -331,8 +354,23 @@ fn bench_query_to_goal(map: &Map) {
         grid.height_cells()
     );
     let planner = GoalPlanner::new(grid, PlannerParams::default()).expect("planner");
-    let phrases = ["go to the sofa", "the tv", "find the plant", "go to the bed", "the wardrobe", "the desk", "go to the lamp", "the bookshelf", "the unicorn"];
-    let starts = [Pose2D::new(2.5, 2.5, 0.0), Pose2D::new(4.0, 6.0, 1.0), Pose2D::new(8.0, 3.5, 3.0), Pose2D::new(6.0, 7.0, -1.0)];
+    let phrases = [
+        "go to the sofa",
+        "the tv",
+        "find the plant",
+        "go to the bed",
+        "the wardrobe",
+        "the desk",
+        "go to the lamp",
+        "the bookshelf",
+        "the unicorn",
+    ];
+    let starts = [
+        Pose2D::new(2.5, 2.5, 0.0),
+        Pose2D::new(4.0, 6.0, 1.0),
+        Pose2D::new(8.0, 3.5, 3.0),
+        Pose2D::new(6.0, 7.0, -1.0),
+    ];
     let params = QueryParams { text_threshold: 0.5, ..QueryParams::default() };
     // Per run: rank the phrase (shared), then plan with the reference and with the planner.
     let (mut new_wall, mut new_cpu, mut ref_wall, mut ref_cpu) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
@@ -377,7 +415,9 @@ fn bench_query_to_goal(map: &Map) {
         map.instances.len(),
         ok + unreachable
     );
-    for (name, wall, cpu) in [("reference (full flood)", &ref_wall, &ref_cpu), ("new (labels + A*)     ", &new_wall, &new_cpu)] {
+    for (name, wall, cpu) in
+        [("reference (full flood)", &ref_wall, &ref_cpu), ("new (labels + A*)     ", &new_wall, &new_cpu)]
+    {
         println!(
             "   {name}: wall p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms; on-CPU p50 {:.3} ms, p99 {:.3} ms",
             q(wall, 50.0),
@@ -406,9 +446,14 @@ fn main() {
             let grid = Grid::from_map(&map, &GridParams::default()).expect("grid");
             let planner = GoalPlanner::new(grid, PlannerParams::default()).expect("planner");
             let sofa = map.instances.iter().find(|i| i.label == "sofa").expect("sofa");
-            let plan = planner.plan(Some(Pose2D::new(8.0, 3.5, 3.1)), &Target::go_to(TargetObject::from_instance(sofa))).expect("plan");
+            let plan = planner
+                .plan(Some(Pose2D::new(8.0, 3.5, 3.1)), &Target::go_to(TargetObject::from_instance(sofa)))
+                .expect("plan");
             goal_planner::render_top_down(planner.grid(), Some(&plan), &[], 4).save(path).expect("png");
-            println!("drew go_to sofa from (8.0, 3.5) to {path}: goal {:?}, path {:.2} m", plan.goal, plan.path_length_m);
+            println!(
+                "drew go_to sofa from (8.0, 3.5) to {path}: goal {:?}, path {:.2} m",
+                plan.goal, plan.path_length_m
+            );
         }
     }
     bench_rooms(2000, 200, 20, 4, 21, 5);

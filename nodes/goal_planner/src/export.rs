@@ -73,18 +73,28 @@ pub fn map_server_yaml(grid: &Grid, image_file_name: &str) -> String {
 }
 
 /// Writes `<yaml_path>` and a PGM with the same stem next to it (Nav2 `map_server` format).
-pub fn write_map_server_files(grid: &Grid, yaml_path: &Path, layer: OccupancyLayer) -> Result<MapServerFiles, ExportError> {
+pub fn write_map_server_files(
+    grid: &Grid,
+    yaml_path: &Path,
+    layer: OccupancyLayer,
+) -> Result<MapServerFiles, ExportError> {
     let pgm_path = yaml_path.with_extension("pgm");
     let image_name = pgm_path
         .file_name()
         .and_then(|n| n.to_str())
         .ok_or_else(|| ExportError::Format { path: pgm_path.clone(), message: "not a UTF-8 file name".into() })?
         .to_string();
-    let mut bytes = format!("P5\n# CREATOR: o3dsim goal_planner {:.3} m/pix\n{} {}\n255\n", grid.resolution_m(), grid.width_cells(), grid.height_cells())
-        .into_bytes();
+    let mut bytes = format!(
+        "P5\n# CREATOR: o3dsim goal_planner {:.3} m/pix\n{} {}\n255\n",
+        grid.resolution_m(),
+        grid.width_cells(),
+        grid.height_cells()
+    )
+    .into_bytes();
     bytes.extend_from_slice(&to_pgm_pixels(grid, layer));
     fs::write(&pgm_path, bytes).map_err(|source| ExportError::Io { path: pgm_path.clone(), source })?;
-    fs::write(yaml_path, map_server_yaml(grid, &image_name)).map_err(|source| ExportError::Io { path: yaml_path.to_path_buf(), source })?;
+    fs::write(yaml_path, map_server_yaml(grid, &image_name))
+        .map_err(|source| ExportError::Io { path: yaml_path.to_path_buf(), source })?;
     Ok(MapServerFiles { yaml_path: yaml_path.to_path_buf(), pgm_path })
 }
 

@@ -233,7 +233,11 @@ impl Grid {
         let cells_along = |k: usize| ((max_xy[k] + params.padding_m - origin_xy_m[k]) / res).floor().max(0.0) + 1.0;
         let (w_f, h_f) = (cells_along(0), cells_along(1));
         if !(w_f.is_finite() && h_f.is_finite()) || w_f > f64::from(u32::MAX) || h_f > f64::from(u32::MAX) {
-            return Err(PlanError::GridTooLarge { width_cells: u64::MAX, height_cells: u64::MAX, max_cells: params.max_cells });
+            return Err(PlanError::GridTooLarge {
+                width_cells: u64::MAX,
+                height_cells: u64::MAX,
+                max_cells: params.max_cells,
+            });
         }
         let (w, h) = (w_f as u64, h_f as u64);
         if w.saturating_mul(h) > params.max_cells {
@@ -490,7 +494,13 @@ impl Grid {
     pub fn cell_of(&self, x_m: f64, y_m: f64) -> Option<[u32; 2]> {
         let c = ((x_m - self.origin_xy_m[0]) / self.resolution_m).floor();
         let r = ((y_m - self.origin_xy_m[1]) / self.resolution_m).floor();
-        if c.is_finite() && r.is_finite() && c >= 0.0 && r >= 0.0 && c < f64::from(self.width_cells) && r < f64::from(self.height_cells) {
+        if c.is_finite()
+            && r.is_finite()
+            && c >= 0.0
+            && r >= 0.0
+            && c < f64::from(self.width_cells)
+            && r < f64::from(self.height_cells)
+        {
             Some([c as u32, r as u32])
         } else {
             None
@@ -581,7 +591,12 @@ fn fill_holes(cells: &mut [CellState], w: usize, h: usize, iterations: u32, min_
                             continue;
                         }
                         let (r, c) = (row as i64 + dr, col as i64 + dc);
-                        if r >= 0 && c >= 0 && (r as usize) < h && (c as usize) < w && cells[r as usize * w + c as usize] == CellState::Free {
+                        if r >= 0
+                            && c >= 0
+                            && (r as usize) < h
+                            && (c as usize) < w
+                            && cells[r as usize * w + c as usize] == CellState::Free
+                        {
                             free += 1;
                         }
                     }

@@ -21,10 +21,10 @@ use std::time::{Duration, Instant};
 use anyhow::Context as _;
 use clip_query::{EmbeddingSpace, Encoder, QueryParams};
 use goal_planner::{GoalPlanner, GoalPlannerNodeParams, Grid, Pose2D, Target, TargetKind, TargetObject};
+use o3dsim_kit::map_follow::MapFollower;
 use o3dsim_kit::nav2::Nav2Client;
 use o3dsim_kit::node::NodeCtx;
 use o3dsim_kit::qos;
-use o3dsim_kit::map_follow::MapFollower;
 use o3dsim_msgs::map::Map;
 use o3dsim_msgs::snapshot::MapVersion;
 use o3dsim_msgs::{NavigateToPoseGoal, PoseStamped, StringMsg};
@@ -33,9 +33,6 @@ use rgbd_ingest::tf::RobotPose;
 use ros2_client::action::{GoalId, GoalStatusEnum};
 use ros2_client::RmwRequestId;
 use tracing::{error, info, warn};
-
-
-
 
 /// What a goal request asks for.
 #[derive(Debug, serde::Deserialize)]
@@ -75,7 +72,8 @@ impl Planning {
         info!(version = v.version, source = %v.source, instances = map.instances.len(), cells = ?(grid.width_cells(), grid.height_cells()), "grid built");
         let planner = GoalPlanner::new(grid, params.planner.clone()).context("planner parameters")?;
         let encoder = if clip_query::map_has_space(&map, EmbeddingSpace::Text) {
-            let dir = if minilm_dir.is_empty() { perception::text::default_minilm_dir() } else { PathBuf::from(minilm_dir) };
+            let dir =
+                if minilm_dir.is_empty() { perception::text::default_minilm_dir() } else { PathBuf::from(minilm_dir) };
             let opened = match minilm.clone() {
                 Some(e) => Ok(e),
                 None => perception::text::MiniLmEncoder::open(Path::new(&dir)).map(Arc::new),
@@ -130,7 +128,6 @@ impl Planning {
     }
 }
 
-
 /// A goal sent to Nav2 that has not ended yet.
 struct ActiveGoal {
     /// Goal id.
@@ -169,7 +166,8 @@ fn main() -> anyhow::Result<()> {
     let mut minilm = None;
     let mut planning: Option<Planning> = None;
     if !map_path.is_empty() {
-        let v = o3dsim_kit::map_follow::version_from_file(Path::new(&map_path)).with_context(|| format!("loading map {map_path}"))?;
+        let v = o3dsim_kit::map_follow::version_from_file(Path::new(&map_path))
+            .with_context(|| format!("loading map {map_path}"))?;
         planning = Some(Planning::new(&v, &params, &minilm_dir, &mut minilm)?);
     }
     let mut follower = MapFollower::new(&mut ctx)?;
@@ -177,12 +175,14 @@ fn main() -> anyhow::Result<()> {
         follower.set_version(p.version);
     }
 
-    let mut robot = RobotPose::new(&params.map_frame, &params.robot_frame, (!params.use_tf_start).then_some(params.start_pose));
+    let mut robot =
+        RobotPose::new(&params.map_frame, &params.robot_frame, (!params.use_tf_start).then_some(params.start_pose));
     let requests = ctx.subscription::<StringMsg>("/o3dsim/goal_request", qos::reliable())?;
     let tf = TfListener::new(&mut ctx)?;
     let goal_pub = if use_topic { Some(ctx.publisher::<PoseStamped>("/goal_pose", qos::reliable())?) } else { None };
     let nav2 = if use_action {
-        let client = Nav2Client::create(&mut ctx, &nav2_action, &nav2_distro, mapping).context("NavigateToPose client")?;
+        let client =
+            Nav2Client::create(&mut ctx, &nav2_action, &nav2_distro, mapping).context("NavigateToPose client")?;
         info!(action = %ctx.resolve_topic(&nav2_action), distro = %nav2_distro, "NavigateToPose client ready");
         Some(client)
     } else {
@@ -280,7 +280,11 @@ fn main() -> anyhow::Result<()> {
             } else {
                 if let Some(f) = c.feedback(a.goal_id) {
                     if a.last_feedback_log.elapsed() > Duration::from_secs(1) {
-                        info!(distance_remaining_m = f.distance_remaining, recoveries = f.number_of_recoveries, "Nav2 feedback");
+                        info!(
+                            distance_remaining_m = f.distance_remaining,
+                            recoveries = f.number_of_recoveries,
+                            "Nav2 feedback"
+                        );
                         a.last_feedback_log = Instant::now();
                     }
                 }

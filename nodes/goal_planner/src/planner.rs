@@ -157,7 +157,11 @@ impl<'a> Target<'a> {
     /// A target of `kind` on `objects` (exactly `kind.arity()` of them).
     pub fn new(kind: TargetKind, objects: &[TargetObject<'a>]) -> Result<Self, PlanError> {
         if objects.len() != kind.arity() {
-            return Err(PlanError::InvalidTarget(format!("{kind} needs {} object(s), got {}", kind.arity(), objects.len())));
+            return Err(PlanError::InvalidTarget(format!(
+                "{kind} needs {} object(s), got {}",
+                kind.arity(),
+                objects.len()
+            )));
         }
         Ok(Self { kind, object: objects[0], other: objects.get(1).copied() })
     }
@@ -527,7 +531,12 @@ impl GoalPlanner {
     /// Nearest cell (by centre distance to `xy`) that satisfies `accept`, searching square rings
     /// outwards from the cell of `xy` (or all cells when `xy` is outside the grid), at most
     /// `max_radius_m` away. Ties go to the lower index.
-    fn nearest_cell(&self, xy: [f64; 2], max_radius_m: Option<f64>, accept: impl Fn(usize) -> bool) -> Option<(usize, f64)> {
+    fn nearest_cell(
+        &self,
+        xy: [f64; 2],
+        max_radius_m: Option<f64>,
+        accept: impl Fn(usize) -> bool,
+    ) -> Option<(usize, f64)> {
         let g = &self.grid;
         let res = g.resolution_m();
         let (w, h) = (i64::from(g.width_cells()), i64::from(g.height_cells()));
@@ -627,7 +636,13 @@ impl GoalPlanner {
         };
         let label = reach.label;
         let labels = &self.labels;
-        self.plan_on(&start, reach.reachable_cells, |i| labels[i] == label, |goal_i| self.astar_path(reach.start_cell, goal_i), target)
+        self.plan_on(
+            &start,
+            reach.reachable_cells,
+            |i| labels[i] == label,
+            |goal_i| self.astar_path(reach.start_cell, goal_i),
+            target,
+        )
     }
 
     /// Shortest path (grid cells, start first) from `start_cell` to grid index `goal`: A* with
@@ -637,7 +652,10 @@ impl GoalPlanner {
         let s = self.pad(self.grid.index(start_cell));
         let path = astar(pp, pw, s, self.pad(goal)).ok_or_else(|| {
             // Not expected: the goal was chosen in the start's component.
-            PlanError::Unreachable(format!("no path from cell {start_cell:?} to cell {:?}", self.grid.cell_of_index(goal)))
+            PlanError::Unreachable(format!(
+                "no path from cell {start_cell:?} to cell {:?}",
+                self.grid.cell_of_index(goal)
+            ))
         })?;
         debug!(cost = path.cost, expanded = path.expanded, steps = path.cells.len(), "A* path");
         Ok(path.cells.iter().map(|p| self.unpad_cell(*p)).collect())
@@ -693,17 +711,25 @@ impl GoalPlanner {
         if found.is_none() && standoff_m > 0.0 {
             found = pick(0.0);
             if found.is_some() {
-                let msg = format!("no reachable cell {standoff_m:.2} m from {} #{}; standoff relaxed", target.object.label, target.object.id);
+                let msg = format!(
+                    "no reachable cell {standoff_m:.2} m from {} #{}; standoff relaxed",
+                    target.object.label, target.object.id
+                );
                 warn!("{msg}");
                 warnings.push(msg);
             }
         }
         let describe = || match &target.other {
-            Some(o) => format!("{} {} #{} and {} #{}", target.kind, target.object.label, target.object.id, o.label, o.id),
+            Some(o) => {
+                format!("{} {} #{} and {} #{}", target.kind, target.object.label, target.object.id, o.label, o.id)
+            }
             None => format!("{} {} #{}", target.kind, target.object.label, target.object.id),
         };
         let (goal_i, goal_to_target_m) = found.ok_or_else(|| {
-            PlanError::Unreachable(format!("{}: no free cell reachable from the robot ({reachable_cells} reachable cells)", describe()))
+            PlanError::Unreachable(format!(
+                "{}: no free cell reachable from the robot ({reachable_cells} reachable cells)",
+                describe()
+            ))
         })?;
         let goal_cell = g.cell_of_index(goal_i);
         let goal_xy = g.cell_center_m(goal_cell);

@@ -70,7 +70,8 @@ fn grid_from_floor_and_box() {
     assert_eq!(g.stats().points_obstacle, 300);
 
     // With padding the border is unknown, and the origin snaps to the resolution.
-    let g = Grid::from_points(&pts, &GridParams { padding_m: 0.5, hole_fill_iterations: 0, ..GridParams::default() }).unwrap();
+    let g = Grid::from_points(&pts, &GridParams { padding_m: 0.5, hole_fill_iterations: 0, ..GridParams::default() })
+        .unwrap();
     assert_eq!((g.width_cells(), g.height_cells()), (100, 80));
     assert_eq!(g.state([0, 0]), CellState::Unknown);
     assert_eq!(g.cell_of(1.75, 1.25).map(|c| g.state(c)), Some(CellState::Occupied));
@@ -183,9 +184,11 @@ fn straight_path_length_and_no_corner_cutting() {
         cells[(i * w + i) as usize] = CellState::Occupied;
     }
     let grid = Grid::from_cells(w, h, RES, [0.0, 0.0], cells, 0.0).unwrap();
-    let planner = GoalPlanner::new(grid, PlannerParams { max_goal_distance_m: 0.1, ..PlannerParams::default() }).unwrap();
+    let planner =
+        GoalPlanner::new(grid, PlannerParams { max_goal_distance_m: 0.1, ..PlannerParams::default() }).unwrap();
     let pts = [[1.225f32, 0.225, 0.5]];
-    let target = Target::go_to(TargetObject { id: 1, label: "box", centroid_m: [1.225, 0.225, 0.5], points_m: &pts[..0] });
+    let target =
+        Target::go_to(TargetObject { id: 1, label: "box", centroid_m: [1.225, 0.225, 0.5], points_m: &pts[..0] });
     // Start below the diagonal (x > y), target below: reachable; straight along +x.
     let plan = planner.plan(Some(Pose2D::new(0.525, 0.225, 0.0)), &target).unwrap();
     assert_eq!(plan.path_cells.len(), 15);
@@ -237,7 +240,11 @@ fn start_inside_inflation_searches_outward() {
     assert!(planner.grid().is_traversable(plan.start_cell));
     assert!((sc[0] - 0.725).abs() < 1e-9 && (sc[1] - 1.525).abs() < 0.06, "{sc:?}");
     // Deep inside the box, beyond the search radius.
-    let tight = GoalPlanner::new(planner.grid().clone(), PlannerParams { start_search_radius_m: 0.3, ..PlannerParams::default() }).unwrap();
+    let tight = GoalPlanner::new(
+        planner.grid().clone(),
+        PlannerParams { start_search_radius_m: 0.3, ..PlannerParams::default() },
+    )
+    .unwrap();
     assert!(matches!(tight.plan(Some(Pose2D::new(1.5, 1.5, 0.0)), &target), Err(PlanError::StartBlocked { .. })));
     assert!(matches!(planner.plan(None, &target), Err(PlanError::RobotPoseUnknown)));
     assert!(matches!(planner.plan(Some(Pose2D::new(9.0, 1.0, 0.0)), &target), Err(PlanError::StartOutsideMap { .. })));
@@ -253,7 +260,10 @@ fn nan_points_are_skipped_or_rejected() {
     assert_eq!(g.stats().points_non_finite, 3);
     assert_eq!((g.width_cells(), g.height_cells()), (40, 40));
     let all_nan = vec![[f32::NAN; 3]; 5];
-    assert!(matches!(Grid::from_points(&all_nan, &GridParams::default()), Err(PlanError::AllPointsNonFinite { count: 5 })));
+    assert!(matches!(
+        Grid::from_points(&all_nan, &GridParams::default()),
+        Err(PlanError::AllPointsNonFinite { count: 5 })
+    ));
     assert!(matches!(Grid::from_points(&[], &GridParams::default()), Err(PlanError::EmptyMap(_))));
     assert!(matches!(
         Grid::from_points(&pts, &GridParams { resolution_m: 0.0, ..GridParams::default() }),
@@ -284,7 +294,8 @@ fn an_outlier_point_does_not_stretch_or_collapse_the_grid() {
 fn yaml_and_pgm_export_are_readable() {
     let mut pts = floor(2.0, 1.0);
     pts.extend(block(0.0, 0.0, 0.1, 0.1));
-    let g = Grid::from_points(&pts, &GridParams { padding_m: 0.1, hole_fill_iterations: 0, ..GridParams::default() }).unwrap();
+    let g = Grid::from_points(&pts, &GridParams { padding_m: 0.1, hole_fill_iterations: 0, ..GridParams::default() })
+        .unwrap();
     let dir = tempfile::tempdir().unwrap();
     let files = write_map_server_files(&g, &dir.path().join("room.yaml"), OccupancyLayer::Raw).unwrap();
     let raw = std::fs::read(&files.pgm_path).unwrap();
@@ -309,7 +320,13 @@ fn yaml_and_pgm_export_are_readable() {
     let (occ_t, free_t) = (yaml["occupied_thresh"].as_f64().unwrap(), yaml["free_thresh"].as_f64().unwrap());
     for (v, want) in [(PGM_FREE, 0i8), (PGM_OCCUPIED, 100), (PGM_UNKNOWN, -1)] {
         let occ = 1.0 - f64::from(v) / 255.0;
-        let got = if occ > occ_t { 100 } else if occ < free_t { 0 } else { -1 };
+        let got = if occ > occ_t {
+            100
+        } else if occ < free_t {
+            0
+        } else {
+            -1
+        };
         assert_eq!(got, want, "pixel {v}");
     }
 }
@@ -330,7 +347,9 @@ fn language_primitives() {
     assert!(reach.is_reachable(planner.grid().index(reach.start_cell())));
     assert!(!reach.is_reachable(planner.grid().index(planner.grid().cell_of(3.0, 3.0).unwrap())));
     assert!(reach.reachable_cells() > 100 * 100);
-    let go = |kind: TargetKind, objs: &[TargetObject<'_>]| planner.plan_from(&reach, &Target::new(kind, objs).unwrap()).unwrap();
+    let go = |kind: TargetKind, objs: &[TargetObject<'_>]| {
+        planner.plan_from(&reach, &Target::new(kind, objs).unwrap()).unwrap()
+    };
 
     let left = go(TargetKind::LeftOf, &[chair_o]);
     assert!(left.goal.y_m > 3.4 && (left.goal.x_m - 3.0).abs() < 0.2, "{:?}", left.goal);
@@ -352,7 +371,8 @@ fn language_primitives() {
     assert!(near.goal_to_footprint_m >= 0.5 - 1e-9 && near.goal_to_footprint_m < 0.6, "{}", near.goal_to_footprint_m);
     let goto = go(TargetKind::GoTo, &[chair_o]);
     assert!(goto.goal_to_footprint_m < near.goal_to_footprint_m);
-    let face = planner.plan(Some(Pose2D::new(1.0, 1.0, 0.0)), &Target::new(TargetKind::Face, &[chair_o]).unwrap()).unwrap();
+    let face =
+        planner.plan(Some(Pose2D::new(1.0, 1.0, 0.0)), &Target::new(TargetKind::Face, &[chair_o]).unwrap()).unwrap();
     assert_eq!((face.goal.x_m, face.goal.y_m), (1.0, 1.0));
     assert!((face.goal.yaw_rad - std::f64::consts::FRAC_PI_4).abs() < 1e-5);
     assert_eq!(face.path_length_m, 0.0);
@@ -459,7 +479,10 @@ fn assert_valid_path(g: &Grid, plan: &GoalPlan) {
         let (dc, dr) = (i64::from(s[1][0]) - i64::from(s[0][0]), i64::from(s[1][1]) - i64::from(s[0][1]));
         assert!(dc.abs() <= 1 && dr.abs() <= 1 && (dc, dr) != (0, 0), "step {s:?}");
         if dc != 0 && dr != 0 {
-            assert!(g.is_traversable([s[1][0], s[0][1]]) && g.is_traversable([s[0][0], s[1][1]]), "corner cut at {s:?}");
+            assert!(
+                g.is_traversable([s[1][0], s[0][1]]) && g.is_traversable([s[0][0], s[1][1]]),
+                "corner cut at {s:?}"
+            );
         }
     }
 }
@@ -490,14 +513,21 @@ fn fast_planner_matches_reference_on_random_grids() {
                 assert_eq!(a.start_cell(), b.start_cell());
                 assert_eq!(a.reachable_cells(), b.reachable_cells(), "grid {grid_no}");
                 let n = (g.width_cells() * g.height_cells()) as usize;
-                assert!((0..n).all(|i| a.is_reachable(i) == b.is_reachable(i)), "grid {grid_no}: reachable sets differ");
+                assert!(
+                    (0..n).all(|i| a.is_reachable(i) == b.is_reachable(i)),
+                    "grid {grid_no}: reachable sets differ"
+                );
             }
             (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
             (a, b) => panic!("grid {grid_no}: flood {a:?} vs {b:?}"),
         }
         for q in 0..12 {
             // Starts slightly outside the grid now and then (both must fail the same way).
-            let start = Pose2D::new(o[0] - 0.2 + rng.unit() * (size_m + 0.4), o[1] - 0.2 + rng.unit() * (size_m + 0.4), rng.unit() * 6.0 - 3.0);
+            let start = Pose2D::new(
+                o[0] - 0.2 + rng.unit() * (size_m + 0.4),
+                o[1] - 0.2 + rng.unit() * (size_m + 0.4),
+                rng.unit() * 6.0 - 3.0,
+            );
             let (pa, pb) = (random_object_points(&mut rng, g), random_object_points(&mut rng, g));
             let (a, b) = (object(1, "a", &pa), object(2, "b", &pb));
             let kind = TargetKind::ALL[rng.range(0, 8) as usize];
@@ -516,7 +546,12 @@ fn fast_planner_matches_reference_on_random_grids() {
                     assert_eq!(p.goal_to_footprint_m, w.goal_to_footprint_m, "{ctx}");
                     assert_eq!(p.warnings, w.warnings, "{ctx}");
                     assert_eq!(reference::path_cost(&p.path_cells), reference::path_cost(&w.path_cells), "{ctx}");
-                    assert!((p.path_length_m - w.path_length_m).abs() < 1e-9, "{ctx}: {} vs {}", p.path_length_m, w.path_length_m);
+                    assert!(
+                        (p.path_length_m - w.path_length_m).abs() < 1e-9,
+                        "{ctx}: {} vs {}",
+                        p.path_length_m,
+                        w.path_length_m
+                    );
                     if kind != TargetKind::Face {
                         assert_valid_path(g, p);
                         let (s, e) = (p.start_cell, p.goal_cell);
@@ -528,7 +563,8 @@ fn fast_planner_matches_reference_on_random_grids() {
                         if p.warnings.iter().any(|w| w.contains("robot at")) {
                             moved_starts += 1;
                         }
-                        if kind == TargetKind::GoNear || (kind == TargetKind::GoTo && planner.params().standoff_m > 0.0) {
+                        if kind == TargetKind::GoNear || (kind == TargetKind::GoTo && planner.params().standoff_m > 0.0)
+                        {
                             standoffs += 1;
                         }
                     }

@@ -344,14 +344,27 @@ impl BagWriter {
         let writer = opts
             .create(BufWriter::with_capacity(1 << 20, file))
             .map_err(|source| BagError::Mcap { path: final_path.clone(), source })?;
-        Ok(Self { final_path, tmp: Some(tmp), writer: Some(writer), schemas: HashMap::new(), channels: HashMap::new(), sequence: 0 })
+        Ok(Self {
+            final_path,
+            tmp: Some(tmp),
+            writer: Some(writer),
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            sequence: 0,
+        })
     }
 
     fn mcap_err(&self, source: mcap::McapError) -> BagError {
         BagError::Mcap { path: self.final_path.clone(), source }
     }
 
-    fn channel(&mut self, topic: &str, type_name: &'static str, definition: &'static str, qos: RecordedQos) -> Result<u16, BagError> {
+    fn channel(
+        &mut self,
+        topic: &str,
+        type_name: &'static str,
+        definition: &'static str,
+        qos: RecordedQos,
+    ) -> Result<u16, BagError> {
         if let Some((id, t)) = self.channels.get(topic) {
             if *t != type_name {
                 return Err(BagError::WrongType {
@@ -369,10 +382,9 @@ impl BagWriter {
         let schema_id = match self.schemas.get(type_name) {
             Some(id) => *id,
             None => {
-                let id = writer.add_schema(type_name, "ros2msg", definition.as_bytes()).map_err(|source| BagError::Mcap {
-                    path: self.final_path.clone(),
-                    source,
-                })?;
+                let id = writer
+                    .add_schema(type_name, "ros2msg", definition.as_bytes())
+                    .map_err(|source| BagError::Mcap { path: self.final_path.clone(), source })?;
                 self.schemas.insert(type_name, id);
                 id
             }
@@ -393,15 +405,32 @@ impl BagWriter {
     }
 
     /// Appends a message, recording the QoS it is offered with.
-    pub fn write_with_qos<T: RosMessage>(&mut self, topic: &str, log_time_ns: u64, msg: &T, qos: RecordedQos) -> Result<(), BagError> {
-        let data = o3dsim_msgs::encode(msg).map_err(|source| BagError::Encode { topic: topic.into(), type_name: T::TYPE_NAME, source })?;
+    pub fn write_with_qos<T: RosMessage>(
+        &mut self,
+        topic: &str,
+        log_time_ns: u64,
+        msg: &T,
+        qos: RecordedQos,
+    ) -> Result<(), BagError> {
+        let data = o3dsim_msgs::encode(msg).map_err(|source| BagError::Encode {
+            topic: topic.into(),
+            type_name: T::TYPE_NAME,
+            source,
+        })?;
         let channel_id = self.channel(topic, T::TYPE_NAME, T::DEFINITION, qos)?;
         self.sequence = self.sequence.wrapping_add(1);
-        let header = mcap::records::MessageHeader { channel_id, sequence: self.sequence, log_time: log_time_ns, publish_time: log_time_ns };
+        let header = mcap::records::MessageHeader {
+            channel_id,
+            sequence: self.sequence,
+            log_time: log_time_ns,
+            publish_time: log_time_ns,
+        };
         let Some(writer) = self.writer.as_mut() else {
             return Err(self.mcap_err(mcap::McapError::UnexpectedEof));
         };
-        writer.write_to_known_channel(&header, &data).map_err(|source| BagError::Mcap { path: self.final_path.clone(), source })
+        writer
+            .write_to_known_channel(&header, &data)
+            .map_err(|source| BagError::Mcap { path: self.final_path.clone(), source })
     }
 
     /// Number of messages written so far.
@@ -446,7 +475,15 @@ mod tests {
         let path = dir.path().join("t.mcap");
         let mut w = BagWriter::create(&path).unwrap();
         for i in 0..5u64 {
-            let img = Image { header: Header::new(i as i64, "cam"), height: 1, width: 2, encoding: "16UC1".into(), is_bigendian: 0, step: 4, data: vec![1, 2, 3, i as u8] };
+            let img = Image {
+                header: Header::new(i as i64, "cam"),
+                height: 1,
+                width: 2,
+                encoding: "16UC1".into(),
+                is_bigendian: 0,
+                step: 4,
+                data: vec![1, 2, 3, i as u8],
+            };
             w.write("/img", 1_000 + i * 100, &img).unwrap();
         }
         w.write("/cmd", 1_050, &StringMsg { data: "hi".into() }).unwrap();

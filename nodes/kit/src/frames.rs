@@ -141,7 +141,10 @@ fn matrix_of(iso: &Isometry3<f64>) -> [f64; 16] {
 fn isometry_of(m: &[f64; 16]) -> Isometry3<f64> {
     let m = Matrix4::from_row_slice(m);
     let rot = Rotation3::from_matrix(&m.fixed_view::<3, 3>(0, 0).into_owned());
-    Isometry3::from_parts(Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]), UnitQuaternion::from_rotation_matrix(&rot))
+    Isometry3::from_parts(
+        Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]),
+        UnitQuaternion::from_rotation_matrix(&rot),
+    )
 }
 
 /// An iceoryx2 node that leaves SIGINT/SIGTERM to the application (the kit's [`crate::node::Shutdown`]).
@@ -161,7 +164,9 @@ fn copy_bytes(dst: &mut [std::mem::MaybeUninit<u8>], src: &[u8]) {
 fn le_bytes_f32(v: &[f32]) -> std::borrow::Cow<'_, [u8]> {
     if cfg!(target_endian = "little") {
         // SAFETY: f32 has no padding; the slice covers exactly the values' bytes.
-        std::borrow::Cow::Borrowed(unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<u8>(), std::mem::size_of_val(v)) })
+        std::borrow::Cow::Borrowed(unsafe {
+            std::slice::from_raw_parts(v.as_ptr().cast::<u8>(), std::mem::size_of_val(v))
+        })
     } else {
         std::borrow::Cow::Owned(v.iter().flat_map(|x| x.to_le_bytes()).collect())
     }
@@ -171,7 +176,9 @@ fn le_bytes_f32(v: &[f32]) -> std::borrow::Cow<'_, [u8]> {
 fn le_bytes_u32(v: &[u32]) -> std::borrow::Cow<'_, [u8]> {
     if cfg!(target_endian = "little") {
         // SAFETY: u32 has no padding; the slice covers exactly the values' bytes.
-        std::borrow::Cow::Borrowed(unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<u8>(), std::mem::size_of_val(v)) })
+        std::borrow::Cow::Borrowed(unsafe {
+            std::slice::from_raw_parts(v.as_ptr().cast::<u8>(), std::mem::size_of_val(v))
+        })
     } else {
         std::borrow::Cow::Owned(v.iter().flat_map(|x| x.to_le_bytes()).collect())
     }
@@ -374,7 +381,8 @@ mod tests {
         let mut publ = FramePublisher::new(&service).unwrap();
         let (w, h) = (64u32, 48u32);
         let n = (w * h) as usize;
-        let pose = Isometry3::from_parts(Translation3::new(1.0, 2.0, 3.0), UnitQuaternion::from_euler_angles(0.1, -0.2, 0.3));
+        let pose =
+            Isometry3::from_parts(Translation3::new(1.0, 2.0, 3.0), UnitQuaternion::from_euler_angles(0.1, -0.2, 0.3));
         let frame = PosedFrame {
             stamp_ns: 123,
             camera_frame_id: "rgb_camera_link".into(),

@@ -107,23 +107,13 @@ pub struct RestartPolicy {
 
 impl Default for RestartPolicy {
     fn default() -> Self {
-        Self {
-            initial_backoff_s: 0.5,
-            max_backoff_s: 10.0,
-            stable_after_s: 30.0,
-            max_restarts: 0,
-            stop_timeout_s: 5.0,
-        }
+        Self { initial_backoff_s: 0.5, max_backoff_s: 10.0, stable_after_s: 30.0, max_restarts: 0, stop_timeout_s: 5.0 }
     }
 }
 
 /// `s` seconds as a duration, clamped to `[0, MAX_POLICY_S]` (NaN = 0), so it never panics.
 fn secs(s: f64) -> Duration {
-    let s = if s.is_nan() {
-        0.0
-    } else {
-        s.clamp(0.0, MAX_POLICY_S)
-    };
+    let s = if s.is_nan() { 0.0 } else { s.clamp(0.0, MAX_POLICY_S) };
     Duration::from_secs_f64(s)
 }
 
@@ -145,9 +135,7 @@ impl RestartPolicy {
         ];
         for (key, v) in times {
             if !(v.is_finite() && (0.0..=MAX_POLICY_S).contains(&v)) {
-                return Err(format!(
-                    "restart.{key} must be a number of seconds in [0, {MAX_POLICY_S:e}], got {v}"
-                ));
+                return Err(format!("restart.{key} must be a number of seconds in [0, {MAX_POLICY_S:e}], got {v}"));
             }
         }
         Ok(())
@@ -219,9 +207,7 @@ pub enum LaunchError {
 /// True for a ROS node name: non-empty, ASCII letters, digits and `_`, not starting with a digit.
 fn is_ros_name(s: &str) -> bool {
     let mut chars = s.chars();
-    chars
-        .next()
-        .is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
+    chars.next().is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
         && chars.all(|c| c.is_ascii_alphanumeric() || c == '_')
 }
 
@@ -229,22 +215,15 @@ impl LaunchFile {
     /// Reads `o3dsim_launch:` from a YAML file (other top-level keys, such as node parameters,
     /// may share the file); at most [`MAX_LAUNCH_FILE_BYTES`] are read.
     pub fn load(path: &Path) -> Result<Self, LaunchError> {
-        let err = |message: String| LaunchError::File {
-            path: path.to_owned(),
-            message,
-        };
+        let err = |message: String| LaunchError::File { path: path.to_owned(), message };
         let file = File::open(path).map_err(|e| err(e.to_string()))?;
         if !file.metadata().map_err(|e| err(e.to_string()))?.is_file() {
             return Err(err("not a regular file".into()));
         }
         let mut bytes = Vec::new();
-        file.take(MAX_LAUNCH_FILE_BYTES + 1)
-            .read_to_end(&mut bytes)
-            .map_err(|e| err(e.to_string()))?;
+        file.take(MAX_LAUNCH_FILE_BYTES + 1).read_to_end(&mut bytes).map_err(|e| err(e.to_string()))?;
         if bytes.len() as u64 > MAX_LAUNCH_FILE_BYTES {
-            return Err(err(format!(
-                "larger than {MAX_LAUNCH_FILE_BYTES} bytes: not a launch file"
-            )));
+            return Err(err(format!("larger than {MAX_LAUNCH_FILE_BYTES} bytes: not a launch file")));
         }
         let text = String::from_utf8(bytes).map_err(|e| err(format!("not UTF-8: {e}")))?;
         Self::parse(&text, path)
@@ -253,25 +232,15 @@ impl LaunchFile {
     /// Parses launch-file text; `path` names the file in errors and its folder is the base of
     /// relative `params_file` and `*_path` / `*_dir` parameters. Validates names and the policy.
     pub fn parse(text: &str, path: &Path) -> Result<Self, LaunchError> {
-        let err = |message: String| LaunchError::File {
-            path: path.to_owned(),
-            message,
-        };
+        let err = |message: String| LaunchError::File { path: path.to_owned(), message };
         let doc: serde_yaml::Value = serde_yaml::from_str(text).map_err(|e| err(e.to_string()))?;
-        let section = doc
-            .get("o3dsim_launch")
-            .cloned()
-            .ok_or_else(|| err("no `o3dsim_launch:` section".into()))?;
-        let mut lf: LaunchFile =
-            serde_yaml::from_value(section).map_err(|e| err(format!("o3dsim_launch: {e}")))?;
+        let section = doc.get("o3dsim_launch").cloned().ok_or_else(|| err("no `o3dsim_launch:` section".into()))?;
+        let mut lf: LaunchFile = serde_yaml::from_value(section).map_err(|e| err(format!("o3dsim_launch: {e}")))?;
         lf.restart.validate().map_err(err)?;
         let mut names = std::collections::BTreeSet::new();
         for n in &lf.nodes {
             if !is_ros_name(&n.name) {
-                return Err(err(format!(
-                    "node name {:?} is not a ROS name (letters, digits, `_`)",
-                    n.name
-                )));
+                return Err(err(format!("node name {:?} is not a ROS name (letters, digits, `_`)", n.name)));
             }
             if !names.insert(n.name.as_str()) {
                 return Err(err(format!("node name {:?} is used twice", n.name)));
@@ -308,26 +277,16 @@ pub fn find_executable(name: &str, beside: Option<&Path>) -> Option<PathBuf> {
         return None;
     }
     let on_path = std::env::var_os("PATH")
-        .map(|paths| {
-            std::env::split_paths(&paths)
-                .map(|d| d.join(name))
-                .collect::<Vec<_>>()
-        })
+        .map(|paths| std::env::split_paths(&paths).map(|d| d.join(name)).collect::<Vec<_>>())
         .unwrap_or_default();
-    beside
-        .map(|b| b.join(name))
-        .into_iter()
-        .chain(on_path)
-        .find(|c| c.is_file())
+    beside.map(|b| b.join(name)).into_iter().chain(on_path).find(|c| c.is_file())
 }
 
 /// The command line of a node: executable, its args, then `--ros-args` with params and remaps.
 pub fn command_for(spec: &NodeSpec, exe: &Path) -> Command {
     let mut cmd = Command::new(exe);
     cmd.args(&spec.args);
-    cmd.arg("--ros-args")
-        .arg("-r")
-        .arg(format!("__node:={}", spec.name));
+    cmd.arg("--ros-args").arg("-r").arg(format!("__node:={}", spec.name));
     if let Some(p) = &spec.params_file {
         cmd.arg("--params-file").arg(p);
     }
@@ -365,9 +324,7 @@ pub fn runtime_dir() -> PathBuf {
 
 /// FNV-1a, 64 bit: a hash that is the same in every build, to name a lock file after a path.
 fn fnv1a64(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3)
-    })
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3))
 }
 
 impl LaunchLock {
@@ -380,36 +337,20 @@ impl LaunchLock {
     /// real folder owned by this user and writable by no one else). The lock file is named after
     /// the canonical path of the launch file, so two spellings of one file share it.
     pub fn acquire_in(dir: &Path, launch_file: &Path) -> Result<Self, LaunchError> {
-        let canonical = launch_file.canonicalize().map_err(|e| LaunchError::File {
-            path: launch_file.to_owned(),
-            message: e.to_string(),
-        })?;
-        let dir_err = |message: String| LaunchError::Lock {
-            lock: dir.to_owned(),
-            message,
-        };
-        std::fs::DirBuilder::new()
-            .recursive(true)
-            .mode(0o700)
-            .create(dir)
-            .map_err(|e| dir_err(e.to_string()))?;
+        let canonical = launch_file
+            .canonicalize()
+            .map_err(|e| LaunchError::File { path: launch_file.to_owned(), message: e.to_string() })?;
+        let dir_err = |message: String| LaunchError::Lock { lock: dir.to_owned(), message };
+        std::fs::DirBuilder::new().recursive(true).mode(0o700).create(dir).map_err(|e| dir_err(e.to_string()))?;
         let meta = std::fs::symlink_metadata(dir).map_err(|e| dir_err(e.to_string()))?;
         if !meta.is_dir() {
             return Err(dir_err("not a folder (a symlink is not accepted)".into()));
         }
         if meta.uid() != nix::unistd::getuid().as_raw() || meta.mode() & 0o022 != 0 {
-            return Err(dir_err(
-                "the folder must be owned by this user and writable by no one else".into(),
-            ));
+            return Err(dir_err("the folder must be owned by this user and writable by no one else".into()));
         }
-        let path = dir.join(format!(
-            "launch-{:016x}.lock",
-            fnv1a64(canonical.as_os_str().as_bytes())
-        ));
-        let lock_err = |message: String| LaunchError::Lock {
-            lock: path.clone(),
-            message,
-        };
+        let path = dir.join(format!("launch-{:016x}.lock", fnv1a64(canonical.as_os_str().as_bytes())));
+        let lock_err = |message: String| LaunchError::Lock { lock: path.clone(), message };
         let file = std::fs::OpenOptions::new()
             .read(true)
             .write(true)
@@ -419,11 +360,7 @@ impl LaunchLock {
             .custom_flags((OFlag::O_NOFOLLOW | OFlag::O_NONBLOCK).bits())
             .open(&path)
             .map_err(|e| lock_err(e.to_string()))?;
-        if !file
-            .metadata()
-            .map_err(|e| lock_err(e.to_string()))?
-            .is_file()
-        {
+        if !file.metadata().map_err(|e| lock_err(e.to_string()))?.is_file() {
             return Err(lock_err("not a regular file".into()));
         }
         let mut file = match Flock::lock(file, FlockArg::LockExclusiveNonblock) {
@@ -431,23 +368,14 @@ impl LaunchLock {
             Err((mut file, Errno::EWOULDBLOCK)) => {
                 let mut text = String::new();
                 let _ = (&mut file).take(256).read_to_string(&mut text);
-                let pid = text
-                    .lines()
-                    .next()
-                    .and_then(|l| l.trim().parse::<u32>().ok());
-                return Err(LaunchError::AlreadyRunning {
-                    file: canonical,
-                    pid,
-                    lock: path,
-                });
+                let pid = text.lines().next().and_then(|l| l.trim().parse::<u32>().ok());
+                return Err(LaunchError::AlreadyRunning { file: canonical, pid, lock: path });
             }
             Err((_, errno)) => return Err(lock_err(format!("flock: {errno}"))),
         };
         // Ours now: record who holds it, for the error a second launch prints.
         let record = format!("{}\n{}\n", std::process::id(), canonical.display());
-        file.set_len(0)
-            .and_then(|()| file.write_all(record.as_bytes()))
-            .map_err(|e| lock_err(e.to_string()))?;
+        file.set_len(0).and_then(|()| file.write_all(record.as_bytes())).map_err(|e| lock_err(e.to_string()))?;
         Ok(LaunchLock { _file: file, path })
     }
 
@@ -484,8 +412,7 @@ struct Running {
 /// then checks that it has not died already (the race between `fork` and `prctl`). Only system
 /// calls, no allocation: safe between `fork` and `exec`.
 fn die_with_parent(parent: Pid) -> std::io::Result<()> {
-    nix::sys::prctl::set_pdeathsig(Signal::SIGTERM)
-        .map_err(|e| std::io::Error::from_raw_os_error(e as i32))?;
+    nix::sys::prctl::set_pdeathsig(Signal::SIGTERM).map_err(|e| std::io::Error::from_raw_os_error(e as i32))?;
     if nix::unistd::getppid() != parent {
         return Err(std::io::Error::from_raw_os_error(Errno::ESRCH as i32));
     }
@@ -494,9 +421,7 @@ fn die_with_parent(parent: Pid) -> std::io::Result<()> {
 
 fn spawn(r: &mut Running, log: &Arc<dyn Fn(&str, &str) + Send + Sync>) -> std::io::Result<()> {
     let mut cmd = command_for(&r.spec, &r.exe);
-    cmd.stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped());
+    cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
     // Its own process group: a terminal's Ctrl-C reaches the launcher only, which stops the
     // nodes in order, and a stop signal reaches whatever the node started itself.
     cmd.process_group(0);
@@ -507,14 +432,8 @@ fn spawn(r: &mut Running, log: &Arc<dyn Fn(&str, &str) + Send + Sync>) -> std::i
         cmd.pre_exec(move || die_with_parent(parent));
     }
     let mut child = cmd.spawn()?;
-    let stdout = child
-        .stdout
-        .take()
-        .map(|s| Box::new(s) as Box<dyn Read + Send>);
-    let stderr = child
-        .stderr
-        .take()
-        .map(|s| Box::new(s) as Box<dyn Read + Send>);
+    let stdout = child.stdout.take().map(|s| Box::new(s) as Box<dyn Read + Send>);
+    let stderr = child.stderr.take().map(|s| Box::new(s) as Box<dyn Read + Send>);
     for stream in [stdout, stderr].into_iter().flatten() {
         let (name, log) = (r.spec.name.clone(), log.clone());
         std::thread::spawn(move || {
@@ -545,22 +464,14 @@ fn terminate(child: &mut Child) {
 
 /// A node that ended a run or failed to start: counts it and decides what comes next. Returns
 /// the error that stops the launch when the node is exhausted and says `on_exhausted: stop`.
-fn after_exit(
-    r: &mut Running,
-    policy: &RestartPolicy,
-    what: &str,
-    log: &dyn Fn(&str, &str),
-) -> Option<(u32, String)> {
+fn after_exit(r: &mut Running, policy: &RestartPolicy, what: &str, log: &dyn Fn(&str, &str)) -> Option<(u32, String)> {
     let ran = r.started_at.elapsed().as_secs_f64();
     if ran >= policy.stable_after_s {
         r.consecutive = 0;
     }
     r.consecutive += 1;
     if !r.spec.respawn {
-        log(
-            &r.spec.name,
-            &format!("[launch] {what}; respawn is off: not restarting"),
-        );
+        log(&r.spec.name, &format!("[launch] {what}; respawn is off: not restarting"));
         return None;
     }
     if policy.max_restarts > 0 && r.consecutive > policy.max_restarts {
@@ -581,13 +492,7 @@ fn after_exit(
         };
     }
     let delay = policy.backoff(r.consecutive);
-    log(
-        &r.spec.name,
-        &format!(
-            "[launch] {what} after {ran:.1} s; restarting in {:.1} s",
-            delay.as_secs_f64()
-        ),
-    );
+    log(&r.spec.name, &format!("[launch] {what} after {ran:.1} s; restarting in {:.1} s", delay.as_secs_f64()));
     r.restart_at = Instant::now().checked_add(delay);
     None
 }
@@ -611,19 +516,13 @@ pub fn supervise(
 ) -> Result<Vec<NodeReport>, LaunchError> {
     let mut running = Vec::new();
     for spec in lf.nodes.iter().filter(|n| n.enabled) {
-        let exe =
-            find_executable(&spec.executable, beside).ok_or_else(|| LaunchError::NotFound {
-                node: spec.name.clone(),
-                executable: spec.executable.clone(),
-            })?;
+        let exe = find_executable(&spec.executable, beside)
+            .ok_or_else(|| LaunchError::NotFound { node: spec.name.clone(), executable: spec.executable.clone() })?;
         running.push(Running {
             spec: spec.clone(),
             exe,
             child: None,
-            report: NodeReport {
-                name: spec.name.clone(),
-                ..NodeReport::default()
-            },
+            report: NodeReport { name: spec.name.clone(), ..NodeReport::default() },
             started_at: Instant::now(),
             restart_at: Some(Instant::now()),
             consecutive: 0,
@@ -655,15 +554,8 @@ pub fn supervise(
                 }
             }
         }
-        if exhausted.is_none()
-            && running
-                .iter()
-                .all(|r| r.child.is_none() && r.restart_at.is_none())
-        {
-            log(
-                "launch",
-                "[launch] no node is running or due to restart: the launch is over",
-            );
+        if exhausted.is_none() && running.iter().all(|r| r.child.is_none() && r.restart_at.is_none()) {
+            log("launch", "[launch] no node is running or due to restart: the launch is over");
             break;
         }
         std::thread::sleep(Duration::from_millis(50));
@@ -673,9 +565,7 @@ pub fn supervise(
             terminate(child);
         }
     }
-    let deadline = Instant::now()
-        .checked_add(secs(policy.stop_timeout_s))
-        .unwrap_or_else(Instant::now);
+    let deadline = Instant::now().checked_add(secs(policy.stop_timeout_s)).unwrap_or_else(Instant::now);
     for r in &mut running {
         if let Some(mut child) = r.child.take() {
             loop {
@@ -684,9 +574,7 @@ pub fn supervise(
                         r.report.exits.push(status.code());
                         break;
                     }
-                    Ok(None) if Instant::now() < deadline => {
-                        std::thread::sleep(Duration::from_millis(20))
-                    }
+                    Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(20)),
                     _ => {
                         log(&r.spec.name, "[launch] did not stop in time; killing");
                         if signal_node(&child, Signal::SIGKILL).is_err() {
@@ -701,13 +589,9 @@ pub fn supervise(
     }
     let reports: Vec<NodeReport> = running.into_iter().map(|r| r.report).collect();
     match exhausted {
-        Some((node, exits, last)) => Err(LaunchError::Exhausted {
-            node,
-            exits,
-            max_restarts: policy.max_restarts,
-            last,
-            reports,
-        }),
+        Some((node, exits, last)) => {
+            Err(LaunchError::Exhausted { node, exits, max_restarts: policy.max_restarts, last, reports })
+        }
         None => Ok(reports),
     }
 }
@@ -778,25 +662,15 @@ mod tests {
         let t0 = Instant::now();
         let reports = supervise(&lf, None, stop, collecting_log(&lines)).unwrap();
         assert!(t0.elapsed() < Duration::from_secs(5), "stop took too long");
-        assert_eq!(
-            reports[0].starts, 4,
-            "first start + 3 restarts: {:?}",
-            reports[0]
-        );
+        assert_eq!(reports[0].starts, 4, "first start + 3 restarts: {:?}", reports[0]);
         assert!(reports[0].abandoned);
-        assert_eq!(
-            reports[0].exits.iter().filter(|e| **e == Some(3)).count(),
-            4
-        );
+        assert_eq!(reports[0].exits.iter().filter(|e| **e == Some(3)).count(), 4);
         assert_eq!(reports[1].starts, 1);
         assert_eq!(reports[1].exits, vec![None], "sleeper stopped by SIGTERM");
         let lines = lines.lock().unwrap();
         assert!(lines.iter().any(|(n, l)| n == "crasher" && l == "up"));
-        let args = lines
-            .iter()
-            .find(|(n, l)| n == "sleeper" && l.starts_with("args:"))
-            .map(|(_, l)| l.clone())
-            .unwrap();
+        let args =
+            lines.iter().find(|(n, l)| n == "sleeper" && l.starts_with("args:")).map(|(_, l)| l.clone()).unwrap();
         assert!(args.contains("--ros-args -r __node:=sleeper"), "{args}");
     }
 
@@ -809,49 +683,25 @@ mod tests {
         let lines: Lines = Default::default();
         let stop = stop_flag_with_watchdog();
         let err = supervise(&lf, None, stop.clone(), collecting_log(&lines)).unwrap_err();
-        assert!(
-            !stop.load(Ordering::SeqCst),
-            "the launch ended only because of the watchdog"
-        );
-        let LaunchError::Exhausted {
-            node,
-            exits,
-            max_restarts,
-            last,
-            reports,
-        } = &err
-        else {
+        assert!(!stop.load(Ordering::SeqCst), "the launch ended only because of the watchdog");
+        let LaunchError::Exhausted { node, exits, max_restarts, last, reports } = &err else {
             panic!("expected Exhausted, got {err}");
         };
         assert_eq!((node.as_str(), *exits, *max_restarts), ("crasher", 3, 2));
         assert!(last.contains("exit status: 4"), "{last}");
-        assert_eq!(
-            reports[0].starts, 3,
-            "first start + 2 restarts: {:?}",
-            reports[0]
-        );
+        assert_eq!(reports[0].starts, 3, "first start + 2 restarts: {:?}", reports[0]);
         assert!(reports[0].abandoned);
         assert_eq!(reports[1].starts, 1);
-        assert_eq!(
-            reports[1].exits,
-            vec![None],
-            "the healthy node was stopped by SIGTERM"
-        );
+        assert_eq!(reports[1].exits, vec![None], "the healthy node was stopped by SIGTERM");
         let msg = err.to_string();
-        assert!(
-            msg.contains("node crasher") && msg.contains("on_exhausted: continue"),
-            "{msg}"
-        );
+        assert!(msg.contains("node crasher") && msg.contains("on_exhausted: continue"), "{msg}");
     }
 
     #[test]
     fn launch_on_exhausted_continue_keeps_the_others_running() {
         let mut crasher = spec("crasher", "exit 5");
         crasher.on_exhausted = OnExhausted::Continue;
-        let lf = LaunchFile {
-            nodes: vec![crasher, spec("sleeper", "exec sleep 60")],
-            restart: fast_policy(1),
-        };
+        let lf = LaunchFile { nodes: vec![crasher, spec("sleeper", "exec sleep 60")], restart: fast_policy(1) };
         let lines: Lines = Default::default();
         let stop = stop_flag_with_watchdog();
         // Stop once the crasher has been given up on: the sleeper must still be running then.
@@ -865,38 +715,20 @@ mod tests {
         let reports = supervise(&lf, None, stop, log).unwrap();
         assert_eq!(reports[0].starts, 2, "{:?}", reports[0]);
         assert!(reports[0].abandoned);
-        assert_eq!(
-            reports[1].starts, 1,
-            "the sleeper was never restarted: {:?}",
-            reports[1]
-        );
-        assert_eq!(
-            reports[1].exits,
-            vec![None],
-            "the sleeper ran until the stop"
-        );
-        assert!(!lines
-            .lock()
-            .unwrap()
-            .iter()
-            .any(|(_, l)| l.contains("stopping the launch")));
+        assert_eq!(reports[1].starts, 1, "the sleeper was never restarted: {:?}", reports[1]);
+        assert_eq!(reports[1].exits, vec![None], "the sleeper ran until the stop");
+        assert!(!lines.lock().unwrap().iter().any(|(_, l)| l.contains("stopping the launch")));
     }
 
     #[test]
     fn launch_ends_when_no_node_is_left() {
         let mut once = spec("once", "exit 0");
         once.respawn = false;
-        let lf = LaunchFile {
-            nodes: vec![once],
-            restart: fast_policy(0),
-        };
+        let lf = LaunchFile { nodes: vec![once], restart: fast_policy(0) };
         let lines: Lines = Default::default();
         let stop = stop_flag_with_watchdog();
         let reports = supervise(&lf, None, stop.clone(), collecting_log(&lines)).unwrap();
-        assert!(
-            !stop.load(Ordering::SeqCst),
-            "ended by the watchdog, not by itself"
-        );
+        assert!(!stop.load(Ordering::SeqCst), "ended by the watchdog, not by itself");
         assert_eq!(reports[0].exits, vec![Some(0)]);
         assert!(!reports[0].abandoned);
     }
@@ -909,21 +741,10 @@ mod tests {
         let mut s = spec("broken", "");
         s.executable = not_exe.display().to_string();
         s.args.clear();
-        let lf = LaunchFile {
-            nodes: vec![s],
-            restart: fast_policy(2),
-        };
+        let lf = LaunchFile { nodes: vec![s], restart: fast_policy(2) };
         let stop = stop_flag_with_watchdog();
         let err = supervise(&lf, None, stop, collecting_log(&Default::default())).unwrap_err();
-        let LaunchError::Exhausted {
-            node,
-            last,
-            reports,
-            ..
-        } = &err
-        else {
-            panic!("{err}")
-        };
+        let LaunchError::Exhausted { node, last, reports, .. } = &err else { panic!("{err}") };
         assert_eq!(node, "broken");
         assert!(last.contains("cannot start"), "{last}");
         assert_eq!(reports[0].starts, 0);
@@ -931,23 +752,11 @@ mod tests {
 
     #[test]
     fn backoff_doubles_up_to_the_cap() {
-        let p = RestartPolicy {
-            initial_backoff_s: 0.5,
-            max_backoff_s: 3.0,
-            ..RestartPolicy::default()
-        };
+        let p = RestartPolicy { initial_backoff_s: 0.5, max_backoff_s: 3.0, ..RestartPolicy::default() };
         let b: Vec<f64> = (1..=5).map(|n| p.backoff(n).as_secs_f64()).collect();
         assert_eq!(b, vec![0.5, 1.0, 2.0, 3.0, 3.0]);
-        let wild = RestartPolicy {
-            initial_backoff_s: f64::INFINITY,
-            max_backoff_s: f64::NAN,
-            ..p
-        };
-        assert_eq!(
-            wild.backoff(3),
-            Duration::from_secs_f64(MAX_POLICY_S),
-            "clamped, no panic"
-        );
+        let wild = RestartPolicy { initial_backoff_s: f64::INFINITY, max_backoff_s: f64::NAN, ..p };
+        assert_eq!(wild.backoff(3), Duration::from_secs_f64(MAX_POLICY_S), "clamped, no panic");
     }
 
     #[test]
@@ -961,19 +770,10 @@ mod tests {
             \x20     parameters: {map_path: ../bags/m.o3dsim, start_pose: [1.5, 2.0, 0.5]}\n";
         std::fs::write(&f, text).unwrap();
         let lf = LaunchFile::load(&f).unwrap();
-        assert_eq!(
-            lf.nodes[0].params_file.as_deref(),
-            Some(dir.path().join("map_server.yaml").as_path())
-        );
-        assert_eq!(
-            (lf.nodes[0].on_exhausted, lf.nodes[1].on_exhausted),
-            (OnExhausted::Stop, OnExhausted::Continue)
-        );
+        assert_eq!(lf.nodes[0].params_file.as_deref(), Some(dir.path().join("map_server.yaml").as_path()));
+        assert_eq!((lf.nodes[0].on_exhausted, lf.nodes[1].on_exhausted), (OnExhausted::Stop, OnExhausted::Continue));
         let cmd = command_for(&lf.nodes[0], Path::new("/bin/true"));
-        let args: Vec<String> = cmd
-            .get_args()
-            .map(|a| a.to_string_lossy().into_owned())
-            .collect();
+        let args: Vec<String> = cmd.get_args().map(|a| a.to_string_lossy().into_owned()).collect();
         assert!(
             args.contains(&"map_path:=/tmp/m.o3dsim".to_string())
                 && args.contains(&"top_k:=3".to_string())
@@ -985,23 +785,13 @@ mod tests {
             .get_args()
             .map(|a| a.to_string_lossy().into_owned())
             .collect();
-        let rel = format!(
-            "map_path:={}",
-            dir.path().join("../bags/m.o3dsim").display()
-        );
-        assert!(
-            args.contains(&rel) && args.contains(&"start_pose:=[1.5,2.0,0.5]".to_string()),
-            "{args:?}"
-        );
-        let (ros, _) = crate::params::RosArgs::parse(
-            std::iter::once("llm_bridge".to_string()).chain(args.iter().cloned()),
-        )
-        .unwrap();
+        let rel = format!("map_path:={}", dir.path().join("../bags/m.o3dsim").display());
+        assert!(args.contains(&rel) && args.contains(&"start_pose:=[1.5,2.0,0.5]".to_string()), "{args:?}");
+        let (ros, _) =
+            crate::params::RosArgs::parse(std::iter::once("llm_bridge".to_string()).chain(args.iter().cloned()))
+                .unwrap();
         let p = crate::params::Params::load(&ros, "/", "llm_bridge").unwrap();
-        assert_eq!(
-            p.get::<[f64; 3]>("start_pose", [0.0; 3]).unwrap(),
-            [1.5, 2.0, 0.5]
-        );
+        assert_eq!(p.get::<[f64; 3]>("start_pose", [0.0; 3]).unwrap(), [1.5, 2.0, 0.5]);
         assert!(LaunchFile::load(&dir.path().join("none.yaml")).is_err());
         assert!(find_executable("definitely-not-a-binary-o3dsim", None).is_none());
         assert!(find_executable("", None).is_none());
@@ -1012,71 +802,30 @@ mod tests {
         let f = Path::new("/x/launch.yaml");
         let node = "  nodes:\n    - {name: a, executable: sh}\n";
         let cases = [
-            (
-                format!("o3dsim_launch:\n{node}  restart: {{max_backoff_s: .inf}}\n"),
-                "restart.max_backoff_s",
-            ),
-            (
-                format!("o3dsim_launch:\n{node}  restart: {{stop_timeout_s: -1}}\n"),
-                "restart.stop_timeout_s",
-            ),
-            (
-                format!("o3dsim_launch:\n{node}  restart: {{initial_backoff_s: .nan}}\n"),
-                "restart.initial_backoff_s",
-            ),
-            (
-                format!("o3dsim_launch:\n{node}  restart: {{max_restart: 3}}\n"),
-                "`max_restart`",
-            ),
-            (
-                "o3dsim_launch:\n  nodes:\n    - {name: a, executable: sh, on_exhasted: stop}\n"
-                    .into(),
-                "on_exhasted",
-            ),
-            (
-                "o3dsim_launch:\n  nodes:\n    - {name: a, executable: sh, on_exhausted: maybe}\n"
-                    .into(),
-                "maybe",
-            ),
+            (format!("o3dsim_launch:\n{node}  restart: {{max_backoff_s: .inf}}\n"), "restart.max_backoff_s"),
+            (format!("o3dsim_launch:\n{node}  restart: {{stop_timeout_s: -1}}\n"), "restart.stop_timeout_s"),
+            (format!("o3dsim_launch:\n{node}  restart: {{initial_backoff_s: .nan}}\n"), "restart.initial_backoff_s"),
+            (format!("o3dsim_launch:\n{node}  restart: {{max_restart: 3}}\n"), "`max_restart`"),
+            ("o3dsim_launch:\n  nodes:\n    - {name: a, executable: sh, on_exhasted: stop}\n".into(), "on_exhasted"),
+            ("o3dsim_launch:\n  nodes:\n    - {name: a, executable: sh, on_exhausted: maybe}\n".into(), "maybe"),
             (format!("o3dsim_launch:\n{node}{}", &node[9..]), "twice"),
-            (
-                "o3dsim_launch:\n  nodes:\n    - {name: 'a b', executable: sh}\n".into(),
-                "not a ROS name",
-            ),
-            (
-                "o3dsim_launch:\n  nodes:\n    - {name: '', executable: sh}\n".into(),
-                "not a ROS name",
-            ),
+            ("o3dsim_launch:\n  nodes:\n    - {name: 'a b', executable: sh}\n".into(), "not a ROS name"),
+            ("o3dsim_launch:\n  nodes:\n    - {name: '', executable: sh}\n".into(), "not a ROS name"),
             ("other: 1\n".into(), "no `o3dsim_launch:` section"),
             ("o3dsim_launch: [1, 2]\n".into(), "o3dsim_launch:"),
         ];
         for (text, needle) in cases {
             let err = LaunchFile::parse(&text, f).expect_err(&text).to_string();
-            assert!(
-                err.starts_with("/x/launch.yaml: ") && err.contains(needle),
-                "{text:?} -> {err}"
-            );
+            assert!(err.starts_with("/x/launch.yaml: ") && err.contains(needle), "{text:?} -> {err}");
         }
         // A partial restart policy keeps the defaults for the rest.
-        let lf = LaunchFile::parse(
-            &format!("o3dsim_launch:\n{node}  restart: {{max_restarts: 3}}\n"),
-            f,
-        )
-        .unwrap();
-        assert_eq!(
-            lf.restart,
-            RestartPolicy {
-                max_restarts: 3,
-                ..RestartPolicy::default()
-            }
-        );
+        let lf = LaunchFile::parse(&format!("o3dsim_launch:\n{node}  restart: {{max_restarts: 3}}\n"), f).unwrap();
+        assert_eq!(lf.restart, RestartPolicy { max_restarts: 3, ..RestartPolicy::default() });
     }
 
     #[test]
     fn launch_file_that_is_not_a_file_is_refused() {
-        let err = LaunchFile::load(Path::new("/dev/zero"))
-            .unwrap_err()
-            .to_string();
+        let err = LaunchFile::load(Path::new("/dev/zero")).unwrap_err().to_string();
         assert!(err.contains("not a regular file"), "{err}");
         let dir = tempfile::tempdir().unwrap();
         let big = dir.path().join("big.yaml");
@@ -1096,16 +845,10 @@ mod tests {
         // Another spelling of the same file maps to the same lock.
         let other_spelling = dir.path().join(".").join("robot.yaml");
         let err = LaunchLock::acquire_in(&runtime, &other_spelling).unwrap_err();
-        let LaunchError::AlreadyRunning { pid, lock, .. } = &err else {
-            panic!("{err}")
-        };
+        let LaunchError::AlreadyRunning { pid, lock, .. } = &err else { panic!("{err}") };
         assert_eq!(*pid, Some(std::process::id()));
         assert_eq!(lock, first.path());
-        assert!(
-            err.to_string()
-                .contains(&format!("pid {}", std::process::id())),
-            "{err}"
-        );
+        assert!(err.to_string().contains(&format!("pid {}", std::process::id())), "{err}");
         // A different launch file is independent.
         let other = dir.path().join("demo.yaml");
         std::fs::write(&other, "o3dsim_launch: {nodes: []}\n").unwrap();
@@ -1124,17 +867,12 @@ mod tests {
         std::fs::write(&file, "o3dsim_launch: {nodes: []}\n").unwrap();
         let open = dir.path().join("open");
         std::fs::create_dir(&open).unwrap();
-        std::fs::set_permissions(&open, std::os::unix::fs::PermissionsExt::from_mode(0o777))
-            .unwrap();
-        let err = LaunchLock::acquire_in(&open, &file)
-            .unwrap_err()
-            .to_string();
+        std::fs::set_permissions(&open, std::os::unix::fs::PermissionsExt::from_mode(0o777)).unwrap();
+        let err = LaunchLock::acquire_in(&open, &file).unwrap_err().to_string();
         assert!(err.contains("writable by no one else"), "{err}");
         let link = dir.path().join("link");
         std::os::unix::fs::symlink(dir.path(), &link).unwrap();
-        let err = LaunchLock::acquire_in(&link, &file)
-            .unwrap_err()
-            .to_string();
+        let err = LaunchLock::acquire_in(&link, &file).unwrap_err().to_string();
         assert!(err.contains("symlink"), "{err}");
     }
 
@@ -1150,21 +888,14 @@ mod tests {
             return;
         };
         let lf = LaunchFile::load(Path::new(&file)).unwrap();
-        let _ = supervise(
-            &lf,
-            None,
-            Arc::new(AtomicBool::new(false)),
-            Arc::new(|_: &str, _: &str| {}),
-        );
+        let _ = supervise(&lf, None, Arc::new(AtomicBool::new(false)), Arc::new(|_: &str, _: &str| {}));
     }
 
     /// True while `pid` is a live process (a zombie waiting for a reaper counts as gone).
     fn alive(pid: i32) -> bool {
         match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
             // The state follows the parenthesised command name.
-            Ok(stat) => stat
-                .rsplit_once(')')
-                .is_some_and(|(_, rest)| !rest.trim_start().starts_with(['Z', 'X'])),
+            Ok(stat) => stat.rsplit_once(')').is_some_and(|(_, rest)| !rest.trim_start().starts_with(['Z', 'X'])),
             Err(_) => false,
         }
     }
@@ -1186,52 +917,30 @@ mod tests {
         let d = dir.path().display();
         let file = dir.path().join("launch.yaml");
         let node = |n: &str| {
-            let script = format!(
-                "echo $$ > {d}/{n}.pid.tmp && mv {d}/{n}.pid.tmp {d}/{n}.pid; exec sleep 600"
-            );
+            let script = format!("echo $$ > {d}/{n}.pid.tmp && mv {d}/{n}.pid.tmp {d}/{n}.pid; exec sleep 600");
             format!("    - {{name: {n}, executable: /bin/sh, args: [-c, '{script}', sh]}}\n")
         };
-        std::fs::write(
-            &file,
-            format!("o3dsim_launch:\n  nodes:\n{}{}", node("a"), node("b")),
-        )
-        .unwrap();
+        std::fs::write(&file, format!("o3dsim_launch:\n  nodes:\n{}{}", node("a"), node("b"))).unwrap();
         let exe = std::env::current_exe().unwrap();
         let mut helper = Command::new(exe)
-            .args([
-                "--exact",
-                "launch::tests::launch_helper_supervisor",
-                "--ignored",
-                "--test-threads=1",
-            ])
+            .args(["--exact", "launch::tests::launch_helper_supervisor", "--ignored", "--test-threads=1"])
             .env(HELPER_ENV, &file)
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
             .unwrap();
-        let pid_of = |n: &str| {
-            std::fs::read_to_string(dir.path().join(format!("{n}.pid")))
-                .ok()?
-                .trim()
-                .parse::<i32>()
-                .ok()
-        };
+        let pid_of =
+            |n: &str| std::fs::read_to_string(dir.path().join(format!("{n}.pid"))).ok()?.trim().parse::<i32>().ok();
         let started = poll_until(60, || pid_of("a").is_some() && pid_of("b").is_some());
         let pids: Vec<i32> = ["a", "b"].iter().filter_map(|n| pid_of(n)).collect();
         if !started {
             let _ = helper.kill();
             panic!("the helper supervisor did not start both nodes: {pids:?}");
         }
-        assert!(
-            pids.iter().all(|p| alive(*p)),
-            "nodes run under the supervisor"
-        );
+        assert!(pids.iter().all(|p| alive(*p)), "nodes run under the supervisor");
         // Each node leads its own process group.
         for p in &pids {
-            assert_eq!(
-                nix::unistd::getpgid(Some(Pid::from_raw(*p))).unwrap(),
-                Pid::from_raw(*p)
-            );
+            assert_eq!(nix::unistd::getpgid(Some(Pid::from_raw(*p))).unwrap(), Pid::from_raw(*p));
         }
         helper.kill().unwrap(); // SIGKILL: no handler, no cleanup in the supervisor.
         helper.wait().unwrap();

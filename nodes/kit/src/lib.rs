@@ -2,9 +2,11 @@
 //! modules) the ROS 2 node context, parameters, QoS presets and the iceoryx2 frame channel.
 
 pub mod bag;
-pub mod import;
 pub mod frames;
+pub mod import;
+pub mod launch;
 pub mod logging;
+pub mod map_follow;
 pub mod nav2;
 pub mod node;
 pub mod params;
@@ -12,5 +14,3 @@ pub mod play;
 pub mod qos;
 pub mod raw;
 pub mod testing;
-pub mod launch;
-pub mod map_follow;

@@ -80,9 +80,15 @@ impl Nav2Client {
 impl Nav2Client {
     /// A client of the NavigateToPose action `action` (resolved in the node's namespace) with
     /// the result layout of `distro` (`jazzy` or `humble`), QoS as Nav2's clients use.
-    pub fn create(ctx: &mut NodeCtx, action: &str, distro: &str, mapping: ServiceMapping) -> Result<Nav2Client, NodeError> {
+    pub fn create(
+        ctx: &mut NodeCtx,
+        action: &str,
+        distro: &str,
+        mapping: ServiceMapping,
+    ) -> Result<Nav2Client, NodeError> {
         let action_name = ctx.resolve_topic(action);
-        let name = Name::parse(&action_name).map_err(|e| NodeError::Name { name: action_name.clone(), why: format!("{e:?}") })?;
+        let name = Name::parse(&action_name)
+            .map_err(|e| NodeError::Name { name: action_name.clone(), why: format!("{e:?}") })?;
         let service_qos = qos::reliable().history(ros2_client::qos::History::KeepLast { depth: 1 });
         let policies = ActionClientQosPolicies {
             goal_service: service_qos.clone(),
@@ -93,7 +99,8 @@ impl Nav2Client {
         };
         let ty = ActionTypeName::new("nav2_msgs", "NavigateToPose");
         let node = ctx.ros_node();
-        let dds = |e: ros2_client::CreateError| NodeError::Dds { what: "NavigateToPose client", message: format!("{e:?}") };
+        let dds =
+            |e: ros2_client::CreateError| NodeError::Dds { what: "NavigateToPose client", message: format!("{e:?}") };
         match distro {
             "jazzy" => Ok(Nav2Client::Jazzy(node.create_action_client(mapping, &name, &ty, policies).map_err(dds)?)),
             "humble" => Ok(Nav2Client::Humble(node.create_action_client(mapping, &name, &ty, policies).map_err(dds)?)),
@@ -101,4 +108,3 @@ impl Nav2Client {
         }
     }
 }
-

@@ -435,9 +435,10 @@ impl NodeCtx {
         for w in &discovery.warnings {
             tracing::warn!("{w}");
         }
-        let context = Context::from_domain_participant(build_participant(domain_id, &discovery)?).map_err(dds("context"))?;
-        let node_name =
-            NodeName::new(&namespace, &name).map_err(|e| NodeError::Name { name: format!("{namespace}/{name}"), why: format!("{e:?}") })?;
+        let context =
+            Context::from_domain_participant(build_participant(domain_id, &discovery)?).map_err(dds("context"))?;
+        let node_name = NodeName::new(&namespace, &name)
+            .map_err(|e| NodeError::Name { name: format!("{namespace}/{name}"), why: format!("{e:?}") })?;
         let mut node = context.new_node(node_name, NodeOptions::new().enable_rosout(true)).map_err(dds("node"))?;
         let spinner = SpinnerThread::start(&mut node);
         tracing::info!(node = %format!("{}/{}", namespace.trim_end_matches('/'), name), domain_id, discovery = ?discovery.range, "node started");
@@ -471,7 +472,11 @@ impl NodeCtx {
     }
 
     /// A typed parameter or `default`; logs the value used.
-    pub fn param<T: serde::de::DeserializeOwned + serde::Serialize>(&self, name: &str, default: T) -> Result<T, NodeError> {
+    pub fn param<T: serde::de::DeserializeOwned + serde::Serialize>(
+        &self,
+        name: &str,
+        default: T,
+    ) -> Result<T, NodeError> {
         let v = self.params.get(name, default)?;
         tracing::debug!(param = name, value = %serde_json::to_string(&v).unwrap_or_default(), "parameter");
         Ok(v)
@@ -496,9 +501,15 @@ impl NodeCtx {
         remap_name(topic, &self.namespace, &self.name, self.args.remaps_for(&self.name))
     }
 
-    fn topic(&self, topic: &str, type_name: MessageTypeName, qos: &QosProfile) -> Result<(String, rustdds::Topic), NodeError> {
+    fn topic(
+        &self,
+        topic: &str,
+        type_name: MessageTypeName,
+        qos: &QosProfile,
+    ) -> Result<(String, rustdds::Topic), NodeError> {
         let resolved = self.resolve_topic(topic);
-        let name = Name::parse(&resolved).map_err(|e| NodeError::Name { name: resolved.clone(), why: format!("{e:?}") })?;
+        let name =
+            Name::parse(&resolved).map_err(|e| NodeError::Name { name: resolved.clone(), why: format!("{e:?}") })?;
         let t = self.node.create_topic(&name, type_name, qos).map_err(dds("topic"))?;
         Ok((resolved, t))
     }
@@ -511,7 +522,11 @@ impl NodeCtx {
     }
 
     /// A subscription to `T` on `topic` (remapped) with `qos`.
-    pub fn subscription<T: RosMessage + 'static>(&mut self, topic: &str, qos: QosProfile) -> Result<Subscription<T>, NodeError> {
+    pub fn subscription<T: RosMessage + 'static>(
+        &mut self,
+        topic: &str,
+        qos: QosProfile,
+    ) -> Result<Subscription<T>, NodeError> {
         let (resolved, t) = self.topic(topic, message_type_name::<T>()?, &qos)?;
         tracing::debug!(topic = %resolved, ty = T::TYPE_NAME, "subscription");
         self.node.create_subscription::<T>(&t, Some(qos)).map_err(dds("subscription"))
@@ -608,7 +623,11 @@ mod tests {
         let p = decide_discovery(&env(Some("LOCALHOST"), Some(";192.168.1.5;; robot2.local ;"), None));
         assert_eq!(p.static_peers, vec!["192.168.1.5", "robot2.local"]);
         assert_eq!(p.only_networks, lo.clone(), "static peers change nothing");
-        assert!(p.warnings.iter().any(|w| w.contains("192.168.1.5;robot2.local") && w.contains("not be discovered")), "{:?}", p.warnings);
+        assert!(
+            p.warnings.iter().any(|w| w.contains("192.168.1.5;robot2.local") && w.contains("not be discovered")),
+            "{:?}",
+            p.warnings
+        );
         let p = decide_discovery(&env(None, Some("10.0.0.2"), None));
         assert!(p.warnings.iter().any(|w| w.contains("multicast reaches them")), "{:?}", p.warnings);
         assert!(decide_discovery(&env(None, Some(" ; "), None)).warnings.is_empty());

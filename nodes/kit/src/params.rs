@@ -129,8 +129,12 @@ impl RosArgs {
                 "-e" | "--enclave" => {
                     value(&arg)?;
                 }
-                "--enable-rosout-logs" | "--disable-rosout-logs" | "--enable-stdout-logs" | "--disable-stdout-logs"
-                | "--enable-external-lib-logs" | "--disable-external-lib-logs" => {}
+                "--enable-rosout-logs"
+                | "--disable-rosout-logs"
+                | "--enable-stdout-logs"
+                | "--disable-stdout-logs"
+                | "--enable-external-lib-logs"
+                | "--disable-external-lib-logs" => {}
                 _ => return Err(ParamError::BadArg { arg, why: "unknown --ros-args flag" }),
             }
         }
@@ -149,7 +153,9 @@ impl RosArgs {
             "__node" | "__name" => self.node_name = Some(to.to_string()),
             _ => {
                 let (node, from) = match from.split_once(':') {
-                    Some((n, f)) if !n.is_empty() && !n.starts_with('/') && !n.starts_with('~') => (Some(n.to_string()), f),
+                    Some((n, f)) if !n.is_empty() && !n.starts_with('/') && !n.starts_with('~') => {
+                        (Some(n.to_string()), f)
+                    }
                     _ => (None, from),
                 };
                 self.remaps.push(Remap { node, from: from.to_string(), to: to.to_string() });
@@ -188,7 +194,12 @@ pub fn resolve_name(name: &str, namespace: &str, node_name: &str) -> String {
 }
 
 /// Applies remap rules to a topic name: both sides are resolved, the first matching rule wins.
-pub fn remap_name<'a>(name: &str, namespace: &str, node_name: &str, rules: impl IntoIterator<Item = &'a Remap>) -> String {
+pub fn remap_name<'a>(
+    name: &str,
+    namespace: &str,
+    node_name: &str,
+    rules: impl IntoIterator<Item = &'a Remap>,
+) -> String {
     let resolved = resolve_name(name, namespace, node_name);
     for r in rules {
         if resolve_name(&r.from, namespace, node_name) == resolved {
@@ -386,7 +397,15 @@ mod tests {
             "/**:\n  ros__parameters:\n    use_sim_time: true\n    rate: 1\nrgbd_ingest:\n  ros__parameters:\n    rate: 30.0\n    sync:\n      max_stamp_diff_ms: 5\n    topics: [a, b]\nother:\n  ros__parameters:\n    rate: 99\n",
         )
         .unwrap();
-        let (a, _) = RosArgs::parse(vec!["n".to_string(), "--ros-args".into(), "--params-file".into(), f.display().to_string(), "-p".into(), "sync.max_stamp_diff_ms:=7".into()]).unwrap();
+        let (a, _) = RosArgs::parse(vec![
+            "n".to_string(),
+            "--ros-args".into(),
+            "--params-file".into(),
+            f.display().to_string(),
+            "-p".into(),
+            "sync.max_stamp_diff_ms:=7".into(),
+        ])
+        .unwrap();
         let p = Params::load(&a, "/", "rgbd_ingest").unwrap();
         assert!(p.get("use_sim_time", false).unwrap());
         assert_eq!(p.get("rate", 0.0f64).unwrap(), 30.0);

@@ -148,7 +148,8 @@ pub fn play(ctx: &mut NodeCtx, path: &Path, opts: &PlayOptions, shutdown: &Shutd
                     if let Some(c) = &clock_pub {
                         if now >= next_clock {
                             let bag_now = t0 as f64 + (now - wall0).as_secs_f64() * opts.rate * 1e9;
-                            let msg = Clock { clock: o3dsim_msgs::Time::from_nanos(bag_now.min(m.log_time as f64) as i64) };
+                            let msg =
+                                Clock { clock: o3dsim_msgs::Time::from_nanos(bag_now.min(m.log_time as f64) as i64) };
                             if c.publish(msg).is_ok() {
                                 stats.clock_messages += 1;
                             }
@@ -170,7 +171,12 @@ pub fn play(ctx: &mut NodeCtx, path: &Path, opts: &PlayOptions, shutdown: &Shutd
                 Some(w) => w,
                 None => {
                     let ty = m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
-                    let w = match RawWriter::new(ctx.context(), &m.channel.topic, &ty, &channel_qos(&m.channel.topic, &m.channel.metadata)) {
+                    let w = match RawWriter::new(
+                        ctx.context(),
+                        &m.channel.topic,
+                        &ty,
+                        &channel_qos(&m.channel.topic, &m.channel.metadata),
+                    ) {
                         Ok(w) => Some(w),
                         Err(e) => {
                             tracing::warn!(topic = %m.channel.topic, "cannot publish: {e}");

@@ -73,7 +73,10 @@ mod tests {
         let q = from_offered_qos_yaml(y).unwrap();
         assert_eq!(q.durability, Durability::TransientLocal);
         assert!(matches!(q.reliability, Reliability::Reliable { .. }));
-        let q = from_offered_qos_yaml("- history: keep_last\n  depth: 5\n  reliability: best_effort\n  durability: volatile\n").unwrap();
+        let q = from_offered_qos_yaml(
+            "- history: keep_last\n  depth: 5\n  reliability: best_effort\n  durability: volatile\n",
+        )
+        .unwrap();
         assert_eq!(q.history, History::KeepLast { depth: 5 });
         assert!(matches!(q.reliability, Reliability::BestEffort));
         assert!(from_offered_qos_yaml("").is_none());

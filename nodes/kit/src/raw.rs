@@ -56,9 +56,12 @@ pub fn type_name_of(ros_type: &str) -> Option<MessageTypeName> {
 impl RawWriter {
     /// A writer for ROS topic `topic` (absolute, e.g. `/tf`) of ROS type `ros_type`.
     pub fn new(context: &Context, topic: &str, ros_type: &str, qos: &QosProfile) -> Result<Self, NodeError> {
-        let ty = type_name_of(ros_type).ok_or_else(|| NodeError::Name { name: ros_type.into(), why: "not pkg/msg/Type".into() })?;
+        let ty = type_name_of(ros_type)
+            .ok_or_else(|| NodeError::Name { name: ros_type.into(), why: "not pkg/msg/Type".into() })?;
         let dds_name = format!("rt{}", if topic.starts_with('/') { topic.to_string() } else { format!("/{topic}") });
-        let t = context.create_topic(dds_name, ty, qos).map_err(|e| NodeError::Dds { what: "topic", message: format!("{e:?}") })?;
+        let t = context
+            .create_topic(dds_name, ty, qos)
+            .map_err(|e| NodeError::Dds { what: "topic", message: format!("{e:?}") })?;
         let dds_qos: QosPolicies = qos.into();
         let publisher = context
             .domain_participant()

@@ -13,7 +13,10 @@ fn args(s: &str) -> RosArgs {
     RosArgs::parse(s.split_whitespace().map(String::from)).unwrap().0
 }
 
-fn wait_take<T: 'static + serde::de::DeserializeOwned>(sub: &o3dsim_kit::node::Subscription<T>, timeout: Duration) -> Option<T> {
+fn wait_take<T: 'static + serde::de::DeserializeOwned>(
+    sub: &o3dsim_kit::node::Subscription<T>,
+    timeout: Duration,
+) -> Option<T> {
     let end = Instant::now() + timeout;
     while Instant::now() < end {
         if let Ok(Some((m, _))) = sub.take() {
@@ -30,14 +33,19 @@ fn pubsub_remap_latched_and_raw() {
     std::env::set_var("ROS_DOMAIN_ID", o3dsim_kit::testing::test_domain_id().to_string());
 
     // Latched: published before the subscriber exists, still received.
-    let mut talker = NodeCtx::new("talker", args("x --ros-args -r __ns:=/robot -r chatter:=/remapped/chatter -p k:=3")).unwrap();
+    let mut talker =
+        NodeCtx::new("talker", args("x --ros-args -r __ns:=/robot -r chatter:=/remapped/chatter -p k:=3")).unwrap();
     assert_eq!(talker.namespace(), "/robot");
     assert_eq!(talker.resolve_topic("chatter"), "/remapped/chatter");
     assert_eq!(talker.resolve_topic("status"), "/robot/status");
     assert_eq!(talker.param("k", 0i64).unwrap(), 3);
     let latched = talker.publisher::<TFMessage>("/tf_static", qos::latched()).unwrap();
     let tf = TFMessage {
-        transforms: vec![TransformStamped { header: Header::new(5, "base_link"), child_frame_id: "cam".into(), ..Default::default() }],
+        transforms: vec![TransformStamped {
+            header: Header::new(5, "base_link"),
+            child_frame_id: "cam".into(),
+            ..Default::default()
+        }],
     };
     latched.publish(tf.clone()).unwrap();
     let chatter = talker.publisher::<StringMsg>("chatter", qos::reliable()).unwrap();

@@ -19,8 +19,11 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use dds_common::*;
-use goal_planner::{GoalPlannerNodeParams, Grid, GoalPlanner};
-use llm_bridge::{CancelToken, ExecConfig, GridGoals, NavError, NavGoal, NavOutcome, Navigator, Resolver, RuleParser, StepContext, Viewer};
+use goal_planner::{GoalPlanner, GoalPlannerNodeParams, Grid};
+use llm_bridge::{
+    CancelToken, ExecConfig, GridGoals, NavError, NavGoal, NavOutcome, Navigator, Resolver, RuleParser, StepContext,
+    Viewer,
+};
 use o3dsim_msgs::map::Map;
 use o3dsim_msgs::{CommandStatus, PoseStamped, StringMsg};
 
@@ -49,8 +52,19 @@ fn run(map: &Map, planner: &GoalPlanner, text: &str, viewer: &Viewer) -> bool {
     let (objects, _) = llm_bridge::scene_objects(map);
     let goals = GridGoals { planner: Some(planner), map, geometric: Default::default() };
     let cfg = ExecConfig { step_timeout_s: 5.0, update_viewer: true };
-    llm_bridge::run_command(text, &RuleParser::default(), &objects, viewer, &Resolver::default(), &goals, &mut Arrive, &CancelToken::new(), &cfg, &mut |_| {})
-        .is_ok()
+    llm_bridge::run_command(
+        text,
+        &RuleParser::default(),
+        &objects,
+        viewer,
+        &Resolver::default(),
+        &goals,
+        &mut Arrive,
+        &CancelToken::new(),
+        &cfg,
+        &mut |_| {},
+    )
+    .is_ok()
 }
 
 /// In-process timings (baseline, prepared) in ms per command.
@@ -61,7 +75,8 @@ fn in_process(map: &Map, commands: &[String], n: usize, viewer: &Viewer) -> (Vec
     for k in 0..n {
         let text = &commands[k % commands.len()];
         let t0 = Instant::now();
-        let planner = GoalPlanner::new(Grid::from_map(map, &gp.grid).expect("grid"), gp.planner.clone()).expect("planner");
+        let planner =
+            GoalPlanner::new(Grid::from_map(map, &gp.grid).expect("grid"), gp.planner.clone()).expect("planner");
         assert!(run(map, &planner, text, viewer), "baseline: no goal for {text:?}");
         base.push(t0.elapsed().as_secs_f64() * 1e3);
         let t0 = Instant::now();
@@ -130,17 +145,30 @@ fn main() {
     )];
     let demo = repo_root().join("bags/demo/demo.o3dsim");
     if demo.is_file() {
-        let cmds = strs(&["go to the sofa", "go to the second chair from the left", "stop between the bed and the tv", "go to the bed, then face the tv"]);
+        let cmds = strs(&[
+            "go to the sofa",
+            "go to the second chair from the left",
+            "stop between the bed and the tv",
+            "go to the bed, then face the tv",
+        ]);
         cases.push(("demo room (bags/demo)".into(), demo, cmds, [3.70, 0.95, 1.5708]));
     } else {
         println!("(no bags/demo/demo.o3dsim: run ./scripts/demo.sh first to bench the demo map)");
     }
     for spec in std::env::var("O3DSIM_BENCH_MAPS").unwrap_or_default().split(',').filter(|s| !s.is_empty()) {
         let (path, cmds) = spec.split_once('=').expect("O3DSIM_BENCH_MAPS entries are path=cmd1;cmd2");
-        cases.push((path.to_string(), PathBuf::from(path), cmds.split(';').map(str::to_string).collect(), [0.0, 0.0, 0.0]));
+        cases.push((
+            path.to_string(),
+            PathBuf::from(path),
+            cmds.split(';').map(str::to_string).collect(),
+            [0.0, 0.0, 0.0],
+        ));
     }
     println!("command -> goal, n = {n} per map; ms p50 / p99");
-    println!("{:<28} {:>22} {:>22} {:>10} {:>22}", "map", "baseline (grid/query)", "o3dsim in process", "ratio", "o3dsim over DDS");
+    println!(
+        "{:<28} {:>22} {:>22} {:>10} {:>22}",
+        "map", "baseline (grid/query)", "o3dsim in process", "ratio", "o3dsim over DDS"
+    );
     for (k, (name, path, cmds, start)) in cases.iter().enumerate() {
         let map = Map::load(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let viewer = Viewer { position: [start[0], start[1], 0.0], yaw_rad: start[2] };
@@ -149,7 +177,14 @@ fn main() {
         let ((b50, b99), (o50, o99), (d50, d99)) = (stats(&mut base), stats(&mut ours), stats(&mut dds));
         println!(
             "{:<28} {:>10.2} / {:>9.2} {:>10.3} / {:>9.3} {:>9.0}x {:>10.2} / {:>9.2}",
-            name, b50, b99, o50, o99, b50 / o50, d50, d99
+            name,
+            b50,
+            b99,
+            o50,
+            o99,
+            b50 / o50,
+            d50,
+            d99
         );
     }
 }

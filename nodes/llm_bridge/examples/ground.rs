@@ -9,10 +9,7 @@ mod cmd_ground;
 use clap::Parser;
 
 #[derive(Parser)]
-#[command(
-    name = "ground",
-    about = "Ground ReferIt3D utterances (same as `o3dsim ground`)"
-)]
+#[command(name = "ground", about = "Ground ReferIt3D utterances (same as `o3dsim ground`)")]
 struct Cli {
     #[command(flatten)]
     args: cmd_ground::GroundArgs,

@@ -57,35 +57,20 @@ fn main() {
         println!("  {:>7.1} us  {c}", t.elapsed().as_secs_f64() * 1e3); // 1000 runs: ms total = us each
     }
     let mut objects = Vec::new();
-    let labels = [
-        "chair", "table", "sofa", "tv", "door", "lamp", "fridge", "cabinet",
-    ];
+    let labels = ["chair", "table", "sofa", "tv", "door", "lamp", "fridge", "cabinet"];
     for i in 0..200u32 {
-        objects.push(object(
-            i,
-            labels[i as usize % labels.len()],
-            (i % 20) as f64 * 0.7,
-            (i / 20) as f64 * 0.9,
-        ));
+        objects.push(object(i, labels[i as usize % labels.len()], (i % 20) as f64 * 0.7, (i / 20) as f64 * 0.9));
     }
     let resolver = Resolver::default();
-    let viewer = Viewer {
-        position: [-1.0, 4.0, 1.0],
-        yaw_rad: 0.0,
-    };
+    let viewer = Viewer { position: [-1.0, 4.0, 1.0], yaw_rad: 0.0 };
     let t = Instant::now();
     let m = 2000;
     for _ in 0..m {
-        let p = parser
-            .parse("go to the chair closest to the door")
-            .unwrap_or_default();
+        let p = parser.parse("go to the chair closest to the door").unwrap_or_default();
         if let Some(Step::GoTo { target }) = p.first() {
             std::hint::black_box(resolver.resolve(target, &objects, &viewer).ok());
         }
     }
-    println!(
-        "parse + resolve against 200 objects: {:.1} us",
-        t.elapsed().as_secs_f64() * 1e6 / m as f64
-    );
+    println!("parse + resolve against 200 objects: {:.1} us", t.elapsed().as_secs_f64() * 1e6 / m as f64);
     let _ = Reference::plain("x");
 }

@@ -4,9 +4,7 @@
 
 use llm_bridge::referit::{evaluate, load_cases, SceneSource};
 use llm_bridge::resolve::DistanceMeasure;
-use llm_bridge::{
-    AmbiguityPolicy, LabelMatcher, Resolver, ResolverConfig, RuleParser, SideConvention,
-};
+use llm_bridge::{AmbiguityPolicy, LabelMatcher, Resolver, ResolverConfig, RuleParser, SideConvention};
 use std::path::PathBuf;
 
 fn main() {
@@ -15,25 +13,13 @@ fn main() {
         .iter()
         .find(|a| !a.starts_with("--") && *a != "ask" && *a != "best_guess")
         .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(concat!(
-                env!("CARGO_MANIFEST_DIR"),
-                "/../../../shared/data/referit3d"
-            ))
-        });
-    let policy = if args.iter().any(|a| a == "ask") {
-        AmbiguityPolicy::Ask
-    } else {
-        AmbiguityPolicy::BestGuess
-    };
+        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/referit3d")));
+    let policy = if args.iter().any(|a| a == "ask") { AmbiguityPolicy::Ask } else { AmbiguityPolicy::BestGuess };
     let show_failures = args.iter().any(|a| a == "--failures");
     let parser = RuleParser::default();
     // Tuning knobs (defaults = ResolverConfig::default()), for measuring alternatives.
     let env = |k: &str| std::env::var(k).ok();
-    let mut config = ResolverConfig {
-        policy,
-        ..ResolverConfig::default()
-    };
+    let mut config = ResolverConfig { policy, ..ResolverConfig::default() };
     if let Some(deg) = env("LLMB_SECTOR_DEG").and_then(|v| v.parse::<f64>().ok()) {
         config.side_sector_half_angle_rad = deg.to_radians();
     }
@@ -63,12 +49,7 @@ fn main() {
             }
         };
         let t0 = std::time::Instant::now();
-        let (results, summary) = evaluate(
-            &cases,
-            &SceneSource::Dir(dir.join("scenes")),
-            &parser,
-            &resolver,
-        );
+        let (results, summary) = evaluate(&cases, &SceneSource::Dir(dir.join("scenes")), &parser, &resolver);
         let dt = t0.elapsed();
         println!(
             "{name}: accuracy {:.3} ({}/{}) in {:.1} ms",

@@ -60,11 +60,7 @@ pub struct Backend {
 impl Backend {
     /// The offline default: rules only.
     pub fn rules_only(rules: RuleParser) -> Self {
-        Backend {
-            kind: BackendKind::Rules,
-            rules,
-            llm: None,
-        }
+        Backend { kind: BackendKind::Rules, rules, llm: None }
     }
 }
 
@@ -72,9 +68,7 @@ impl CommandParser for Backend {
     fn parse_command(&self, text: &str) -> Result<Program, CommandError> {
         let llm = || {
             self.llm.as_ref().ok_or_else(|| {
-                CommandError::Llm(LlmError::Transport(
-                    "backend needs an LLM client but none is configured".into(),
-                ))
+                CommandError::Llm(LlmError::Transport("backend needs an LLM client but none is configured".into()))
             })
         };
         match self.kind {
@@ -83,9 +77,7 @@ impl CommandParser for Backend {
             BackendKind::RulesThenLlm => match self.rules.parse(text) {
                 Ok(program) => Ok(program),
                 Err(
-                    e @ (ParseError::Unrecognized { .. }
-                    | ParseError::DanglingPronoun { .. }
-                    | ParseError::NotEnglish),
+                    e @ (ParseError::Unrecognized { .. } | ParseError::DanglingPronoun { .. } | ParseError::NotEnglish),
                 ) => {
                     tracing::info!(error = %e, "rule parser gave up; asking the LLM");
                     llm()?.parse_command(text)

@@ -93,15 +93,8 @@ impl GeometricGoalPlanner {
         let s = o.size_m();
         let extent = dir[0].abs() * s[0] / 2.0 + dir[1].abs() * s[1] / 2.0;
         let c = [o.center[0], o.center[1]];
-        let p = [
-            c[0] + dir[0] * (extent + gap_m),
-            c[1] + dir[1] * (extent + gap_m),
-        ];
-        Pose2d {
-            x_m: p[0],
-            y_m: p[1],
-            yaw_rad: facing(p, c),
-        }
+        let p = [c[0] + dir[0] * (extent + gap_m), c[1] + dir[1] * (extent + gap_m)];
+        Pose2d { x_m: p[0], y_m: p[1], yaw_rad: facing(p, c) }
     }
 }
 
@@ -109,10 +102,7 @@ impl GoalPlanner for GeometricGoalPlanner {
     fn goal_for(&self, target: &Target) -> Result<Pose2d, GoalError> {
         let v = target.viewer;
         let vp = [v.position[0], v.position[1]];
-        let first = target
-            .objects
-            .first()
-            .ok_or_else(|| GoalError::BadTarget("no object".into()))?;
+        let first = target.objects.first().ok_or_else(|| GoalError::BadTarget("no object".into()))?;
         let c = [first.center[0], first.center[1]];
         let toward_viewer = unit([vp[0] - c[0], vp[1] - c[1]]).unwrap_or_else(|| {
             let (s, co) = v.yaw_rad.sin_cos();
@@ -122,21 +112,15 @@ impl GoalPlanner for GeometricGoalPlanner {
             PrimitiveKind::GoTo => Self::offset_pose(first, toward_viewer, self.standoff_m),
             PrimitiveKind::GoNear => Self::offset_pose(first, toward_viewer, self.near_m),
             PrimitiveKind::GoBetween => {
-                let second = target
-                    .objects
-                    .get(1)
-                    .ok_or_else(|| GoalError::BadTarget("go_between needs two objects".into()))?;
+                let second =
+                    target.objects.get(1).ok_or_else(|| GoalError::BadTarget("go_between needs two objects".into()))?;
                 let c2 = [second.center[0], second.center[1]];
                 let mid = [(c[0] + c2[0]) / 2.0, (c[1] + c2[1]) / 2.0];
                 let yaw = match unit([mid[0] - vp[0], mid[1] - vp[1]]) {
                     Some(d) => d[1].atan2(d[0]),
                     None => facing(c, c2) + std::f64::consts::FRAC_PI_2,
                 };
-                Pose2d {
-                    x_m: mid[0],
-                    y_m: mid[1],
-                    yaw_rad: yaw,
-                }
+                Pose2d { x_m: mid[0], y_m: mid[1], yaw_rad: yaw }
             }
             PrimitiveKind::GoLeftOf | PrimitiveKind::GoRightOf | PrimitiveKind::GoInFrontOf => {
                 let (front, left) = anchor_frame(first, &v, self.side_convention);
@@ -147,11 +131,7 @@ impl GoalPlanner for GeometricGoalPlanner {
                 };
                 Self::offset_pose(first, dir, self.side_offset_m)
             }
-            PrimitiveKind::Face => Pose2d {
-                x_m: vp[0],
-                y_m: vp[1],
-                yaw_rad: facing(vp, c),
-            },
+            PrimitiveKind::Face => Pose2d { x_m: vp[0], y_m: vp[1], yaw_rad: facing(vp, c) },
         })
     }
 }
@@ -250,10 +230,7 @@ pub struct ExecConfig {
 
 impl Default for ExecConfig {
     fn default() -> Self {
-        ExecConfig {
-            step_timeout_s: 120.0,
-            update_viewer: true,
-        }
+        ExecConfig { step_timeout_s: 120.0, update_viewer: true }
     }
 }
 
@@ -411,10 +388,7 @@ pub fn execute(
                 })
             }
             ExecError::Canceled { .. } => on_event(&StatusEvent::Canceled { step }),
-            _ => on_event(&StatusEvent::Failed {
-                step: Some(step),
-                reason: e.to_string(),
-            }),
+            _ => on_event(&StatusEvent::Failed { step: Some(step), reason: e.to_string() }),
         }
         tracing::warn!(step, error = %e, "command stopped");
         Err(e)
@@ -425,15 +399,10 @@ pub fn execute(
         for r in step.references() {
             references_deep(r, &mut refs);
         }
-        if let Some(missing) = refs
-            .iter()
-            .find(|r| !resolver.has_match(&r.description, objects))
-        {
+        if let Some(missing) = refs.iter().find(|r| !resolver.has_match(&r.description, objects)) {
             let e = ExecError::Resolve {
                 step: i + 1,
-                source: ResolveError::NoMatch {
-                    description: missing.description.clone(),
-                },
+                source: ResolveError::NoMatch { description: missing.description.clone() },
             };
             return fail(on_event, e, i + 1);
         }
@@ -453,9 +422,7 @@ pub fn execute(
                     let Some(o) = objects.iter().find(|o| o.id == res.id) else {
                         let e = ExecError::Resolve {
                             step: k,
-                            source: ResolveError::NoMatch {
-                                description: r.description.clone(),
-                            },
+                            source: ResolveError::NoMatch { description: r.description.clone() },
                         };
                         return fail(on_event, e, k);
                     };
@@ -478,11 +445,7 @@ pub fn execute(
                 return fail(on_event, ExecError::Resolve { step: k, source }, k);
             }
         }
-        let target = Target {
-            primitive: step.kind(),
-            objects: resolved,
-            viewer,
-        };
+        let target = Target { primitive: step.kind(), objects: resolved, viewer };
         let pose = match planner.goal_for(&target) {
             Ok(p) => p,
             Err(source) => return fail(on_event, ExecError::Goal { step: k, source }, k),
@@ -497,20 +460,13 @@ pub fn execute(
             step: k,
             of: n,
             op: step.kind(),
-            instances: target
-                .objects
-                .iter()
-                .map(|o| (o.id, o.label.clone()))
-                .collect(),
+            instances: target.objects.iter().map(|o| (o.id, o.label.clone())).collect(),
             why,
             goal: pose,
         });
         // Per step: debug (the eval runs ~45 of them; the status topic and `o3dsim command` report each).
         tracing::debug!(step = k, of = n, ?goal, "executing");
-        let ctx = StepContext {
-            cancel: cancel.clone(),
-            deadline: Instant::now() + timeout,
-        };
+        let ctx = StepContext { cancel: cancel.clone(), deadline: Instant::now() + timeout };
         let outcome = navigator.navigate(&goal, &ctx);
         if cancel.is_cancelled() {
             return fail(on_event, ExecError::Canceled { step: k }, k);
@@ -518,32 +474,19 @@ pub fn execute(
         match outcome {
             Ok(NavOutcome::Succeeded) if Instant::now() <= ctx.deadline => {}
             Ok(NavOutcome::Succeeded) | Ok(NavOutcome::Canceled) => {
-                let e = ExecError::TimedOut {
-                    step: k,
-                    timeout_s: config.step_timeout_s,
-                };
+                let e = ExecError::TimedOut { step: k, timeout_s: config.step_timeout_s };
                 return fail(on_event, e, k);
             }
-            Ok(NavOutcome::Aborted { reason }) => {
-                return fail(on_event, ExecError::Navigation { step: k, reason }, k)
-            }
-            Err(NavError(reason)) => {
-                return fail(on_event, ExecError::Navigation { step: k, reason }, k)
-            }
+            Ok(NavOutcome::Aborted { reason }) => return fail(on_event, ExecError::Navigation { step: k, reason }, k),
+            Err(NavError(reason)) => return fail(on_event, ExecError::Navigation { step: k, reason }, k),
         }
         on_event(&StatusEvent::StepSucceeded { step: k, of: n });
         if config.update_viewer {
-            viewer = Viewer {
-                position: [pose.x_m, pose.y_m, viewer.position[2]],
-                yaw_rad: pose.yaw_rad,
-            };
+            viewer = Viewer { position: [pose.x_m, pose.y_m, viewer.position[2]], yaw_rad: pose.yaw_rad };
         }
     }
     on_event(&StatusEvent::Succeeded { steps: n });
-    Ok(ExecReport {
-        steps_done: n,
-        final_viewer: viewer,
-    })
+    Ok(ExecReport { steps_done: n, final_viewer: viewer })
 }
 
 /// Parse `text` with `parser` and execute it, emitting `received`, `parsed` (or `failed`), then
@@ -566,19 +509,12 @@ pub fn run_command(
     let program = match parser.parse_command(text) {
         Ok(p) => p,
         Err(e) => {
-            on_event(&StatusEvent::Failed {
-                step: None,
-                reason: e.to_string(),
-            });
+            on_event(&StatusEvent::Failed { step: None, reason: e.to_string() });
             return Err(ExecError::Parse(e));
         }
     };
-    on_event(&StatusEvent::Parsed {
-        program: program.clone(),
-    });
-    execute(
-        &program, objects, viewer, resolver, planner, navigator, cancel, config, on_event,
-    )
+    on_event(&StatusEvent::Parsed { program: program.clone() });
+    execute(&program, objects, viewer, resolver, planner, navigator, cancel, config, on_event)
 }
 
 /// Convenience for tests and the CLI: the step kinds of a program.

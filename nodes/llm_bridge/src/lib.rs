@@ -23,22 +23,20 @@ pub mod scene;
 
 pub use backend::{Backend, BackendKind, CommandError, CommandParser};
 pub use executor::{
-    execute, run_command, CancelToken, ExecConfig, ExecError, ExecReport, GeometricGoalPlanner,
-    GoalError, GoalPlanner, NavError, NavGoal, NavOutcome, Navigator, Pose2d, StatusEvent,
-    StepContext, Target,
+    execute, run_command, CancelToken, ExecConfig, ExecError, ExecReport, GeometricGoalPlanner, GoalError, GoalPlanner,
+    NavError, NavGoal, NavOutcome, Navigator, Pose2d, StatusEvent, StepContext, Target,
 };
 pub use llm::{LlmClient, LlmConfig, LlmError};
 pub use map_goals::{scene_object, scene_objects, GridGoals};
 pub use matcher::{normalize_phrase, LabelMatcher, Matcher};
 pub use params::{BridgeParams, NODE_PARAMETERS};
 pub use parser::{ParseError, RuleParser};
-pub use query_matcher::QueryMatcher;
 pub use program::{
-    program_from_json, validate, Ordinal, OrdinalFrom, PrimitiveKind, Program, ProgramError,
-    ProgramLimits, Reference, Relation, Step,
+    program_from_json, validate, Ordinal, OrdinalFrom, PrimitiveKind, Program, ProgramError, ProgramLimits, Reference,
+    Relation, Step,
 };
+pub use query_matcher::QueryMatcher;
 pub use resolve::{
-    AmbiguityPolicy, InstanceResolver, ResolveError, Resolved, Resolver, ResolverConfig,
-    SideConvention,
+    AmbiguityPolicy, InstanceResolver, ResolveError, Resolved, Resolver, ResolverConfig, SideConvention,
 };
 pub use scene::{load_scene, Scene, SceneError, SceneObject, Viewer};

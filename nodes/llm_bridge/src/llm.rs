@@ -126,10 +126,7 @@ impl LlmError {
     fn retryable(&self) -> bool {
         match self {
             LlmError::Http { status, .. } => *status >= 500 || *status == 429,
-            LlmError::Timeout { .. }
-            | LlmError::Transport(_)
-            | LlmError::BadReply(_)
-            | LlmError::Program(_) => true,
+            LlmError::Timeout { .. } | LlmError::Transport(_) | LlmError::BadReply(_) | LlmError::Program(_) => true,
             _ => false,
         }
     }
@@ -138,10 +135,7 @@ impl LlmError {
 /// Commands and the programs they mean; shown to the model in the system prompt and checked
 /// against the rule parser by the tests, so both backends agree on them.
 pub const EXAMPLES: &[(&str, &str)] = &[
-    (
-        "go to the sofa",
-        r#"[{"op":"go_to","target":{"description":"sofa"}}]"#,
-    ),
+    ("go to the sofa", r#"[{"op":"go_to","target":{"description":"sofa"}}]"#),
     (
         "go to the second chair from the left",
         r#"[{"op":"go_to","target":{"description":"chair","ordinal":{"index":2,"from":"left"}}}]"#,
@@ -166,22 +160,10 @@ pub const EXAMPLES: &[(&str, &str)] = &[
         "go to the table with a lamp on top",
         r#"[{"op":"go_to","target":{"description":"table","relations":[{"rel":"supporting","anchor":{"description":"lamp"}}]}}]"#,
     ),
-    (
-        "go near the fridge",
-        r#"[{"op":"go_near","target":{"description":"fridge"}}]"#,
-    ),
-    (
-        "go between the sofa and the tv",
-        r#"[{"op":"go_between","a":{"description":"sofa"},"b":{"description":"tv"}}]"#,
-    ),
-    (
-        "go to the left of the bed",
-        r#"[{"op":"go_left_of","target":{"description":"bed"}}]"#,
-    ),
-    (
-        "go in front of the tv",
-        r#"[{"op":"go_in_front_of","target":{"description":"tv"}}]"#,
-    ),
+    ("go near the fridge", r#"[{"op":"go_near","target":{"description":"fridge"}}]"#),
+    ("go between the sofa and the tv", r#"[{"op":"go_between","a":{"description":"sofa"},"b":{"description":"tv"}}]"#),
+    ("go to the left of the bed", r#"[{"op":"go_left_of","target":{"description":"bed"}}]"#),
+    ("go in front of the tv", r#"[{"op":"go_in_front_of","target":{"description":"tv"}}]"#),
     (
         "go to the sofa, then to the fridge and then face the tv",
         r#"[{"op":"go_to","target":{"description":"sofa"}},{"op":"go_to","target":{"description":"fridge"}},{"op":"face","target":{"description":"tv"}}]"#,
@@ -215,19 +197,14 @@ pub fn system_prompt() -> String {
 /// True for a host that names this machine: `localhost`, 127.0.0.0/8, `::1` (also as an
 /// IPv4-mapped address). Names other than `localhost` are not resolved: they count as remote.
 pub fn is_loopback_host(host: &str) -> bool {
-    let host = host
-        .strip_prefix('[')
-        .and_then(|h| h.strip_suffix(']'))
-        .unwrap_or(host);
+    let host = host.strip_prefix('[').and_then(|h| h.strip_suffix(']')).unwrap_or(host);
     let host = host.strip_suffix('.').unwrap_or(host);
     if host.eq_ignore_ascii_case("localhost") {
         return true;
     }
     match host.parse::<IpAddr>() {
         Ok(IpAddr::V4(v4)) => v4.is_loopback(),
-        Ok(IpAddr::V6(v6)) => {
-            v6 == Ipv6Addr::LOCALHOST || v6.to_ipv4_mapped().is_some_and(|v4| v4.is_loopback())
-        }
+        Ok(IpAddr::V6(v6)) => v6 == Ipv6Addr::LOCALHOST || v6.to_ipv4_mapped().is_some_and(|v4| v4.is_loopback()),
         Err(_) => false,
     }
 }
@@ -259,27 +236,21 @@ impl LlmConfig {
 
     fn endpoint(&self) -> Result<Endpoint, LlmError> {
         // The same parser ureq uses, so the host checked is the host connected to.
-        let uri: ureq::http::Uri = self
-            .base_url
-            .trim()
-            .parse()
-            .map_err(|e| LlmError::BadEndpoint(format!("not a URL ({e})")))?;
-        let host = uri.host().filter(|h| !h.is_empty()).ok_or_else(|| {
-            LlmError::BadEndpoint("no host: give e.g. http://127.0.0.1:8080/v1".into())
-        })?;
+        let uri: ureq::http::Uri =
+            self.base_url.trim().parse().map_err(|e| LlmError::BadEndpoint(format!("not a URL ({e})")))?;
+        let host = uri
+            .host()
+            .filter(|h| !h.is_empty())
+            .ok_or_else(|| LlmError::BadEndpoint("no host: give e.g. http://127.0.0.1:8080/v1".into()))?;
         match uri.scheme_str().map(str::to_ascii_lowercase).as_deref() {
             Some("https") if cfg!(feature = "tls") => Ok(Endpoint::Https),
-            Some("https") => Err(LlmError::BadEndpoint(
-                "https needs llm_bridge built with the crate feature `tls`".into(),
-            )),
+            Some("https") => {
+                Err(LlmError::BadEndpoint("https needs llm_bridge built with the crate feature `tls`".into()))
+            }
             Some("http") if is_loopback_host(host) => Ok(Endpoint::LoopbackHttp),
-            Some("http") if self.sends_api_key() => Err(LlmError::InsecureEndpoint {
-                host: host.to_string(),
-            }),
+            Some("http") if self.sends_api_key() => Err(LlmError::InsecureEndpoint { host: host.to_string() }),
             Some("http") => Ok(Endpoint::RemoteHttp),
-            _ => Err(LlmError::BadEndpoint(
-                "the scheme must be http:// or https://".into(),
-            )),
+            _ => Err(LlmError::BadEndpoint("the scheme must be http:// or https://".into())),
         }
     }
 }
@@ -313,11 +284,7 @@ impl LlmClient {
     /// remote host, a URL that is not http(s)).
     pub fn new(config: LlmConfig, limits: ProgramLimits) -> Result<Self, LlmError> {
         let endpoint = config.endpoint()?;
-        let timeout_s = if config.timeout_s.is_nan() {
-            10.0
-        } else {
-            config.timeout_s
-        };
+        let timeout_s = if config.timeout_s.is_nan() { 10.0 } else { config.timeout_s };
         let timeout = Duration::from_secs_f64(timeout_s.clamp(0.05, 600.0));
         let builder = ureq::Agent::config_builder()
             .timeout_global(Some(timeout))
@@ -326,19 +293,11 @@ impl LlmClient {
             .max_redirects(0);
         // A proxy from the environment cannot reach this machine's loopback, and would see
         // the key of a loopback request in clear.
-        let builder = if endpoint == Endpoint::LoopbackHttp {
-            builder.proxy(None)
-        } else {
-            builder
-        };
+        let builder = if endpoint == Endpoint::LoopbackHttp { builder.proxy(None) } else { builder };
         #[cfg(feature = "tls")]
         let builder = builder.tls_config(tls_config());
         let agent: ureq::Agent = builder.build().into();
-        Ok(LlmClient {
-            config,
-            limits,
-            agent,
-        })
+        Ok(LlmClient { config, limits, agent })
     }
 
     /// Send the command, retrying as configured, and return the validated program.
@@ -354,9 +313,8 @@ impl LlmClient {
             None
         } else {
             Some(
-                std::env::var(&self.config.api_key_env).map_err(|_| LlmError::MissingApiKey {
-                    env: self.config.api_key_env.clone(),
-                })?,
+                std::env::var(&self.config.api_key_env)
+                    .map_err(|_| LlmError::MissingApiKey { env: self.config.api_key_env.clone() })?,
             )
         };
         let attempts = self.config.max_retries.saturating_add(1);
@@ -364,9 +322,7 @@ impl LlmClient {
         for attempt in 1..=attempts {
             if attempt > 1 {
                 std::thread::sleep(Duration::from_millis(
-                    self.config
-                        .retry_backoff_ms
-                        .saturating_mul(u64::from(attempt - 1)),
+                    self.config.retry_backoff_ms.saturating_mul(u64::from(attempt - 1)),
                 ));
             }
             match self.attempt(text, key.as_deref()) {
@@ -385,10 +341,7 @@ impl LlmClient {
     }
 
     fn attempt(&self, text: &str, key: Option<&str>) -> Result<Program, LlmError> {
-        let url = format!(
-            "{}/chat/completions",
-            self.config.base_url.trim_end_matches('/')
-        );
+        let url = format!("{}/chat/completions", self.config.base_url.trim_end_matches('/'));
         let mut body = serde_json::json!({
             "model": self.config.model,
             "temperature": self.config.temperature,
@@ -400,16 +353,11 @@ impl LlmClient {
         if self.config.json_mode {
             body["response_format"] = serde_json::json!({"type": "json_object"});
         }
-        let mut request = self
-            .agent
-            .post(&url)
-            .header("Content-Type", "application/json");
+        let mut request = self.agent.post(&url).header("Content-Type", "application/json");
         if let Some(key) = key {
             request = request.header("Authorization", format!("Bearer {key}"));
         }
-        let mut response = request
-            .send(body.to_string())
-            .map_err(|e| self.transport_error(e))?;
+        let mut response = request.send(body.to_string()).map_err(|e| self.transport_error(e))?;
         let status = response.status().as_u16();
         let reply = response
             .body_mut()
@@ -418,10 +366,7 @@ impl LlmClient {
             .read_to_string()
             .map_err(|e| self.transport_error(e))?;
         if !(200..300).contains(&status) {
-            return Err(LlmError::Http {
-                status,
-                body: reply.chars().take(200).collect(),
-            });
+            return Err(LlmError::Http { status, body: reply.chars().take(200).collect() });
         }
         let content = chat_content(&reply)?;
         tracing::debug!(%content, "LLM reply");
@@ -430,12 +375,10 @@ impl LlmClient {
 
     fn transport_error(&self, e: ureq::Error) -> LlmError {
         match e {
-            ureq::Error::Timeout(_) => LlmError::Timeout {
-                timeout_s: self.config.timeout_s,
-            },
-            ureq::Error::Io(io) if io.kind() == std::io::ErrorKind::TimedOut => LlmError::Timeout {
-                timeout_s: self.config.timeout_s,
-            },
+            ureq::Error::Timeout(_) => LlmError::Timeout { timeout_s: self.config.timeout_s },
+            ureq::Error::Io(io) if io.kind() == std::io::ErrorKind::TimedOut => {
+                LlmError::Timeout { timeout_s: self.config.timeout_s }
+            }
             other => LlmError::Transport(other.to_string()),
         }
     }
@@ -443,8 +386,8 @@ impl LlmClient {
 
 /// `choices[0].message.content` of a chat-completions body.
 fn chat_content(body: &str) -> Result<String, LlmError> {
-    let value: serde_json::Value = serde_json::from_str(body)
-        .map_err(|e| LlmError::BadReply(format!("body is not JSON: {e}")))?;
+    let value: serde_json::Value =
+        serde_json::from_str(body).map_err(|e| LlmError::BadReply(format!("body is not JSON: {e}")))?;
     value
         .pointer("/choices/0/message/content")
         .and_then(|c| c.as_str())
@@ -460,21 +403,12 @@ pub fn program_from_reply(content: &str, limits: &ProgramLimits) -> Result<Progr
         let inner = inner.strip_prefix("json").unwrap_or(inner);
         text = inner.strip_suffix("```").unwrap_or(inner).trim();
     }
-    let value: serde_json::Value =
-        serde_json::from_str(text).map_err(|e| ProgramError::NotAProgram {
-            detail: format!(
-                "expected only a JSON program, got '{}' ({e})",
-                text.chars().take(80).collect::<String>()
-            ),
-        })?;
+    let value: serde_json::Value = serde_json::from_str(text).map_err(|e| ProgramError::NotAProgram {
+        detail: format!("expected only a JSON program, got '{}' ({e})", text.chars().take(80).collect::<String>()),
+    })?;
     if let Some(reason) = value.get("refusal") {
         return Err(LlmError::Refused {
-            reason: reason
-                .as_str()
-                .unwrap_or("no reason given")
-                .chars()
-                .take(200)
-                .collect(),
+            reason: reason.as_str().unwrap_or("no reason given").chars().take(200).collect(),
         });
     }
     let program = program_from_value(value, limits)?;

@@ -33,13 +33,13 @@ use anyhow::Context as _;
 use clip_query::{EmbeddingSpace, Encoder, QueryParams};
 use goal_planner::{GoalPlannerNodeParams, Grid, Pose2D};
 use llm_bridge::{
-    Backend, BridgeParams, CancelToken, QueryMatcher, ExecConfig, GeometricGoalPlanner, GridGoals, NavError, NavGoal, NavOutcome, Navigator,
-    Resolver, SceneObject, StatusEvent, StepContext, Viewer,
+    Backend, BridgeParams, CancelToken, ExecConfig, GeometricGoalPlanner, GridGoals, NavError, NavGoal, NavOutcome,
+    Navigator, QueryMatcher, Resolver, SceneObject, StatusEvent, StepContext, Viewer,
 };
+use o3dsim_kit::map_follow::MapFollower;
 use o3dsim_kit::nav2::Nav2Client;
 use o3dsim_kit::node::{NodeCtx, Publisher};
 use o3dsim_kit::qos;
-use o3dsim_kit::map_follow::MapFollower;
 use o3dsim_msgs::map::Map;
 use o3dsim_msgs::snapshot::MapVersion;
 use o3dsim_msgs::{CommandStatus, Header, NavigateToPoseGoal, PoseStamped, StringMsg};
@@ -47,8 +47,6 @@ use rgbd_ingest::node::TfListener;
 use rgbd_ingest::tf::RobotPose;
 use ros2_client::action::GoalStatusEnum;
 use tracing::{debug, error, info, warn};
-
-
 
 /// The instance resolver: labels, plus clip_query's text-embedding ranking (MiniLM against the
 /// map's `text` embeddings) when `query_space` is `auto` and both are available.
@@ -69,7 +67,11 @@ fn resolver_for(
         info!(model = %model, "instances matched by label (the map has no MiniLM text embeddings)");
         return Ok(params.resolver());
     }
-    let dir = if minilm_dir.is_empty() { perception::text::default_minilm_dir() } else { std::path::PathBuf::from(minilm_dir) };
+    let dir = if minilm_dir.is_empty() {
+        perception::text::default_minilm_dir()
+    } else {
+        std::path::PathBuf::from(minilm_dir)
+    };
     // The model is loaded once and shared by the resolvers of every map version.
     let opened = match minilm.clone() {
         Some(e) => Ok(e),
@@ -79,7 +81,13 @@ fn resolver_for(
         Ok(e) => {
             *minilm = Some(e.clone());
             info!(dir = %dir.display(), "instances matched by label, then by MiniLM text query against the map");
-            let matcher = QueryMatcher::new(params.matcher.clone(), Box::new(Encoder(Box::new(e))), map, EmbeddingSpace::Text, QueryParams::default());
+            let matcher = QueryMatcher::new(
+                params.matcher.clone(),
+                Box::new(Encoder(Box::new(e))),
+                map,
+                EmbeddingSpace::Text,
+                QueryParams::default(),
+            );
             Ok(Resolver::new(Box::new(matcher), params.resolver.clone()))
         }
         Err(e) => {
@@ -139,7 +147,8 @@ impl Navigator for Nav2Navigator {
         // Send (and resend while unanswered: a goal sent before discovery finished is lost).
         let first_sent = Instant::now();
         let goal_id = 'accepted: loop {
-            let (req, goal_id) = client.send_goal(nav_goal.clone()).map_err(|e| NavError(format!("goal not sent: {e}")))?;
+            let (req, goal_id) =
+                client.send_goal(nav_goal.clone()).map_err(|e| NavError(format!("goal not sent: {e}")))?;
             let sent = Instant::now();
             while sent.elapsed() < Duration::from_secs(1) {
                 if ctx.should_stop() {
@@ -153,7 +162,10 @@ impl Navigator for Nav2Navigator {
                 }
             }
             if first_sent.elapsed() >= self.server_timeout {
-                return Err(NavError(format!("no NavigateToPose server answered in {:.1} s", self.server_timeout.as_secs_f64())));
+                return Err(NavError(format!(
+                    "no NavigateToPose server answered in {:.1} s",
+                    self.server_timeout.as_secs_f64()
+                )));
             }
             debug!("no goal response yet; resending");
         };
@@ -170,14 +182,24 @@ impl Navigator for Nav2Navigator {
             }
             if let Some(f) = client.feedback(goal_id) {
                 if last_log.elapsed() > Duration::from_secs(1) {
-                    info!(step = goal.step, distance_remaining_m = f.distance_remaining, recoveries = f.number_of_recoveries, "Nav2 feedback");
+                    info!(
+                        step = goal.step,
+                        distance_remaining_m = f.distance_remaining,
+                        recoveries = f.number_of_recoveries,
+                        "Nav2 feedback"
+                    );
                     last_log = Instant::now();
                 }
             }
             match client.result(result_req) {
                 Some((GoalStatusEnum::Succeeded, _)) => return Ok(NavOutcome::Succeeded),
                 Some((status, why)) => {
-                    return Ok(NavOutcome::Aborted { reason: format!("Nav2 ended the goal {status:?}{}", if why.is_empty() { String::new() } else { format!(": {why}") }) })
+                    return Ok(NavOutcome::Aborted {
+                        reason: format!(
+                            "Nav2 ended the goal {status:?}{}",
+                            if why.is_empty() { String::new() } else { format!(": {why}") }
+                        ),
+                    })
                 }
                 None if retries < 3 && asked.elapsed() > Duration::from_secs(2) => {
                     // The first request may have gone out before the result server matched.
@@ -238,7 +260,8 @@ impl StatusBuilder {
                     s.instance_id = i64::from(*id);
                     s.instance_label = label.clone();
                 }
-                s.goal = Pose2D::new(goal.x_m, goal.y_m, goal.yaw_rad).to_pose_stamped(s.header.stamp.as_nanos(), &self.map_frame);
+                s.goal = Pose2D::new(goal.x_m, goal.y_m, goal.yaw_rad)
+                    .to_pose_stamped(s.header.stamp.as_nanos(), &self.map_frame);
                 let objs: Vec<String> = instances.iter().map(|(id, l)| format!("{l} #{id}")).collect();
                 s.message = format!(
                     "step {step}/{of}: {op:?} {} -> goal ({:.2}, {:.2}, yaw {:.2}); {}",
@@ -320,7 +343,8 @@ fn failed_status(command_id: u64, command: &str, why: String, map_frame: &str) -
 fn main() -> anyhow::Result<()> {
     o3dsim_kit::logging::init("info");
     let (mut ctx, _rest) = NodeCtx::from_env("llm_bridge")?;
-    let params = BridgeParams::from_ros_parameters(ctx.params().nested()).context("llm_bridge parameters (params/llm_bridge.yaml)")?;
+    let params = BridgeParams::from_ros_parameters(ctx.params().nested())
+        .context("llm_bridge parameters (params/llm_bridge.yaml)")?;
     let map_path: String = ctx.param("map_path", String::new())?;
     let goal_source: String = ctx.param("goal_source", "grid".to_string())?;
     let nav2_mode: String = ctx.param("nav2_mode", "action".to_string())?;
@@ -377,7 +401,8 @@ fn main() -> anyhow::Result<()> {
     };
     let mut engine: Option<Arc<Engine>> = None;
     if !map_path.is_empty() {
-        let v = o3dsim_kit::map_follow::version_from_file(std::path::Path::new(&map_path)).with_context(|| format!("loading map {map_path}"))?;
+        let v = o3dsim_kit::map_follow::version_from_file(std::path::Path::new(&map_path))
+            .with_context(|| format!("loading map {map_path}"))?;
         engine = Some(Arc::new(build_engine(&v)?));
     }
     let mut follower = MapFollower::new(&mut ctx)?;
@@ -390,7 +415,8 @@ fn main() -> anyhow::Result<()> {
     let tf = TfListener::new(&mut ctx)?;
     let goal_pub = if use_topic { Some(ctx.publisher::<PoseStamped>("/goal_pose", qos::reliable())?) } else { None };
     let action = if use_action {
-        let client = Nav2Client::create(&mut ctx, &nav2_action, &nav2_distro, mapping).context("NavigateToPose client")?;
+        let client =
+            Nav2Client::create(&mut ctx, &nav2_action, &nav2_distro, mapping).context("NavigateToPose client")?;
         info!(action = %ctx.resolve_topic(&nav2_action), distro = %nav2_distro, "NavigateToPose client ready");
         Some(client)
     } else {
@@ -459,35 +485,40 @@ fn main() -> anyhow::Result<()> {
                         let tx = status_tx.clone();
                         let c = cancel.clone();
                         let text = msg.data;
-                        let spawned = std::thread::Builder::new().name(format!("command-{command_id}")).spawn(move || {
-                            let mut sb = StatusBuilder {
-                                command_id,
-                                command: text.clone(),
-                                program: String::new(),
-                                num_steps: 0,
-                                map_frame: engine.map_frame.clone(),
-                            };
-                            let goals = GridGoals { planner: engine.planner.as_ref(), map: &engine.map, geometric: engine.geometric.clone() };
-                            let r = llm_bridge::run_command(
-                                &text,
-                                &*engine.backend,
-                                &engine.objects,
-                                &viewer,
-                                &engine.resolver,
-                                &goals,
-                                &mut navigator,
-                                &c,
-                                &engine.exec,
-                                &mut |ev| {
-                                    let _ = tx.send(sb.build(ev));
-                                },
-                            );
-                            match r {
-                                Ok(rep) => info!(command_id, steps = rep.steps_done, "command succeeded"),
-                                Err(e) => info!(command_id, "command ended: {e}"),
-                            }
-                            navigator
-                        });
+                        let spawned =
+                            std::thread::Builder::new().name(format!("command-{command_id}")).spawn(move || {
+                                let mut sb = StatusBuilder {
+                                    command_id,
+                                    command: text.clone(),
+                                    program: String::new(),
+                                    num_steps: 0,
+                                    map_frame: engine.map_frame.clone(),
+                                };
+                                let goals = GridGoals {
+                                    planner: engine.planner.as_ref(),
+                                    map: &engine.map,
+                                    geometric: engine.geometric.clone(),
+                                };
+                                let r = llm_bridge::run_command(
+                                    &text,
+                                    &*engine.backend,
+                                    &engine.objects,
+                                    &viewer,
+                                    &engine.resolver,
+                                    &goals,
+                                    &mut navigator,
+                                    &c,
+                                    &engine.exec,
+                                    &mut |ev| {
+                                        let _ = tx.send(sb.build(ev));
+                                    },
+                                );
+                                match r {
+                                    Ok(rep) => info!(command_id, steps = rep.steps_done, "command succeeded"),
+                                    Err(e) => info!(command_id, "command ended: {e}"),
+                                }
+                                navigator
+                            });
                         match spawned {
                             Ok(handle) => running = Some(Running { cancel, handle }),
                             Err(e) => error!("cannot start the command thread: {e}"),

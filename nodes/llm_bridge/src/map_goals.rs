@@ -66,10 +66,15 @@ impl GoalPlanner for GridGoals<'_> {
         let instances: Vec<&MapInstance> = target
             .objects
             .iter()
-            .map(|o| self.map.instance(o.id).ok_or_else(|| GoalError::BadTarget(format!("instance #{} is not in the map", o.id))))
+            .map(|o| {
+                self.map
+                    .instance(o.id)
+                    .ok_or_else(|| GoalError::BadTarget(format!("instance #{} is not in the map", o.id)))
+            })
             .collect::<Result<_, _>>()?;
         let objs: Vec<TargetObject<'_>> = instances.iter().map(|i| TargetObject::from_instance(i)).collect();
-        let t = goal_planner::Target::new(target_kind(target.primitive), &objs).map_err(|e| GoalError::BadTarget(e.to_string()))?;
+        let t = goal_planner::Target::new(target_kind(target.primitive), &objs)
+            .map_err(|e| GoalError::BadTarget(e.to_string()))?;
         let v = target.viewer;
         let plan = planner
             .plan(Some(Pose2D::new(v.position[0], v.position[1], v.yaw_rad)), &t)

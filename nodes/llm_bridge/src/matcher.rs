@@ -33,10 +33,7 @@ pub struct LabelMatcher {
 
 impl Default for LabelMatcher {
     fn default() -> Self {
-        LabelMatcher {
-            threshold: 0.5,
-            variant_penalty: 0.08,
-        }
+        LabelMatcher { threshold: 0.5, variant_penalty: 0.08 }
     }
 }
 
@@ -96,9 +93,7 @@ impl Matcher for LabelMatcher {
 }
 
 /// Words dropped from a description before matching.
-const FILLER: &[&str] = &[
-    "the", "a", "an", "this", "that", "these", "those", "one", "some", "any",
-];
+const FILLER: &[&str] = &["the", "a", "an", "this", "that", "these", "those", "one", "some", "any"];
 
 /// Whole-phrase synonyms, after singularisation: (variant, canonical).
 const PHRASE_SYNONYMS: &[(&str, &str)] = &[
@@ -166,11 +161,7 @@ pub fn normalize_phrase(text: &str) -> String {
         })
         .filter(|c| *c != '\0')
         .collect();
-    let words: Vec<String> = lowered
-        .split_whitespace()
-        .filter(|w| !FILLER.contains(w))
-        .map(singularize)
-        .collect();
+    let words: Vec<String> = lowered.split_whitespace().filter(|w| !FILLER.contains(w)).map(singularize).collect();
     let mut phrase = words.join(" ");
     if let Some((_, canon)) = PHRASE_SYNONYMS.iter().find(|(v, _)| *v == phrase) {
         phrase = (*canon).to_string();
@@ -178,11 +169,7 @@ pub fn normalize_phrase(text: &str) -> String {
         phrase = words
             .iter()
             .map(|w| {
-                WORD_SYNONYMS
-                    .iter()
-                    .find(|(v, _)| v == w)
-                    .map(|(_, c)| (*c).to_string())
-                    .unwrap_or_else(|| w.clone())
+                WORD_SYNONYMS.iter().find(|(v, _)| v == w).map(|(_, c)| (*c).to_string()).unwrap_or_else(|| w.clone())
             })
             .collect::<Vec<_>>()
             .join(" ");
@@ -201,9 +188,9 @@ pub fn normalize_phrase(text: &str) -> String {
 /// English plural → singular for the nouns of indoor scenes ("shelves", "boxes", "couches").
 pub fn singularize(word: &str) -> String {
     const KEEP: &[&str] = &[
-        "glass", "grass", "class", "bus", "cactus", "lens", "series", "clothes", "pants", "stairs",
-        "blinds", "scissors", "dress", "chess", "mattress", "canvas", "this", "is", "was", "has",
-        "its", "his", "as", "us", "across",
+        "glass", "grass", "class", "bus", "cactus", "lens", "series", "clothes", "pants", "stairs", "blinds",
+        "scissors", "dress", "chess", "mattress", "canvas", "this", "is", "was", "has", "its", "his", "as", "us",
+        "across",
     ];
     const IRREGULAR: &[(&str, &str)] = &[
         ("shelves", "shelf"),

@@ -80,18 +80,11 @@ impl BridgeParams {
     /// The backend these parameters describe (the LLM client is built only when used); an LLM
     /// endpoint that would leak the API key (plain http to a remote host) is refused here.
     pub fn backend(&self) -> Result<Backend, LlmError> {
-        let rules = RuleParser {
-            limits: self.limits.clone(),
-            max_input_chars: self.max_input_chars,
-        };
+        let rules = RuleParser { limits: self.limits.clone(), max_input_chars: self.max_input_chars };
         let llm = (self.backend != BackendKind::Rules)
             .then(|| LlmClient::new(self.llm.clone(), self.limits.clone()))
             .transpose()?;
-        Ok(Backend {
-            kind: self.backend,
-            rules,
-            llm,
-        })
+        Ok(Backend { kind: self.backend, rules, llm })
     }
 
     /// The label-matching resolver these parameters describe.

@@ -71,15 +71,8 @@ pub enum PrimitiveKind {
 }
 
 /// The `op` names the JSON form accepts, for error messages and the LLM prompt.
-pub const KNOWN_OPS: &[&str] = &[
-    "go_to",
-    "go_near",
-    "go_between",
-    "go_left_of",
-    "go_right_of",
-    "go_in_front_of",
-    "face",
-];
+pub const KNOWN_OPS: &[&str] =
+    &["go_to", "go_near", "go_between", "go_left_of", "go_right_of", "go_in_front_of", "face"];
 
 /// The `rel` names the JSON form accepts.
 pub const KNOWN_RELATIONS: &[&str] = &[
@@ -141,11 +134,7 @@ pub struct Reference {
 impl Reference {
     /// A plain description with no ordinal or relation ("the sofa").
     pub fn plain(description: impl Into<String>) -> Self {
-        Reference {
-            description: description.into(),
-            ordinal: None,
-            relations: Vec::new(),
-        }
+        Reference { description: description.into(), ordinal: None, relations: Vec::new() }
     }
 
     /// This reference with an ordinal added.
@@ -317,12 +306,7 @@ pub struct ProgramLimits {
 
 impl Default for ProgramLimits {
     fn default() -> Self {
-        ProgramLimits {
-            max_steps: 8,
-            max_description_chars: 64,
-            max_relations: 3,
-            max_depth: 3,
-        }
+        ProgramLimits { max_steps: 8, max_description_chars: 64, max_relations: 3, max_depth: 3 }
     }
 }
 
@@ -402,10 +386,7 @@ pub fn validate(program: &[Step], limits: &ProgramLimits) -> Result<(), ProgramE
         return Err(ProgramError::Empty);
     }
     if program.len() > limits.max_steps {
-        return Err(ProgramError::TooManySteps {
-            count: program.len(),
-            max: limits.max_steps,
-        });
+        return Err(ProgramError::TooManySteps { count: program.len(), max: limits.max_steps });
     }
     for (i, step) in program.iter().enumerate() {
         for reference in step.references() {
@@ -439,10 +420,7 @@ fn validate_reference(
             why: format!("longer than {} characters", limits.max_description_chars),
         });
     }
-    if let Some(c) = description
-        .chars()
-        .find(|c| !(c.is_alphanumeric() || matches!(c, ' ' | '-' | '\'' | '/')))
-    {
+    if let Some(c) = description.chars().find(|c| !(c.is_alphanumeric() || matches!(c, ' ' | '-' | '\'' | '/'))) {
         return Err(ProgramError::BadDescription {
             step,
             description: shown,
@@ -452,11 +430,7 @@ fn validate_reference(
     if reference.relations.len() > limits.max_relations {
         return Err(ProgramError::TooComplex {
             step,
-            detail: format!(
-                "{} relations (at most {})",
-                reference.relations.len(),
-                limits.max_relations
-            ),
+            detail: format!("{} relations (at most {})", reference.relations.len(), limits.max_relations),
         });
     }
     for relation in &reference.relations {
@@ -471,18 +445,13 @@ fn validate_reference(
 ///
 /// Unknown functions and relations get named in the error rather than a generic serde message.
 pub fn program_from_json(text: &str, limits: &ProgramLimits) -> Result<Program, ProgramError> {
-    let value: serde_json::Value =
-        serde_json::from_str(text.trim()).map_err(|e| ProgramError::NotAProgram {
-            detail: format!("invalid JSON: {e}"),
-        })?;
+    let value: serde_json::Value = serde_json::from_str(text.trim())
+        .map_err(|e| ProgramError::NotAProgram { detail: format!("invalid JSON: {e}") })?;
     program_from_value(value, limits)
 }
 
 /// As [`program_from_json`], from an already parsed JSON value.
-pub fn program_from_value(
-    value: serde_json::Value,
-    limits: &ProgramLimits,
-) -> Result<Program, ProgramError> {
+pub fn program_from_value(value: serde_json::Value, limits: &ProgramLimits) -> Result<Program, ProgramError> {
     let steps = match value {
         serde_json::Value::Array(steps) => steps,
         serde_json::Value::Object(mut map) => {
@@ -493,34 +462,20 @@ pub fn program_from_value(
             }
             match map.remove("program") {
                 Some(serde_json::Value::Array(steps)) => steps,
-                _ => {
-                    return Err(ProgramError::NotAProgram {
-                        detail: "expected {\"program\": [...]}".into(),
-                    })
-                }
+                _ => return Err(ProgramError::NotAProgram { detail: "expected {\"program\": [...]}".into() }),
             }
         }
-        _ => {
-            return Err(ProgramError::NotAProgram {
-                detail: "expected a JSON array of steps".into(),
-            })
-        }
+        _ => return Err(ProgramError::NotAProgram { detail: "expected a JSON array of steps".into() }),
     };
     if steps.len() > limits.max_steps {
-        return Err(ProgramError::TooManySteps {
-            count: steps.len(),
-            max: limits.max_steps,
-        });
+        return Err(ProgramError::TooManySteps { count: steps.len(), max: limits.max_steps });
     }
     let mut program = Vec::with_capacity(steps.len());
     for (i, step) in steps.into_iter().enumerate() {
-        let op =
-            step.get("op")
-                .and_then(|v| v.as_str())
-                .ok_or_else(|| ProgramError::BadArgument {
-                    step: i + 1,
-                    detail: "missing string field 'op'".into(),
-                })?;
+        let op = step
+            .get("op")
+            .and_then(|v| v.as_str())
+            .ok_or_else(|| ProgramError::BadArgument { step: i + 1, detail: "missing string field 'op'".into() })?;
         if !KNOWN_OPS.contains(&op) {
             return Err(ProgramError::UnknownFunction {
                 name: op.chars().take(40).collect(),
@@ -528,10 +483,8 @@ pub fn program_from_value(
             });
         }
         check_relation_names(&step, i + 1)?;
-        let parsed: Step = serde_json::from_value(step).map_err(|e| ProgramError::BadArgument {
-            step: i + 1,
-            detail: e.to_string(),
-        })?;
+        let parsed: Step = serde_json::from_value(step)
+            .map_err(|e| ProgramError::BadArgument { step: i + 1, detail: e.to_string() })?;
         program.push(parsed);
     }
     validate(&program, limits)?;
@@ -540,24 +493,14 @@ pub fn program_from_value(
 
 /// Walk the JSON of a step and name the first unknown `rel`, for a clearer message than serde's.
 fn check_relation_names(value: &serde_json::Value, step: usize) -> Result<(), ProgramError> {
-    const ALIASES: &[&str] = &[
-        "near",
-        "next_to",
-        "beside",
-        "far_from",
-        "on_top_of",
-        "supported_by",
-        "over",
-        "under",
-        "beneath",
-    ];
+    const ALIASES: &[&str] =
+        &["near", "next_to", "beside", "far_from", "on_top_of", "supported_by", "over", "under", "beneath"];
     match value {
         serde_json::Value::Object(map) => {
             if let Some(rel) = map.get("rel") {
-                let name = rel.as_str().ok_or_else(|| ProgramError::BadArgument {
-                    step,
-                    detail: "'rel' must be a string".into(),
-                })?;
+                let name = rel
+                    .as_str()
+                    .ok_or_else(|| ProgramError::BadArgument { step, detail: "'rel' must be a string".into() })?;
                 if !KNOWN_RELATIONS.contains(&name) && !ALIASES.contains(&name) {
                     return Err(ProgramError::UnknownRelation {
                         name: name.chars().take(40).collect(),
@@ -587,16 +530,14 @@ mod tests {
     #[test]
     fn json_round_trip() {
         let program = vec![
-            Step::GoTo {
-                target: Reference::plain("chair").with_ordinal(2, OrdinalFrom::Left),
-            },
-            Step::GoBetween {
-                a: Reference::plain("sofa"),
-                b: Reference::plain("tv"),
-            },
+            Step::GoTo { target: Reference::plain("chair").with_ordinal(2, OrdinalFrom::Left) },
+            Step::GoBetween { a: Reference::plain("sofa"), b: Reference::plain("tv") },
         ];
         let text = serde_json::to_string(&program).expect("serialise");
-        assert!(text.contains(r#"{"op":"go_to","target":{"description":"chair","ordinal":{"index":2,"from":"left"}}}"#), "{text}");
+        assert!(
+            text.contains(r#"{"op":"go_to","target":{"description":"chair","ordinal":{"index":2,"from":"left"}}}"#),
+            "{text}"
+        );
         let back = program_from_json(&text, &ProgramLimits::default()).expect("parse");
         assert_eq!(back, program);
     }
@@ -605,12 +546,8 @@ mod tests {
     fn rejects_bad_programs() {
         let limits = ProgramLimits::default();
         let e = program_from_json(r#"[{"op":"delete_map"}]"#, &limits).unwrap_err();
-        assert!(
-            e.to_string().starts_with("unknown function 'delete_map'"),
-            "{e}"
-        );
-        let e = program_from_json(r#"[{"op":"go_to","target":{"description":"  "}}]"#, &limits)
-            .unwrap_err();
+        assert!(e.to_string().starts_with("unknown function 'delete_map'"), "{e}");
+        let e = program_from_json(r#"[{"op":"go_to","target":{"description":"  "}}]"#, &limits).unwrap_err();
         assert_eq!(e.to_string(), "step 1: empty description");
         // Ordinal 0 is a valid program: the resolver answers it with the number of chairs.
         program_from_json(
@@ -618,17 +555,10 @@ mod tests {
             &limits,
         )
         .expect("ordinal 0 reaches the resolver");
-        let e = program_from_json(
-            r#"[{"op":"go_to","target":{"description":"chair"},"shell":"rm"}]"#,
-            &limits,
-        )
-        .unwrap_err();
+        let e = program_from_json(r#"[{"op":"go_to","target":{"description":"chair"},"shell":"rm"}]"#, &limits)
+            .unwrap_err();
         assert!(matches!(e, ProgramError::BadArgument { .. }), "{e}");
-        let e = program_from_json(
-            r#"[{"op":"go_between","a":{"description":"chair"}}]"#,
-            &limits,
-        )
-        .unwrap_err();
+        let e = program_from_json(r#"[{"op":"go_between","a":{"description":"chair"}}]"#, &limits).unwrap_err();
         assert!(e.to_string().contains("missing field `b`"), "{e}");
         let many = [r#"{"op":"face","target":{"description":"tv"}}"#; 9].join(",");
         let e = program_from_json(&format!("[{many}]"), &limits).unwrap_err();
@@ -640,15 +570,9 @@ mod tests {
             &limits,
         )
         .unwrap_err();
-        assert!(
-            e.to_string().starts_with("unknown relation 'inside'"),
-            "{e}"
-        );
-        let e = program_from_json(
-            r#"[{"op":"go_to","target":{"description":"chair; rm -rf /"}}]"#,
-            &limits,
-        )
-        .unwrap_err();
+        assert!(e.to_string().starts_with("unknown relation 'inside'"), "{e}");
+        let e =
+            program_from_json(r#"[{"op":"go_to","target":{"description":"chair; rm -rf /"}}]"#, &limits).unwrap_err();
         assert!(matches!(e, ProgramError::BadDescription { .. }), "{e}");
         let e = program_from_json("go to the chair", &limits).unwrap_err();
         assert!(matches!(e, ProgramError::NotAProgram { .. }), "{e}");
@@ -661,9 +585,7 @@ mod tests {
             &ProgramLimits::default(),
         )
         .expect("alias accepted");
-        let Step::GoTo { target } = &p[0] else {
-            panic!("go_to expected")
-        };
+        let Step::GoTo { target } = &p[0] else { panic!("go_to expected") };
         assert_eq!(target.relations[0].name(), "closest");
     }
 }

@@ -37,7 +37,8 @@ impl QueryMatcher {
         space: EmbeddingSpace,
         params: QueryParams,
     ) -> QueryMatcher {
-        let embeddings = map.instances.iter().filter_map(|i| i.embedding(space.name()).map(|e| (i.id, e.to_vec()))).collect();
+        let embeddings =
+            map.instances.iter().filter_map(|i| i.embedding(space.name()).map(|e| (i.id, e.to_vec()))).collect();
         QueryMatcher { labels, embedder, embeddings, space, params }
     }
 
@@ -90,13 +91,29 @@ mod tests {
         fn embed_texts(&self, texts: &[&str]) -> Result<Vec<Vec<f32>>, QueryError> {
             Ok(texts
                 .iter()
-                .map(|t| if t.contains("chair") || t.contains("sit") { vec![1.0, 0.1, 0.0] } else if t.contains("sofa") { vec![0.0, 1.0, 0.0] } else { vec![0.0, 0.0, 1.0] })
+                .map(|t| {
+                    if t.contains("chair") || t.contains("sit") {
+                        vec![1.0, 0.1, 0.0]
+                    } else if t.contains("sofa") {
+                        vec![0.0, 1.0, 0.0]
+                    } else {
+                        vec![0.0, 0.0, 1.0]
+                    }
+                })
                 .collect())
         }
     }
 
     fn object(id: u32, label: &str) -> SceneObject {
-        SceneObject { id, label: label.into(), center: [0.0; 3], aabb_min: [0.0; 3], aabb_max: [1.0; 3], front_point: None, yaw_rad: None }
+        SceneObject {
+            id,
+            label: label.into(),
+            center: [0.0; 3],
+            aabb_min: [0.0; 3],
+            aabb_max: [1.0; 3],
+            front_point: None,
+            yaw_rad: None,
+        }
     }
 
     fn matcher(objects: &[(u32, &str, Vec<f32>)]) -> QueryMatcher {

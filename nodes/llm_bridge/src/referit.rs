@@ -52,60 +52,33 @@ pub enum GroundError {
 }
 
 /// Words that make a Nr3D utterance view-dependent (ReferIt3D's split).
-const VIEW_WORDS: &[&str] = &[
-    "facing",
-    "looking",
-    "front",
-    "behind",
-    "back",
-    "right",
-    "left",
-    "leftmost",
-    "rightmost",
-    "across",
-];
+const VIEW_WORDS: &[&str] =
+    &["facing", "looking", "front", "behind", "back", "right", "left", "leftmost", "rightmost", "across"];
 
 /// Read a Sr3D/Nr3D CSV: needs `utterance`; uses `scan_id`, `target_id`, `stimulus_id`,
 /// `reference_type` when present.
 pub fn load_cases(path: &Path) -> Result<Vec<GroundingCase>, GroundError> {
     let shown = path.display().to_string();
-    let csv_err = |e: csv::Error| GroundError::Csv {
-        path: shown.clone(),
-        detail: e.to_string(),
-    };
+    let csv_err = |e: csv::Error| GroundError::Csv { path: shown.clone(), detail: e.to_string() };
     let mut reader = csv::Reader::from_path(path).map_err(csv_err)?;
     let headers = reader.headers().map_err(csv_err)?.clone();
     let col = |name: &str| headers.iter().position(|h| h.trim() == name);
-    let utterance_col = col("utterance").ok_or_else(|| GroundError::MissingColumn {
-        path: shown.clone(),
-        column: "utterance".into(),
-    })?;
-    let (scan_col, target_col, stim_col, type_col) = (
-        col("scan_id"),
-        col("target_id"),
-        col("stimulus_id"),
-        col("reference_type"),
-    );
+    let utterance_col = col("utterance")
+        .ok_or_else(|| GroundError::MissingColumn { path: shown.clone(), column: "utterance".into() })?;
+    let (scan_col, target_col, stim_col, type_col) =
+        (col("scan_id"), col("target_id"), col("stimulus_id"), col("reference_type"));
     let mut cases = Vec::new();
     for (row, record) in reader.records().enumerate() {
         let record = record.map_err(csv_err)?;
         let get = |c: Option<usize>| c.and_then(|c| record.get(c)).map(str::trim);
         let utterance = get(Some(utterance_col)).unwrap_or("").to_string();
-        let stimulus_id = get(stim_col)
-            .filter(|s| !s.is_empty())
-            .map(str::to_owned)
-            .unwrap_or_else(|| row.to_string());
+        let stimulus_id = get(stim_col).filter(|s| !s.is_empty()).map(str::to_owned).unwrap_or_else(|| row.to_string());
         let groups = match get(type_col).filter(|s| !s.is_empty()) {
             Some(t) => vec![t.to_string()],
             None => {
                 // Nr3D stimulus ids: scene-class-N-target-distractors...; N same-class objects.
-                let n: Option<usize> = stimulus_id
-                    .rsplit('-')
-                    .collect::<Vec<_>>()
-                    .iter()
-                    .rev()
-                    .nth(2)
-                    .and_then(|s| s.parse().ok());
+                let n: Option<usize> =
+                    stimulus_id.rsplit('-').collect::<Vec<_>>().iter().rev().nth(2).and_then(|s| s.parse().ok());
                 let words: Vec<String> = crate::parser::tokenize(&utterance);
                 let view = words.iter().any(|w| VIEW_WORDS.contains(&w.as_str()));
                 let mut g = Vec::new();
@@ -164,28 +137,19 @@ pub struct GroundingResult {
 /// The earliest scene label mentioned in the utterance (longest first at a position): the
 /// target class when the parsed description names nothing in the scene.
 pub fn first_label_mention(utterance: &str, objects: &[SceneObject]) -> Option<String> {
-    label_mentions(utterance, objects)
-        .into_iter()
-        .next()
-        .map(|(_, l)| l)
+    label_mentions(utterance, objects).into_iter().next().map(|(_, l)| l)
 }
 
 /// Scene labels mentioned in the utterance, in order, with their token positions (in
 /// [`crate::parser::tokenize`] tokens); mentions right after "facing / from / towards (the)"
 /// are skipped, as those name the viewpoint rather than the target.
 pub fn label_mentions(utterance: &str, objects: &[SceneObject]) -> Vec<(usize, String)> {
-    let words: Vec<String> = crate::parser::tokenize(utterance)
-        .iter()
-        .map(|w| normalize_phrase(w))
-        .collect();
+    let words: Vec<String> = crate::parser::tokenize(utterance).iter().map(|w| normalize_phrase(w)).collect();
     let mut labels: Vec<(Vec<String>, String)> = objects
         .iter()
         .map(|o| {
             let n = normalize_phrase(&o.label);
-            (
-                n.split(' ').map(str::to_owned).collect::<Vec<String>>(),
-                o.label.clone(),
-            )
+            (n.split(' ').map(str::to_owned).collect::<Vec<String>>(), o.label.clone())
         })
         .filter(|(w, _)| !w.is_empty() && !w[0].is_empty())
         .collect();
@@ -197,9 +161,7 @@ pub fn label_mentions(utterance: &str, objects: &[SceneObject]) -> Vec<(usize, S
     while i < words.len() {
         let viewpoint = i >= 1 && skip_after.contains(&words[i - 1].as_str())
             || i >= 2 && skip_after.contains(&words[i - 2].as_str()) && words[i - 1].is_empty();
-        let hit = labels
-            .iter()
-            .find(|(lw, _)| words.len() >= i + lw.len() && words[i..i + lw.len()] == lw[..]);
+        let hit = labels.iter().find(|(lw, _)| words.len() >= i + lw.len() && words[i..i + lw.len()] == lw[..]);
         match hit {
             Some((lw, label)) => {
                 if !viewpoint {
@@ -215,11 +177,7 @@ pub fn label_mentions(utterance: &str, objects: &[SceneObject]) -> Vec<(usize, S
 
 /// Remove relations (at any depth) whose anchors match nothing in the scene.
 fn prune_unmatched(reference: &mut Reference, resolver: &Resolver, objects: &[SceneObject]) {
-    reference.relations.retain(|rel| {
-        rel.anchors()
-            .iter()
-            .all(|a| resolver.has_match(&a.description, objects))
-    });
+    reference.relations.retain(|rel| rel.anchors().iter().all(|a| resolver.has_match(&a.description, objects)));
     for rel in &mut reference.relations {
         for anchor in anchors_mut(rel) {
             prune_unmatched(anchor, resolver, objects);
@@ -256,9 +214,7 @@ pub fn ground_utterance(
     resolver: &Resolver,
 ) -> (Option<u32>, GroundStatus, String) {
     let reference = match parser.parse(utterance) {
-        Ok(program) => program
-            .first()
-            .and_then(|s| s.references().first().map(|r| (*r).clone())),
+        Ok(program) => program.first().and_then(|s| s.references().first().map(|r| (*r).clone())),
         Err(_) => None,
     };
     let guess = resolver.config.policy == AmbiguityPolicy::BestGuess;
@@ -266,20 +222,14 @@ pub fn ground_utterance(
         return match reference {
             None => match parser.parse(utterance) {
                 Err(e) => (None, GroundStatus::ParseError, e.to_string()),
-                Ok(_) => (
-                    None,
-                    GroundStatus::ParseError,
-                    "no reference in the command".into(),
-                ),
+                Ok(_) => (None, GroundStatus::ParseError, "no reference in the command".into()),
             },
             Some(r) => resolve_status(resolver.resolve(&r, objects, viewer)),
         };
     }
     // What the speaker faces, if said ("facing the window, ..."), from the lenient reading.
-    let mut facing: Option<Reference> = parser
-        .parse_reference_lenient_with_view(utterance)
-        .ok()
-        .and_then(|(_, view)| view);
+    let mut facing: Option<Reference> =
+        parser.parse_reference_lenient_with_view(utterance).ok().and_then(|(_, view)| view);
     let mut reference = match reference {
         Some(r) => r,
         None => match parser.parse_reference_lenient_with_view(utterance) {
@@ -330,9 +280,7 @@ pub fn ground_utterance(
     resolve_status(resolver.resolve(&reference, objects, &viewer))
 }
 
-fn resolve_status(
-    result: Result<crate::resolve::Resolved, ResolveError>,
-) -> (Option<u32>, GroundStatus, String) {
+fn resolve_status(result: Result<crate::resolve::Resolved, ResolveError>) -> (Option<u32>, GroundStatus, String) {
     match result {
         Ok(r) => (Some(r.id), GroundStatus::Ok, r.why),
         Err(e) => {
@@ -399,10 +347,7 @@ pub fn evaluate(
             SceneSource::Single(s) => Ok(s),
             SceneSource::Dir(dir) => cache
                 .entry(case.scan_id.clone())
-                .or_insert_with(|| {
-                    load_scene(&dir.join(format!("{}.json", case.scan_id)))
-                        .map_err(|e| e.to_string())
-                })
+                .or_insert_with(|| load_scene(&dir.join(format!("{}.json", case.scan_id))).map_err(|e| e.to_string()))
                 .as_ref()
                 .map_err(Clone::clone),
         };
@@ -424,13 +369,7 @@ pub fn evaluate(
                 add(summary.groups.entry(g.clone()).or_default());
             }
         }
-        results.push(GroundingResult {
-            stimulus_id: case.stimulus_id.clone(),
-            predicted_id,
-            status,
-            correct,
-            detail,
-        });
+        results.push(GroundingResult { stimulus_id: case.stimulus_id.clone(), predicted_id, status, correct, detail });
     }
     (results, summary)
 }

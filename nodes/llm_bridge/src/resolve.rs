@@ -126,11 +126,7 @@ pub fn plural(description: &str) -> String {
 const MAX_LISTED_CANDIDATES: usize = 10;
 
 fn format_candidates(candidates: &[(u32, String)]) -> String {
-    candidates
-        .iter()
-        .map(|(id, what)| format!("#{id} {what}"))
-        .collect::<Vec<_>>()
-        .join(", ")
+    candidates.iter().map(|(id, what)| format!("#{id} {what}")).collect::<Vec<_>>().join(", ")
 }
 
 /// What to do when several instances fit and nothing in the command tells them apart.
@@ -245,13 +241,7 @@ impl Resolver {
 
     /// The label-matching resolver with the given ambiguity policy and other defaults.
     pub fn with_policy(policy: AmbiguityPolicy) -> Self {
-        Resolver::new(
-            Box::new(LabelMatcher::default()),
-            ResolverConfig {
-                policy,
-                ..ResolverConfig::default()
-            },
-        )
+        Resolver::new(Box::new(LabelMatcher::default()), ResolverConfig { policy, ..ResolverConfig::default() })
     }
 
     /// Indices of the objects the description matches (best tier only).
@@ -263,12 +253,7 @@ impl Resolver {
             return Vec::new();
         }
         let floor = (best - self.matcher.margin()).max(self.matcher.threshold());
-        scores
-            .iter()
-            .enumerate()
-            .filter(|(_, s)| **s >= floor)
-            .map(|(i, _)| i)
-            .collect()
+        scores.iter().enumerate().filter(|(_, s)| **s >= floor).map(|(i, _)| i).collect()
     }
 
     /// The anchor instances for a relation: all matches of a plain description, or the one
@@ -281,17 +266,11 @@ impl Resolver {
     ) -> Result<Vec<usize>, ResolveError> {
         if anchor.ordinal.is_some() || !anchor.relations.is_empty() {
             let r = self.resolve(anchor, objects, viewer)?;
-            return Ok(objects
-                .iter()
-                .position(|o| o.id == r.id)
-                .into_iter()
-                .collect());
+            return Ok(objects.iter().position(|o| o.id == r.id).into_iter().collect());
         }
         let set = self.candidates(&anchor.description, objects);
         if set.is_empty() {
-            return Err(ResolveError::NoMatch {
-                description: anchor.description.clone(),
-            });
+            return Err(ResolveError::NoMatch { description: anchor.description.clone() });
         }
         Ok(set)
     }
@@ -306,10 +285,7 @@ impl Resolver {
         viewer: &Viewer,
     ) -> (f64, bool) {
         let others = |set: &Vec<usize>| -> Vec<&SceneObject> {
-            set.iter()
-                .map(|&i| &objects[i])
-                .filter(|a| a.id != t.id)
-                .collect()
+            set.iter().map(|&i| &objects[i]).filter(|a| a.id != t.id).collect()
         };
         let first = anchors.first().map(others).unwrap_or_default();
         let min_over = |f: &dyn Fn(&SceneObject) -> (f64, bool)| -> (f64, bool) {
@@ -325,10 +301,7 @@ impl Resolver {
             Relation::Closest { .. } => min_over(&|a| (self.distance_m(t, a), true)),
             Relation::Farthest { .. } => {
                 // Farthest from the nearest anchor instance.
-                let d = first
-                    .iter()
-                    .map(|a| self.distance_m(t, a))
-                    .fold(f64::INFINITY, f64::min);
+                let d = first.iter().map(|a| self.distance_m(t, a)).fold(f64::INFINITY, f64::min);
                 if d.is_finite() {
                     (-d, true)
                 } else {
@@ -383,12 +356,7 @@ impl Resolver {
                 let d = dist3(t.center, a.center);
                 let rel_n = rel[0].hypot(rel[1]);
                 let inside = rel_n > 1e-9
-                    && along / rel_n
-                        > cfg
-                            .side_sector_half_angle_rad
-                            .min(std::f64::consts::FRAC_PI_2)
-                            .cos()
-                            - 1e-12;
+                    && along / rel_n > cfg.side_sector_half_angle_rad.min(std::f64::consts::FRAC_PI_2).cos() - 1e-12;
                 // Sr3D picks the most squarely placed candidate: rank by angle, then distance.
                 let cos = if rel_n > 1e-9 { along / rel_n } else { 0.0 };
                 let cost = 2.0 * (1.0 - cos) + 0.1 * d;
@@ -415,10 +383,7 @@ impl Resolver {
     fn ambiguous(reference: &Reference, objects: &[SceneObject], set: &[usize]) -> ResolveError {
         ResolveError::Ambiguous {
             description: reference.description.clone(),
-            candidates: set
-                .iter()
-                .map(|&i| (objects[i].id, Self::describe(&objects[i])))
-                .collect(),
+            candidates: set.iter().map(|&i| (objects[i].id, Self::describe(&objects[i]))).collect(),
         }
     }
 }
@@ -432,9 +397,7 @@ impl InstanceResolver for Resolver {
     ) -> Result<Resolved, ResolveError> {
         let cands = self.candidates(&reference.description, objects);
         if cands.is_empty() {
-            return Err(ResolveError::NoMatch {
-                description: reference.description.clone(),
-            });
+            return Err(ResolveError::NoMatch { description: reference.description.clone() });
         }
         let guess = self.config.policy == AmbiguityPolicy::BestGuess;
 
@@ -456,8 +419,7 @@ impl InstanceResolver for Resolver {
             for &i in &cands {
                 let mut all_hold = true;
                 for (relation, sets) in reference.relations.iter().zip(&anchor_sets) {
-                    let (c, holds) =
-                        self.relation_cost(relation, &objects[i], sets, objects, viewer);
+                    let (c, holds) = self.relation_cost(relation, &objects[i], sets, objects, viewer);
                     costs[i] += c;
                     if !holds {
                         all_hold = false;
@@ -470,10 +432,7 @@ impl InstanceResolver for Resolver {
             if holding.is_empty() {
                 // Name the first relation no candidate satisfies.
                 for (relation, sets) in reference.relations.iter().zip(&anchor_sets) {
-                    let any = cands.iter().any(|&i| {
-                        self.relation_cost(relation, &objects[i], sets, objects, viewer)
-                            .1
-                    });
+                    let any = cands.iter().any(|&i| self.relation_cost(relation, &objects[i], sets, objects, viewer).1);
                     if !any {
                         first_failed = Some(relation);
                         break;
@@ -499,8 +458,7 @@ impl InstanceResolver for Resolver {
                 .relations
                 .iter()
                 .map(|r| {
-                    let names: Vec<&str> =
-                        r.anchors().iter().map(|a| a.description.as_str()).collect();
+                    let names: Vec<&str> = r.anchors().iter().map(|a| a.description.as_str()).collect();
                     format!("{} {}", relation_words(r), names.join(" and "))
                 })
                 .collect::<Vec<_>>()
@@ -553,14 +511,7 @@ impl InstanceResolver for Resolver {
                 OrdinalFrom::Lowest => "lowest first",
             };
             let o = &objects[pick];
-            let mut why = format!(
-                "{} #{}: number {} {} of {} matching",
-                o.label,
-                o.id,
-                n,
-                from,
-                keyed.len()
-            );
+            let mut why = format!("{} #{}: number {} {} of {} matching", o.label, o.id, n, from, keyed.len());
             if !why_rel.is_empty() {
                 why.push_str(&format!(" ({why_rel})"));
             }
@@ -570,10 +521,7 @@ impl InstanceResolver for Resolver {
         if pool.len() == 1 {
             let o = &objects[pool[0]];
             let why = if why_rel.is_empty() {
-                format!(
-                    "{} #{}: the only match for '{}'",
-                    o.label, o.id, reference.description
-                )
+                format!("{} #{}: the only match for '{}'", o.label, o.id, reference.description)
             } else {
                 format!("{} #{}: the only one {}", o.label, o.id, why_rel)
             };
@@ -597,12 +545,7 @@ impl InstanceResolver for Resolver {
                 let o = &objects[pick];
                 return Ok(Resolved {
                     id: o.id,
-                    why: format!(
-                        "{} #{}: a guess among {} matches",
-                        o.label,
-                        o.id,
-                        pool.len()
-                    ),
+                    why: format!("{} #{}: a guess among {} matches", o.label, o.id, pool.len()),
                 });
             }
             return Err(Self::ambiguous(reference, objects, &pool));
@@ -611,18 +554,12 @@ impl InstanceResolver for Resolver {
         // Several satisfy the relations: the lowest cost wins unless it is a near tie.
         let mut ranked: Vec<usize> = pool.clone();
         ranked.sort_by(|&a, &b| {
-            costs[a]
-                .partial_cmp(&costs[b])
-                .unwrap_or(std::cmp::Ordering::Equal)
-                .then(objects[a].id.cmp(&objects[b].id))
+            costs[a].partial_cmp(&costs[b]).unwrap_or(std::cmp::Ordering::Equal).then(objects[a].id.cmp(&objects[b].id))
         });
         let best = ranked[0];
         if !guess {
-            let ties: Vec<usize> = ranked
-                .iter()
-                .copied()
-                .filter(|&i| costs[i] - costs[best] <= self.config.tie_margin_m)
-                .collect();
+            let ties: Vec<usize> =
+                ranked.iter().copied().filter(|&i| costs[i] - costs[best] <= self.config.tie_margin_m).collect();
             if ties.len() > 1 {
                 return Err(Self::ambiguous(reference, objects, &ties));
             }
@@ -630,14 +567,7 @@ impl InstanceResolver for Resolver {
         let o = &objects[best];
         Ok(Resolved {
             id: o.id,
-            why: format!(
-                "{} #{}: best of {} for {} (cost {:.2})",
-                o.label,
-                o.id,
-                pool.len(),
-                why_rel,
-                costs[best]
-            ),
+            why: format!("{} #{}: best of {} for {} (cost {:.2})", o.label, o.id, pool.len(), why_rel, costs[best]),
         })
     }
 
@@ -665,11 +595,7 @@ pub fn relation_words(relation: &Relation) -> &'static str {
 
 /// The anchor's (front, left) unit xy directions: from its front point when it has one, else
 /// egocentric (front = towards the viewer, left = the viewer's left).
-pub fn anchor_frame(
-    a: &SceneObject,
-    viewer: &Viewer,
-    convention: SideConvention,
-) -> ([f64; 2], [f64; 2]) {
+pub fn anchor_frame(a: &SceneObject, viewer: &Viewer, convention: SideConvention) -> ([f64; 2], [f64; 2]) {
     if let Some(d) = a.front_dir_xy() {
         let left = match convention {
             // Someone facing the front looks along -d; their left is -d turned +90°.
@@ -678,10 +604,7 @@ pub fn anchor_frame(
         };
         return (d, left);
     }
-    let mut fwd = [
-        a.center[0] - viewer.position[0],
-        a.center[1] - viewer.position[1],
-    ];
+    let mut fwd = [a.center[0] - viewer.position[0], a.center[1] - viewer.position[1]];
     let n = fwd[0].hypot(fwd[1]);
     if n > 1e-6 {
         fwd = [fwd[0] / n, fwd[1] / n];
@@ -724,12 +647,8 @@ fn segment_distance_xy(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> (f64, f64) {
 
 /// Gap between the xy footprints of two boxes (0 when they overlap).
 fn xy_gap_m(a: &SceneObject, b: &SceneObject) -> f64 {
-    let gx = (a.aabb_min[0] - b.aabb_max[0])
-        .max(b.aabb_min[0] - a.aabb_max[0])
-        .max(0.0);
-    let gy = (a.aabb_min[1] - b.aabb_max[1])
-        .max(b.aabb_min[1] - a.aabb_max[1])
-        .max(0.0);
+    let gx = (a.aabb_min[0] - b.aabb_max[0]).max(b.aabb_min[0] - a.aabb_max[0]).max(0.0);
+    let gy = (a.aabb_min[1] - b.aabb_max[1]).max(b.aabb_min[1] - a.aabb_max[1]).max(0.0);
     gx.hypot(gy)
 }
 
@@ -766,9 +685,7 @@ fn volume_m3(o: &SceneObject) -> f64 {
 fn box_gap_m(a: &SceneObject, b: &SceneObject) -> f64 {
     let mut g2 = 0.0;
     for k in 0..3 {
-        let g = (a.aabb_min[k] - b.aabb_max[k])
-            .max(b.aabb_min[k] - a.aabb_max[k])
-            .max(0.0);
+        let g = (a.aabb_min[k] - b.aabb_max[k]).max(b.aabb_min[k] - a.aabb_max[k]).max(0.0);
         g2 += g * g;
     }
     g2.sqrt()

@@ -21,11 +21,7 @@ pub struct SceneObject {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub front_point: Option<[f64; 3]>,
     /// Heading of the oriented box about z, when known.
-    #[serde(
-        default,
-        skip_serializing_if = "Option::is_none",
-        alias = "obb_yaw_rad"
-    )]
+    #[serde(default, skip_serializing_if = "Option::is_none", alias = "obb_yaw_rad")]
     pub yaw_rad: Option<f64>,
 }
 
@@ -44,21 +40,12 @@ impl SceneObject {
 
     /// Box extent along each axis.
     pub fn size_m(&self) -> [f64; 3] {
-        [
-            self.aabb_max[0] - self.aabb_min[0],
-            self.aabb_max[1] - self.aabb_min[1],
-            self.aabb_max[2] - self.aabb_min[2],
-        ]
+        [self.aabb_max[0] - self.aabb_min[0], self.aabb_max[1] - self.aabb_min[1], self.aabb_max[2] - self.aabb_min[2]]
     }
 
     /// True when every coordinate is finite and the box is not inverted.
     pub fn is_valid(&self) -> bool {
-        let all = self
-            .center
-            .iter()
-            .chain(&self.aabb_min)
-            .chain(&self.aabb_max)
-            .all(|v| v.is_finite());
+        let all = self.center.iter().chain(&self.aabb_min).chain(&self.aabb_max).all(|v| v.is_finite());
         all && (0..3).all(|k| self.aabb_min[k] <= self.aabb_max[k])
     }
 }
@@ -97,10 +84,7 @@ impl Viewer {
                 *ck += ok / n;
             }
         }
-        Viewer {
-            position: c,
-            yaw_rad: 0.0,
-        }
+        Viewer { position: c, yaw_rad: 0.0 }
     }
 }
 
@@ -146,27 +130,16 @@ pub struct Scene {
 /// front_point?,obb_yaw_rad?}]}`); objects with non-finite or inverted boxes are rejected.
 pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
     let shown = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
-        path: shown.clone(),
-        source,
-    })?;
-    let file: SceneFile = serde_json::from_str(&text).map_err(|e| SceneError::Format {
-        path: shown.clone(),
-        detail: e.to_string(),
-    })?;
+    let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io { path: shown.clone(), source })?;
+    let file: SceneFile =
+        serde_json::from_str(&text).map_err(|e| SceneError::Format { path: shown.clone(), detail: e.to_string() })?;
     if let Some(bad) = file.objects.iter().find(|o| !o.is_valid()) {
         return Err(SceneError::Format {
             path: shown,
             detail: format!("object #{} has a non-finite or inverted box", bad.id),
         });
     }
-    let scan_id = file.scan_id.unwrap_or_else(|| {
-        path.file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default()
-    });
-    Ok(Scene {
-        scan_id,
-        objects: file.objects,
-    })
+    let scan_id =
+        file.scan_id.unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default());
+    Ok(Scene { scan_id, objects: file.objects })
 }

@@ -6,8 +6,8 @@ mod common;
 
 use common::{living_room, viewer};
 use llm_bridge::{
-    run_command, CancelToken, ExecConfig, ExecError, GeometricGoalPlanner, NavError, NavGoal, NavOutcome,
-    Navigator, Resolver, RuleParser, StatusEvent, StepContext,
+    run_command, CancelToken, ExecConfig, ExecError, GeometricGoalPlanner, NavError, NavGoal, NavOutcome, Navigator,
+    Resolver, RuleParser, StatusEvent, StepContext,
 };
 
 /// Records the goals it is sent; every goal succeeds.
@@ -64,11 +64,8 @@ fn command_with_nul_is_rejected_and_nothing_moves() {
 #[test]
 fn rules_then_llm_does_not_send_control_characters_to_the_llm() {
     // No LLM is configured: reaching it would fail with a transport error, not the input error.
-    let backend = llm_bridge::Backend {
-        kind: llm_bridge::BackendKind::RulesThenLlm,
-        rules: RuleParser::default(),
-        llm: None,
-    };
+    let backend =
+        llm_bridge::Backend { kind: llm_bridge::BackendKind::RulesThenLlm, rules: RuleParser::default(), llm: None };
     let e = llm_bridge::CommandParser::parse_command(&backend, "go to the sofa\0").unwrap_err();
     assert!(e.to_string().contains("control character U+0000"), "{e}");
 }

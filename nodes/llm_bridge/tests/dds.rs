@@ -14,7 +14,9 @@ use std::time::{Duration, Instant};
 
 use dds_common::*;
 use o3dsim_msgs::{CommandStatus, NavigateToPoseFeedback, NavigateToPoseGoal, NavigateToPoseResult, StringMsg};
-use ros2_client::action::{ActionServerQosPolicies, GetResultResponse, GoalId, GoalInfo, GoalStatusEnum, SendGoalResponse};
+use ros2_client::action::{
+    ActionServerQosPolicies, GetResultResponse, GoalId, GoalInfo, GoalStatusEnum, SendGoalResponse,
+};
 use ros2_client::action_msgs::{CancelGoalResponse, CancelGoalResponseEnum};
 use ros2_client::builtin_interfaces::Time;
 use ros2_client::{ActionTypeName, Name, ServiceMapping};
@@ -76,7 +78,9 @@ impl Nav2Emulator {
                 if let Ok(Some((rid, req))) = server.receive_goal() {
                     g.lock().expect("lock").push(req.goal.0.clone());
                     active.insert(req.goal_id, (Instant::now(), false));
-                    server.send_goal_response(rid, SendGoalResponse { accepted: true, stamp: Time::now() }).expect("goal response");
+                    server
+                        .send_goal_response(rid, SendGoalResponse { accepted: true, stamp: Time::now() })
+                        .expect("goal response");
                 }
                 if let Ok(Some((rid, req))) = server.receive_cancel_request() {
                     *c.lock().expect("lock") += 1;
@@ -89,7 +93,8 @@ impl Nav2Emulator {
                             canceling.push(GoalInfo { goal_id: *id, stamp: Time::now() });
                         }
                     }
-                    let resp = CancelGoalResponse { return_code: CancelGoalResponseEnum::None, goals_canceling: canceling };
+                    let resp =
+                        CancelGoalResponse { return_code: CancelGoalResponseEnum::None, goals_canceling: canceling };
                     let _ = server.send_cancel_response(rid, resp);
                 }
                 if let Ok(Some((rid, req))) = server.receive_result_request() {
@@ -159,7 +164,9 @@ fn until_final(sub: &ros2_client::Subscription<CommandStatus>, id: u64, timeout:
     let end = Instant::now() + timeout;
     let mut out = Vec::new();
     while Instant::now() < end {
-        let Some(s) = wait_for(sub, end.saturating_duration_since(Instant::now()), |s| s.command_id == id) else { break };
+        let Some(s) = wait_for(sub, end.saturating_duration_since(Instant::now()), |s| s.command_id == id) else {
+            break;
+        };
         let done = ![CommandStatus::RECEIVED, CommandStatus::PARSED, CommandStatus::EXECUTING].contains(&s.state);
         out.push(s);
         if done {
@@ -208,8 +215,11 @@ fn commands_drive_an_emulated_nav2() {
     cmd.publish(StringMsg { data: "go to the table, then go to the sofa".into() }).expect("publish");
     let s = until_final(&status, 2, Duration::from_secs(20));
     assert_eq!(s.last().map(|s| s.state), Some(CommandStatus::SUCCEEDED), "{s:#?}");
-    let steps: Vec<(u32, i64)> =
-        s.iter().filter(|s| s.state == CommandStatus::EXECUTING && s.instance_id >= 0).map(|s| (s.step, s.instance_id)).collect();
+    let steps: Vec<(u32, i64)> = s
+        .iter()
+        .filter(|s| s.state == CommandStatus::EXECUTING && s.instance_id >= 0)
+        .map(|s| (s.step, s.instance_id))
+        .collect();
     assert_eq!(steps, vec![(1, 4), (2, 3)]);
     assert_eq!(nav2.goals().len(), 3);
 
@@ -243,7 +253,8 @@ fn new_command_cancels_the_running_one() {
     assert!(t.wait_matched(&cmd, Duration::from_secs(20)), "llm_bridge never subscribed /o3dsim/command");
     std::thread::sleep(Duration::from_millis(500));
     cmd.publish(StringMsg { data: "go to the table".into() }).expect("publish");
-    wait_for(&status, Duration::from_secs(10), |s| s.command_id == 1 && s.state == CommandStatus::EXECUTING).expect("first command executing");
+    wait_for(&status, Duration::from_secs(10), |s| s.command_id == 1 && s.state == CommandStatus::EXECUTING)
+        .expect("first command executing");
     // Let Nav2 accept it, then preempt.
     let end = Instant::now() + Duration::from_secs(5);
     while nav2.goals().is_empty() && Instant::now() < end {

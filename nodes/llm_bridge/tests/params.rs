@@ -7,11 +7,8 @@ fn params_yaml_is_the_defaults() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../params/llm_bridge.yaml");
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
     let doc: serde_yaml::Value = serde_yaml::from_str(&text).expect("yaml");
-    let params = doc
-        .get("llm_bridge")
-        .and_then(|n| n.get("ros__parameters"))
-        .cloned()
-        .expect("llm_bridge: ros__parameters:");
+    let params =
+        doc.get("llm_bridge").and_then(|n| n.get("ros__parameters")).cloned().expect("llm_bridge: ros__parameters:");
     for key in llm_bridge::NODE_PARAMETERS {
         assert!(params.get(*key).is_some(), "params/llm_bridge.yaml lacks the node parameter {key}");
     }

@@ -40,7 +40,10 @@ fn scene(labels: &[String], embed: &dyn Fn(&[&str]) -> Vec<Vec<f32>>) -> (Map, V
             centroid_m: aabb.center_m(),
             aabb,
             obb: Obb3::default(),
-            embeddings: BTreeMap::from([("text".to_string(), Embedding { model: "all-MiniLM-L6-v2".into(), vector: v })]),
+            embeddings: BTreeMap::from([(
+                "text".to_string(),
+                Embedding { model: "all-MiniLM-L6-v2".into(), vector: v },
+            )]),
             sources: Vec::new(),
         });
         let c = aabb.center_m().map(f64::from);
@@ -89,8 +92,17 @@ fn places_never_match_furniture_even_when_the_encoder_says_so() {
     let toy = |t: &[&str]| Toy.embed_texts(t).expect("toy");
     let furniture: Vec<String> = ["cabinet", "chair", "nightstand"].map(String::from).to_vec();
     let (map, objects) = scene(&furniture, &toy);
-    let m = QueryMatcher::new(LabelMatcher::default(), Box::new(Toy), &map, EmbeddingSpace::Text, QueryParams::default());
-    for place in ["the kitchen", "the room", "the ceiling", "the living room", "the corner of the room", "the kitchen area", "walls"] {
+    let m =
+        QueryMatcher::new(LabelMatcher::default(), Box::new(Toy), &map, EmbeddingSpace::Text, QueryParams::default());
+    for place in [
+        "the kitchen",
+        "the room",
+        "the ceiling",
+        "the living room",
+        "the corner of the room",
+        "the kitchen area",
+        "walls",
+    ] {
         assert_eq!(answer(&m, place, &objects), None, "'{place}' matched furniture");
     }
     // Descriptions of things still go through the embeddings (and labels).
@@ -99,7 +111,8 @@ fn places_never_match_furniture_even_when_the_encoder_says_so() {
     // A map that really has a wall answers "the wall", by label and by the place rule's own path.
     let with_wall: Vec<String> = ["cabinet", "chair", "wall"].map(String::from).to_vec();
     let (map, objects) = scene(&with_wall, &toy);
-    let m = QueryMatcher::new(LabelMatcher::default(), Box::new(Toy), &map, EmbeddingSpace::Text, QueryParams::default());
+    let m =
+        QueryMatcher::new(LabelMatcher::default(), Box::new(Toy), &map, EmbeddingSpace::Text, QueryParams::default());
     assert_eq!(answer(&m, "the wall", &objects), Some("wall"));
     assert_eq!(answer(&m, "the walls", &objects), Some("wall"));
     assert_eq!(answer(&m, "the kitchen", &objects), None);
@@ -107,8 +120,12 @@ fn places_never_match_furniture_even_when_the_encoder_says_so() {
 
 fn minilm() -> Arc<perception::text::MiniLmEncoder> {
     let dir = perception::text::default_minilm_dir();
-    let e = perception::text::MiniLmEncoder::open(&dir)
-        .unwrap_or_else(|e| panic!("MiniLM not usable in {} ({e}): run `bash scripts/fetch_minilm.sh` or set O3DSIM_MINILM_DIR", dir.display()));
+    let e = perception::text::MiniLmEncoder::open(&dir).unwrap_or_else(|e| {
+        panic!(
+            "MiniLM not usable in {} ({e}): run `bash scripts/fetch_minilm.sh` or set O3DSIM_MINILM_DIR",
+            dir.display()
+        )
+    });
     Arc::new(e)
 }
 
@@ -117,7 +134,13 @@ fn minilm_scene(model: &Arc<perception::text::MiniLmEncoder>, set: &str) -> (Que
     let enc = Encoder(Box::new(model.clone()));
     let embed = |t: &[&str]| enc.embed_texts(t).expect("MiniLM");
     let (map, objects) = scene(&labels(set), &embed);
-    let m = QueryMatcher::new(LabelMatcher::default(), Box::new(Encoder(Box::new(model.clone()))), &map, EmbeddingSpace::Text, QueryParams::default());
+    let m = QueryMatcher::new(
+        LabelMatcher::default(),
+        Box::new(Encoder(Box::new(model.clone()))),
+        &map,
+        EmbeddingSpace::Text,
+        QueryParams::default(),
+    );
     (m, objects)
 }
 
@@ -126,15 +149,39 @@ fn minilm_issue_examples_are_no_match() {
     let model = minilm();
     let (m, objects) = minilm_scene(&model, "synth");
     // The measured failures of issue 18: cabinet at 0.563, nightstand for the ceiling and the room.
-    for place in ["the kitchen", "the ceiling", "the room", "the floor", "the wall", "the bathroom", "the hallway", "the corridor", "the bedroom", "the living room", "the corner"] {
+    for place in [
+        "the kitchen",
+        "the ceiling",
+        "the room",
+        "the floor",
+        "the wall",
+        "the bathroom",
+        "the hallway",
+        "the corridor",
+        "the bedroom",
+        "the living room",
+        "the corner",
+    ] {
         assert_eq!(answer(&m, place, &objects), None, "'{place}' matched furniture of the synthetic scene");
     }
-    for (d, want) in [("the couch", "sofa"), ("something to sit on", "chair"), ("the television", "tv"), ("the floor lamp", "lamp"), ("the kitchen cabinet", "cabinet")] {
+    for (d, want) in [
+        ("the couch", "sofa"),
+        ("something to sit on", "chair"),
+        ("the television", "tv"),
+        ("the floor lamp", "lamp"),
+        ("the kitchen cabinet", "cabinet"),
+    ] {
         assert_eq!(answer(&m, d, &objects), Some(want), "'{d}'");
     }
     // ScanNet scenes do have walls, floors and ceilings: those instances answer.
     let (m, objects) = minilm_scene(&model, "referit");
-    for (d, want) in [("the wall", Some("wall")), ("the floor", Some("floor")), ("the ceiling", Some("ceiling")), ("the kitchen", None), ("the room", None)] {
+    for (d, want) in [
+        ("the wall", Some("wall")),
+        ("the floor", Some("floor")),
+        ("the ceiling", Some("ceiling")),
+        ("the kitchen", None),
+        ("the room", None),
+    ] {
         assert_eq!(answer(&m, d, &objects), want, "'{d}' among the ReferIt3D labels");
     }
 }
@@ -168,7 +215,14 @@ fn minilm_calibration_set_through_the_bridge() {
             t[s].1 += 1;
         }
         if bad {
-            println!("  {:?} {} {} '{}' -> {}", row.split, row.label_set, row.kind, row.phrase, pick.unwrap_or("no match"));
+            println!(
+                "  {:?} {} {} '{}' -> {}",
+                row.split,
+                row.label_set,
+                row.kind,
+                row.phrase,
+                pick.unwrap_or("no match")
+            );
             if row.kind == "place" {
                 place_wrong.push(row.phrase.clone());
             }

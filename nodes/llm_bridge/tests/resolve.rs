@@ -3,19 +3,13 @@
 mod common;
 
 use common::{living_room, viewer};
-use llm_bridge::{
-    AmbiguityPolicy, InstanceResolver, Reference, ResolveError, Resolver, RuleParser, Step,
-};
+use llm_bridge::{AmbiguityPolicy, InstanceResolver, Reference, ResolveError, Resolver, RuleParser, Step};
 
 /// Parse a one-step command and resolve its (first) target.
 fn pick_with(resolver: &Resolver, command: &str) -> Result<u32, ResolveError> {
-    let program = RuleParser::default()
-        .parse(command)
-        .unwrap_or_else(|e| panic!("{command}: {e}"));
+    let program = RuleParser::default().parse(command).unwrap_or_else(|e| panic!("{command}: {e}"));
     let target: &Reference = program[0].references()[0];
-    resolver
-        .resolve(target, &living_room(), &viewer())
-        .map(|r| r.id)
+    resolver.resolve(target, &living_room(), &viewer()).map(|r| r.id)
 }
 
 fn pick(command: &str) -> Result<u32, ResolveError> {
@@ -50,10 +44,7 @@ fn relations() {
     assert_eq!(pick("go to the chair closest to the door"), Ok(4));
     assert_eq!(pick("go to the chair farthest from the door"), Ok(1));
     assert_eq!(pick("go to the chair next to the fridge"), Ok(1));
-    assert_eq!(
-        pick("go to the chair between the sofa and the fridge"),
-        Ok(2)
-    );
+    assert_eq!(pick("go to the chair between the sofa and the fridge"), Ok(2));
     assert_eq!(pick("go to the lamp on the table"), Ok(30));
     assert_eq!(pick("go to the table with a lamp on top"), Ok(20));
     assert_eq!(pick("go to the table that is supporting the lamp"), Ok(20));
@@ -65,10 +56,7 @@ fn relations() {
     assert_eq!(pick("go to the chair in front of the sofa"), Ok(2));
     // Both tables are equally squarely behind the sofa: ambiguous.
     let e = pick("go to the table behind the sofa").unwrap_err();
-    assert!(
-        matches!(&e, ResolveError::Ambiguous { candidates, .. } if candidates.len() == 2),
-        "{e}"
-    );
+    assert!(matches!(&e, ResolveError::Ambiguous { candidates, .. } if candidates.len() == 2), "{e}");
 }
 
 #[test]
@@ -83,10 +71,7 @@ fn absent_ambiguous_unsatisfied() {
     );
     // Both tables are equally close to the sofa: ask rather than guess.
     let e = pick("go to the table closest to the sofa").unwrap_err();
-    assert!(
-        matches!(&e, ResolveError::Ambiguous { candidates, .. } if candidates.len() == 2),
-        "{e}"
-    );
+    assert!(matches!(&e, ResolveError::Ambiguous { candidates, .. } if candidates.len() == 2), "{e}");
     let e = pick("go to the chair on the sofa").unwrap_err();
     assert_eq!(e.to_string(), "no chair is on the sofa");
     let e = pick("go to the chair next to the unicorn").unwrap_err();
@@ -100,19 +85,9 @@ fn absent_ambiguous_unsatisfied() {
 
 #[test]
 fn go_between_resolves_both() {
-    let program = RuleParser::default()
-        .parse("go between the sofa and the tv")
-        .expect("parse");
-    let Step::GoBetween { a, b } = &program[0] else {
-        panic!("go_between expected")
-    };
+    let program = RuleParser::default().parse("go between the sofa and the tv").expect("parse");
+    let Step::GoBetween { a, b } = &program[0] else { panic!("go_between expected") };
     let r = Resolver::default();
-    assert_eq!(
-        r.resolve(a, &living_room(), &viewer()).map(|x| x.id),
-        Ok(10)
-    );
-    assert_eq!(
-        r.resolve(b, &living_room(), &viewer()).map(|x| x.id),
-        Ok(11)
-    );
+    assert_eq!(r.resolve(a, &living_room(), &viewer()).map(|x| x.id), Ok(10));
+    assert_eq!(r.resolve(b, &living_room(), &viewer()).map(|x| x.id), Ok(11));
 }

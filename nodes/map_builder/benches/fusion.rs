@@ -54,7 +54,8 @@ fn run(name: &'static str, backend: NnBackend, scene: &SynthScene, frames: usize
     let mut cpu_ns = 0u64;
     for frame_index in 0..frames {
         let t = Instant::now();
-        let frame = scene.render(&intr, &SynthScene::orbit_pose(frame_index, frames), frame_index as i64 * 33_333_333, 0.004);
+        let frame =
+            scene.render(&intr, &SynthScene::orbit_pose(frame_index, frames), frame_index as i64 * 33_333_333, 0.004);
         let dets = scene.gt_detections(&frame, 100);
         render_s += t.elapsed().as_secs_f64();
         detections += dets.len();
@@ -80,7 +81,18 @@ fn run(name: &'static str, backend: NnBackend, scene: &SynthScene, frames: usize
     if !reset {
         eprintln!("note: could not reset VmHWM; peak includes earlier runs");
     }
-    Run { name, fusion_ms, cpu_ms: cpu_ns as f64 / 1e6, stats, detections, instances: map.instances.len(), peak_mib, rss_before_mib, map_bytes, render_s }
+    Run {
+        name,
+        fusion_ms,
+        cpu_ms: cpu_ns as f64 / 1e6,
+        stats,
+        detections,
+        instances: map.instances.len(),
+        peak_mib,
+        rss_before_mib,
+        map_bytes,
+        render_s,
+    }
 }
 
 fn pct(v: &[f64], q: f64) -> f64 {
@@ -95,7 +107,10 @@ fn main() {
     let objects = args.get(1).copied().unwrap_or(10);
     let intr = Intrinsics { width: 640, height: 480, fx: 525.0, fy: 525.0, cx: 319.5, cy: 239.5 };
     let scene = SynthScene::living_room(objects);
-    println!("fusion benchmark: {frames} frames 640x480, {} objects (+ floor, walls), GT masks as detections", scene.objects().count());
+    println!(
+        "fusion benchmark: {frames} frames 640x480, {} objects (+ floor, walls), GT masks as detections",
+        scene.objects().count()
+    );
     let ours = run("voxel_hash", NnBackend::VoxelHash, &scene, frames, intr);
     let kd = run("kd_tree", NnBackend::KdTree, &scene, frames, intr);
     let base = run("brute_force", NnBackend::BruteForce, &scene, frames, intr);
@@ -124,9 +139,16 @@ fn main() {
         );
     }
     let (a, b): (f64, f64) = (ours.fusion_ms.iter().sum(), base.fusion_ms.iter().sum());
-    println!("speed-up voxel_hash vs brute_force (paper's way): {:.1}x wall, {:.1}x CPU", b / a, base.cpu_ms / ours.cpu_ms.max(1e-9));
+    println!(
+        "speed-up voxel_hash vs brute_force (paper's way): {:.1}x wall, {:.1}x CPU",
+        b / a,
+        base.cpu_ms / ours.cpu_ms.max(1e-9)
+    );
     println!("speed-up kd_tree vs brute_force: {:.1}x CPU", base.cpu_ms / kd.cpu_ms.max(1e-9));
-    println!("maps agree: voxel_hash {} / kd_tree {} / brute_force {} instances", ours.instances, kd.instances, base.instances);
+    println!(
+        "maps agree: voxel_hash {} / kd_tree {} / brute_force {} instances",
+        ours.instances, kd.instances, base.instances
+    );
     println!("paper's Python code on livingroom1: ~82 ms/frame, 957 MiB -> voxel_hash is {:.0}x faster (CPU time), {:.0}x less memory",
         82.0 / (ours.cpu_ms / ours.fusion_ms.len() as f64), 957.0 / ours.peak_mib.max(1e-3));
 }

@@ -12,8 +12,8 @@ use o3dsim_msgs::map::{
 use perception::types::Detection;
 
 use crate::geometry::{
-    aabb_of, aabbs_overlap, backproject_uv, centroid_of, dbscan_largest_cluster_with, gravity_obb_of, nnratio, voxel_downsample,
-    voxel_key, ColoredCloud, FreeSpaceCarver, PointIndex, VoxelAccum, VoxelGrid, VoxelMap,
+    aabb_of, aabbs_overlap, backproject_uv, centroid_of, dbscan_largest_cluster_with, gravity_obb_of, nnratio,
+    voxel_downsample, voxel_key, ColoredCloud, FreeSpaceCarver, PointIndex, VoxelAccum, VoxelGrid, VoxelMap,
 };
 use crate::params::NnBackend;
 use crate::params::{FusionParams, ParamsError};
@@ -226,9 +226,12 @@ impl FusedInstance {
     /// nnratio of `points` against this instance with the configured backend.
     pub fn nnratio_of(&mut self, points: &[[f32; 3]], params: &FusionParams) -> f32 {
         match params.nn_backend {
-            NnBackend::VoxelHash if params.voxel_size_m == self.grid.voxel_size_m() => self.grid.nnratio_of(points, params.delta_nn_m),
+            NnBackend::VoxelHash if params.voxel_size_m == self.grid.voxel_size_m() => {
+                self.grid.nnratio_of(points, params.delta_nn_m)
+            }
             _ => {
-                let index = self.index.get_or_insert_with(|| PointIndex::build(&self.grid.cloud().points_m, params.nn_backend));
+                let index =
+                    self.index.get_or_insert_with(|| PointIndex::build(&self.grid.cloud().points_m, params.nn_backend));
                 nnratio(points, index, params.delta_nn_m)
             }
         }
@@ -425,7 +428,8 @@ impl Fusion {
 
     fn check_frame(&self, frame: &PosedFrame) -> Result<(), FusionError> {
         let n = frame.intrinsics.width as usize * frame.intrinsics.height as usize;
-        let bad = |reason: String| FusionError::BadFrame { frame_index: self.frame_index, stamp_ns: frame.stamp_ns, reason };
+        let bad =
+            |reason: String| FusionError::BadFrame { frame_index: self.frame_index, stamp_ns: frame.stamp_ns, reason };
         if frame.depth_m.len() != n {
             return Err(bad(format!("depth has {} values, intrinsics say {n}", frame.depth_m.len())));
         }
@@ -442,8 +446,13 @@ impl Fusion {
             return Err(SkipReason::Background);
         }
         let intr = &frame.intrinsics;
-        if det.mask.width != intr.width || det.mask.height != intr.height || det.mask.bits.len() != frame.depth_m.len() {
-            tracing::warn!(frame = self.frame_index, detection_index, "mask size differs from the frame; detection dropped");
+        if det.mask.width != intr.width || det.mask.height != intr.height || det.mask.bits.len() != frame.depth_m.len()
+        {
+            tracing::warn!(
+                frame = self.frame_index,
+                detection_index,
+                "mask size differs from the frame; detection dropped"
+            );
             return Err(SkipReason::Mask);
         }
         if det.score < p.min_score {
@@ -467,7 +476,15 @@ impl Fusion {
             .step_by(stride)
             .flat_map(move |v| (cols.0..=cols.1).step_by(stride).map(move |u| (u, v)))
             .filter(|&(u, v)| bits.get(v * w + u).copied().unwrap_or(false));
-        let mut raw = backproject_uv(pixels, intr, &frame.depth_m, &frame.color_rgb8, &frame.world_from_camera, p.min_depth_m, p.max_depth_m);
+        let mut raw = backproject_uv(
+            pixels,
+            intr,
+            &frame.depth_m,
+            &frame.color_rgb8,
+            &frame.world_from_camera,
+            p.min_depth_m,
+            p.max_depth_m,
+        );
         if let (Some(floor_z), true) = (self.floor_z_m, p.floor_clearance_m > 0.0) {
             drop_below(&mut raw, floor_z + p.floor_clearance_m);
         }
@@ -664,7 +681,15 @@ impl Fusion {
         let intr = &frame.intrinsics;
         let (w, h, s) = (intr.width as usize, intr.height as usize, p.scene_pixel_stride);
         let pixels = (0..h).step_by(s).flat_map(move |v| (0..w).step_by(s).map(move |u| (u, v)));
-        let cloud = backproject_uv(pixels, intr, &frame.depth_m, &frame.color_rgb8, &frame.world_from_camera, p.min_depth_m, p.max_depth_m);
+        let cloud = backproject_uv(
+            pixels,
+            intr,
+            &frame.depth_m,
+            &frame.color_rgb8,
+            &frame.world_from_camera,
+            p.min_depth_m,
+            p.max_depth_m,
+        );
         let inv = 1.0 / p.scene_voxel_size_m;
         // Neighbouring samples mostly share a voxel: runs along a row are summed without a
         // look-up, then the frame's voxels (a small map that stays in cache) once each into the
@@ -729,7 +754,8 @@ impl Fusion {
                 let (a, b) = self.instances.split_at_mut(j);
                 let (inst_i, inst_j) = (&mut a[i], &mut b[0]);
                 let r_ji = inst_i.nnratio_of(inst_j.points_m(), &p);
-                let overlap = if r_ji >= p.merge_overlap_min { r_ji } else { r_ji.max(inst_j.nnratio_of(inst_i.points_m(), &p)) };
+                let overlap =
+                    if r_ji >= p.merge_overlap_min { r_ji } else { r_ji.max(inst_j.nnratio_of(inst_i.points_m(), &p)) };
                 if overlap >= p.merge_overlap_min {
                     let (ri, rj) = (root(&mut parent, i), root(&mut parent, j));
                     if ri != rj {
@@ -738,7 +764,8 @@ impl Fusion {
                 }
             }
         }
-        let mut merged: Vec<Option<FusedInstance>> = std::mem::take(&mut self.instances).into_iter().map(Some).collect();
+        let mut merged: Vec<Option<FusedInstance>> =
+            std::mem::take(&mut self.instances).into_iter().map(Some).collect();
         for j in 0..n {
             let r = root(&mut parent, j);
             if r != j {
@@ -802,7 +829,10 @@ impl Fusion {
         let header = MapHeader {
             voxel_size_m: self.params.voxel_size_m,
             created: CreationInfo {
-                created_unix_s: std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs() as i64).unwrap_or(0),
+                created_unix_s: std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map(|d| d.as_secs() as i64)
+                    .unwrap_or(0),
                 tool: format!("o3dsim map_builder {}", env!("CARGO_PKG_VERSION")),
                 source: String::new(),
                 frames: self.stats.frames as u64,
@@ -847,7 +877,11 @@ pub fn part_detections(detections: &[Detection], containment_min: f32) -> Vec<bo
         }
         let label = small.label.trim();
         flags[i] = detections.iter().enumerate().any(|(j, big)| {
-            if j == i || big.gt_instance_id.is_some() || !big.label.trim().eq_ignore_ascii_case(label) || box_area(&big.bbox_px) <= area {
+            if j == i
+                || big.gt_instance_id.is_some()
+                || !big.label.trim().eq_ignore_ascii_case(label)
+                || box_area(&big.bbox_px) <= area
+            {
                 return false;
             }
             let (a, b) = (&small.bbox_px, &big.bbox_px);
@@ -953,9 +987,11 @@ impl MaskExtent {
             e.rows = (e.rows.0.min(v), v);
             // Whole 32-pixel blocks first (a vectorised test), then the pixel within.
             let any = |c: &[bool]| c.iter().fold(0u8, |a, &b| a | b as u8) != 0;
-            let first = row.chunks(32).position(any).and_then(|k| row[32 * k..].iter().position(|&b| b).map(|i| 32 * k + i));
+            let first =
+                row.chunks(32).position(any).and_then(|k| row[32 * k..].iter().position(|&b| b).map(|i| 32 * k + i));
             let last_block = row.chunks(32).rposition(any);
-            let last = last_block.and_then(|k| row[32 * k..(32 * k + 32).min(row.len())].iter().rposition(|&b| b).map(|i| 32 * k + i));
+            let last = last_block
+                .and_then(|k| row[32 * k..(32 * k + 32).min(row.len())].iter().rposition(|&b| b).map(|i| 32 * k + i));
             if let (Some(a), Some(b)) = (first, last) {
                 e.cols = (e.cols.0.min(a), e.cols.1.max(b));
             }
@@ -1161,7 +1197,8 @@ mod tests {
         ];
         assert_eq!(part_detections(&dets, 0.6), vec![false, true, false, false]);
         assert_eq!(part_detections(&dets, 0.0), vec![false; 4], "0 switches the rule off");
-        let gt = [det("chair", [100.0, 100.0, 400.0, 300.0], Some(1)), det("chair", [110.0, 110.0, 200.0, 150.0], Some(2))];
+        let gt =
+            [det("chair", [100.0, 100.0, 400.0, 300.0], Some(1)), det("chair", [110.0, 110.0, 200.0, 150.0], Some(2))];
         assert_eq!(part_detections(&gt, 0.6), vec![false, false], "ground truth is never a part");
     }
 
@@ -1234,11 +1271,16 @@ mod tests {
         let scene = SynthScene::living_room(3);
         let intr = intr();
         // From a corner: the whole table, and the floor around its feet, inside the image.
-        let pose = crate::synth::look_at(&nalgebra::Vector3::new(2.7, 2.2, 1.5), &nalgebra::Vector3::new(0.0, 0.0, 0.3));
+        let pose =
+            crate::synth::look_at(&nalgebra::Vector3::new(2.7, 2.2, 1.5), &nalgebra::Vector3::new(0.0, 0.0, 0.3));
         let frame = scene.render(&intr, &pose, 0, 0.0);
-        let table = scene.gt_detections(&frame, 200).into_iter().find(|d| d.label == "table").expect("the table in view");
+        let table =
+            scene.gt_detections(&frame, 200).into_iter().find(|d| d.label == "table").expect("the table in view");
         let b = table.bbox_px;
-        assert!(b[0] > 1.0 && b[1] > 1.0 && b[2] < intr.width as f32 - 2.0 && b[3] < intr.height as f32 - 2.0, "table cut off: {b:?}");
+        assert!(
+            b[0] > 1.0 && b[1] > 1.0 && b[2] < intr.width as f32 - 2.0 && b[3] < intr.height as f32 - 2.0,
+            "table cut off: {b:?}"
+        );
         let boxed = box_mask(&table, intr.width, intr.height);
         let lowest = |params: FusionParams| {
             let mut f = Fusion::new(params).expect("params");
@@ -1262,7 +1304,8 @@ mod tests {
             let params = FusionParams { obj_min_detection_rate: rate, refine_every_frames: 0, ..Default::default() };
             let mut f = Fusion::new(params).expect("params");
             for (i, frame) in scene.frames(12, intr, 0.0).enumerate() {
-                let dets: Vec<Detection> = scene.gt_detections(&frame, 50).into_iter().filter(|d| d.label != "table" || i < 2).collect();
+                let dets: Vec<Detection> =
+                    scene.gt_detections(&frame, 50).into_iter().filter(|d| d.label != "table" || i < 2).collect();
                 f.add_frame(&frame, &dets).expect("frame");
             }
             let table_rate = f.instances().iter().find(|i| i.label() == "table").map(|i| i.detection_rate());

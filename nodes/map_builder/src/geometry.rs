@@ -68,7 +68,15 @@ pub fn backproject_pixels(
     if w == 0 {
         return ColoredCloud::default();
     }
-    backproject_uv(pixels.map(|i| (i % w, i / w)), intr, depth_m, color_rgb8, world_from_camera, min_depth_m, max_depth_m)
+    backproject_uv(
+        pixels.map(|i| (i % w, i / w)),
+        intr,
+        depth_m,
+        color_rgb8,
+        world_from_camera,
+        min_depth_m,
+        max_depth_m,
+    )
 }
 
 /// [`backproject_pixels`] for pixels given as `(u, v)` (column, row): no index division.
@@ -373,7 +381,10 @@ impl VoxelGrid {
                     }
                     for dz in -1..=1i64 {
                         let gz = gap(2, dz);
-                        if (dx, dy, dz) != (0, 0, 0) && gx * gx + gy * gy + gz * gz <= r2_vox && near([c[0] + dx, c[1] + dy, c[2] + dz]) {
+                        if (dx, dy, dz) != (0, 0, 0)
+                            && gx * gx + gy * gy + gz * gz <= r2_vox
+                            && near([c[0] + dx, c[1] + dy, c[2] + dz])
+                        {
                             return true;
                         }
                     }
@@ -465,7 +476,9 @@ impl PointIndex {
         out.clear();
         let r2 = radius_m * radius_m;
         match self {
-            Self::Tree(t) => t.query(q).within::<SquaredEuclidean<f32>>(r2).unsorted().visit(|n| out.push(n.item as usize)),
+            Self::Tree(t) => {
+                t.query(q).within::<SquaredEuclidean<f32>>(r2).unsorted().visit(|n| out.push(n.item as usize))
+            }
             Self::Brute(pts) => out.extend(pts.iter().enumerate().filter(|(_, p)| dist_sq(p, q) <= r2).map(|(i, _)| i)),
             Self::Empty => {}
         }
@@ -688,7 +701,12 @@ pub fn dbscan_largest_cluster(points: &[[f32; 3]], eps_m: f32, min_points: usize
 /// point of its 27 neighbour cells already belongs to a cluster: the query could claim nothing
 /// (the clusters are exactly those of the plain algorithm). On dense surfaces most points are
 /// such interior points once their surroundings are claimed.
-pub fn dbscan_largest_cluster_with(points: &[[f32; 3]], eps_m: f32, min_points: usize, backend: NnBackend) -> Vec<usize> {
+pub fn dbscan_largest_cluster_with(
+    points: &[[f32; 3]],
+    eps_m: f32,
+    min_points: usize,
+    backend: NnBackend,
+) -> Vec<usize> {
     const UNVISITED: u32 = u32::MAX;
     const NOISE: u32 = u32::MAX - 1;
     let n = points.len();
@@ -837,7 +855,8 @@ pub fn convex_hull_2d(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
     let mut hull: Vec<[f64; 2]> = Vec::with_capacity(2 * p.len());
     for pass in 0..2 {
         let start = hull.len();
-        let iter: Box<dyn Iterator<Item = &[f64; 2]>> = if pass == 0 { Box::new(p.iter()) } else { Box::new(p.iter().rev()) };
+        let iter: Box<dyn Iterator<Item = &[f64; 2]>> =
+            if pass == 0 { Box::new(p.iter()) } else { Box::new(p.iter().rev()) };
         for &q in iter {
             while hull.len() >= start + 2 && cross2(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0 {
                 hull.pop();
@@ -879,7 +898,8 @@ pub fn gravity_obb_of(points: &[[f32; 3]]) -> Obb3 {
             let area = (hi[0] - lo[0]) * (hi[1] - lo[1]);
             if best.is_none_or(|b| area < b.0 - 1e-12) {
                 let (mx, my) = (0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]));
-                best = Some((area, yaw, c * mx - s * my, s * mx + c * my, 0.5 * (hi[0] - lo[0]), 0.5 * (hi[1] - lo[1])));
+                best =
+                    Some((area, yaw, c * mx - s * my, s * mx + c * my, 0.5 * (hi[0] - lo[0]), 0.5 * (hi[1] - lo[1])));
             }
         }
     }
@@ -920,7 +940,15 @@ mod tests {
         let rot = nalgebra::Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0);
         let q = UnitQuaternion::from_matrix(&rot);
         let world_from_camera = Isometry3::from_parts(Translation3::new(0.0, 0.0, 1.0), q);
-        let cloud = backproject_pixels([idx, idx + 1, idx + 2, idx + 3, idx + 4].into_iter(), &intr, &depth, &color, &world_from_camera, 0.1, 6.0);
+        let cloud = backproject_pixels(
+            [idx, idx + 1, idx + 2, idx + 3, idx + 4].into_iter(),
+            &intr,
+            &depth,
+            &color,
+            &world_from_camera,
+            0.1,
+            6.0,
+        );
         assert_eq!(cloud.len(), 1);
         let p = Vector3::from(cloud.points_m[0].map(|v| v as f64));
         assert!((p - Vector3::new(2.0, -0.4, 1.4)).norm() < 1e-5, "{p}");
@@ -993,7 +1021,8 @@ mod tests {
         assert_eq!(nnratio(&a, &PointIndex::build(&[], NnBackend::KdTree), 1.0), 0.0);
         // The voxel hash gives the same ratios (points are voxel centres of 2.5 cm voxels).
         let cloud = |pts: &[[f32; 3]]| ColoredCloud { points_m: pts.to_vec(), colors_rgb8: vec![[0; 3]; pts.len()] };
-        let shift = |pts: &[[f32; 3]]| pts.iter().map(|p| [p[0] + 0.0125, p[1] + 0.0125, p[2] + 0.0125]).collect::<Vec<_>>();
+        let shift =
+            |pts: &[[f32; 3]]| pts.iter().map(|p| [p[0] + 0.0125, p[1] + 0.0125, p[2] + 0.0125]).collect::<Vec<_>>();
         let (a, b) = (shift(&a), shift(&b));
         let gb = VoxelGrid::from_cloud(&cloud(&b), 0.025);
         assert!((gb.nnratio_of(&a, 0.01) - 0.5).abs() < 1e-6);
@@ -1064,14 +1093,30 @@ mod tests {
                 let brute = means.iter().any(|m| dist_sq(m, q) <= r * r);
                 assert_eq!(g.has_neighbour(q, r), brute, "r {r} q {q:?}");
             }
-            let brute = queries.iter().filter(|q| means.iter().any(|m| dist_sq(m, q) <= r * r)).count() as f32 / queries.len() as f32;
+            let brute = queries.iter().filter(|q| means.iter().any(|m| dist_sq(m, q) <= r * r)).count() as f32
+                / queries.len() as f32;
             assert!((g.nnratio_of(&queries, r) - brute).abs() < 1e-6, "r {r}");
         }
     }
 
     #[test]
     fn fast_floor_equals_floor() {
-        for x in [-2.5f32, -2.0, -1e-7, -0.0, 0.0, 1e-7, 0.999_999_9, 1.0, 3.5, 1e10, -1e10, f32::INFINITY, f32::NEG_INFINITY, f32::NAN] {
+        for x in [
+            -2.5f32,
+            -2.0,
+            -1e-7,
+            -0.0,
+            0.0,
+            1e-7,
+            0.999_999_9,
+            1.0,
+            3.5,
+            1e10,
+            -1e10,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+        ] {
             assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
         }
     }

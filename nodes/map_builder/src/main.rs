@@ -24,12 +24,12 @@ use map_builder::{Fusion, FusionParams};
 use o3dsim_kit::frames::FrameSubscriber;
 use o3dsim_kit::node::{NodeCtx, Ros};
 use o3dsim_kit::qos;
-use o3dsim_msgs::frame::PosedFrame;
 use o3dsim_msgs::files::MapsDir;
+use o3dsim_msgs::frame::PosedFrame;
 use o3dsim_msgs::map::MapFileError;
 use o3dsim_msgs::srv::{SaveMapRequest, SaveMapResponse};
 use o3dsim_msgs::{LabelTable, MapSnapshot, StringMsg};
-use perception::{DetectorKind, PerceptionParams, Perceiver};
+use perception::{DetectorKind, Perceiver, PerceptionParams};
 use ros2_client::{Name, ServiceTypeName};
 
 /// The node's own parameters (the fusion's are [`FusionParams`]).
@@ -63,7 +63,9 @@ impl NodeParams {
         Ok(Self {
             map_path: PathBuf::from(ctx.param::<String>("map_path", "map.o3dsim".into())?),
             maps_dir: ctx.param("maps_dir", String::new())?,
-            perception_params_file: PathBuf::from(ctx.param::<String>("perception_params_file", "params/perception.yaml".into())?),
+            perception_params_file: PathBuf::from(
+                ctx.param::<String>("perception_params_file", "params/perception.yaml".into())?,
+            ),
             fusion_params_file: ctx.param("fusion_params_file", String::new())?,
             iceoryx_service: ctx.param("iceoryx_service", o3dsim_kit::frames::DEFAULT_SERVICE.to_string())?,
             ground_truth: ctx.param("ground_truth", false)?,
@@ -101,7 +103,13 @@ impl Builder {
             Vec::new()
         });
         match self.fusion.add_frame(f, &dets) {
-            Ok(r) => tracing::debug!(frame = r.frame_index, detections = r.detections, instances = r.instances, ms = r.fusion_ms, "fused"),
+            Ok(r) => tracing::debug!(
+                frame = r.frame_index,
+                detections = r.detections,
+                instances = r.instances,
+                ms = r.fusion_ms,
+                "fused"
+            ),
             Err(e) => tracing::warn!("frame not fused: {e}"),
         }
         self.fused += 1;
@@ -111,7 +119,10 @@ impl Builder {
     fn take(&mut self, f: PosedFrame) {
         if self.ground_truth && self.labels.is_empty() {
             if self.pending.len() >= self.label_wait_frames.max(1) {
-                tracing::warn!(stamp_ns = self.pending.front().map(|p| p.stamp_ns), "no /semantic/labels yet: oldest held frame dropped");
+                tracing::warn!(
+                    stamp_ns = self.pending.front().map(|p| p.stamp_ns),
+                    "no /semantic/labels yet: oldest held frame dropped"
+                );
                 self.pending.pop_front();
             }
             self.pending.push_back(f);
@@ -145,7 +156,10 @@ impl Builder {
         match path.map_err(MapFileError::from).and_then(|p| map.save_atomic(&p)) {
             Ok(()) => {
                 tracing::info!(path = %shown, instances = map.instances.len(), frames = self.fused, "map saved");
-                SaveMapResponse { success: true, message: format!("saved '{shown}' ({} instances, {} frames)", map.instances.len(), self.fused) }
+                SaveMapResponse {
+                    success: true,
+                    message: format!("saved '{shown}' ({} instances, {} frames)", map.instances.len(), self.fused),
+                }
             }
             Err(e) => {
                 tracing::error!("saving the map refused or failed (previous file kept): {e}");
@@ -159,7 +173,8 @@ fn main() -> anyhow::Result<()> {
     o3dsim_kit::logging::init("info");
     let (mut ctx, _rest) = NodeCtx::from_env("map_builder")?;
     let np = NodeParams::from_ctx(&ctx)?;
-    let maps = MapsDir::for_node(&np.maps_dir, &np.map_path).context("maps_dir (the folder save requests may write in)")?;
+    let maps =
+        MapsDir::for_node(&np.maps_dir, &np.map_path).context("maps_dir (the folder save requests may write in)")?;
     let fusion_params = if np.fusion_params_file.is_empty() {
         FusionParams::from_block(ctx.params().nested(), "map_builder parameters")?
     } else {
@@ -265,7 +280,10 @@ fn main() -> anyhow::Result<()> {
         };
         if let Some(prev) = last_sequence {
             if rf.sequence > prev + 1 {
-                tracing::warn!(lost = rf.sequence - prev - 1, "frames lost on the iceoryx2 channel (the map builder fell behind)");
+                tracing::warn!(
+                    lost = rf.sequence - prev - 1,
+                    "frames lost on the iceoryx2 channel (the map builder fell behind)"
+                );
             }
         }
         last_sequence = Some(rf.sequence);
@@ -274,7 +292,10 @@ fn main() -> anyhow::Result<()> {
         if np.save_every_frames > 0 && builder.fused > before && builder.fused.is_multiple_of(np.save_every_frames) {
             builder.save(&maps, "", &np.map_path);
         }
-        if np.publish_every_frames > 0 && builder.fused > before && builder.fused.is_multiple_of(np.publish_every_frames) {
+        if np.publish_every_frames > 0
+            && builder.fused > before
+            && builder.fused.is_multiple_of(np.publish_every_frames)
+        {
             publish_update(&builder);
         }
     }

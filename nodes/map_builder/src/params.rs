@@ -307,10 +307,15 @@ mod tests {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../params/map_builder.yaml");
         let root: serde_yaml::Value = serde_yaml::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
         let block = root["map_builder"]["ros__parameters"].as_mapping().unwrap().clone();
-        let serde_yaml::Value::Mapping(fusion) = serde_yaml::to_value(FusionParams::default()).unwrap() else { panic!("not a mapping") };
+        let serde_yaml::Value::Mapping(fusion) = serde_yaml::to_value(FusionParams::default()).unwrap() else {
+            panic!("not a mapping")
+        };
         for key in block.keys() {
             let k = key.as_str().unwrap();
-            assert!(fusion.contains_key(key) || NODE_PARAMS.contains(&k), "{k} is neither a fusion nor a node parameter");
+            assert!(
+                fusion.contains_key(key) || NODE_PARAMS.contains(&k),
+                "{k} is neither a fusion nor a node parameter"
+            );
         }
         for k in NODE_PARAMS {
             assert!(block.contains_key(*k), "node parameter {k} missing from params/map_builder.yaml");
@@ -327,7 +332,8 @@ mod tests {
         let p = FusionParams::from_ros_yaml("map_builder:\n  ros__parameters:\n    voxel_size_m: 0.05\n", "x").unwrap();
         assert_eq!(p.voxel_size_m, 0.05);
         assert_eq!(p.dbscan_min_points, 10);
-        let err = FusionParams::from_ros_yaml("map_builder:\n  ros__parameters:\n    max_depth_m: 0.0\n", "x").unwrap_err();
+        let err =
+            FusionParams::from_ros_yaml("map_builder:\n  ros__parameters:\n    max_depth_m: 0.0\n", "x").unwrap_err();
         assert!(matches!(err, ParamsError::Invalid { name: "max_depth_m", .. }));
         assert!(FusionParams::from_ros_yaml("map_builder: [", "x").is_err());
     }

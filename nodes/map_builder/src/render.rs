@@ -26,7 +26,14 @@ pub struct RenderOptions {
 
 impl Default for RenderOptions {
     fn default() -> Self {
-        Self { px_per_m: 100.0, margin_m: 0.3, floor_max_z_m: 0.1, obstacle_max_z_m: 2.0, text_scale: 2, max_side_px: 4000 }
+        Self {
+            px_per_m: 100.0,
+            margin_m: 0.3,
+            floor_max_z_m: 0.1,
+            obstacle_max_z_m: 2.0,
+            text_scale: 2,
+            max_side_px: 4000,
+        }
     }
 }
 
@@ -122,7 +129,10 @@ pub fn render_top_down(map: &Map, opts: &RenderOptions) -> RgbImage {
     }
     for (k, inst) in map.instances.iter().enumerate() {
         let fp = inst.obb.footprint_m();
-        let (u, v) = fp.iter().map(|q| to_px(q[0], q[1])).fold((f32::INFINITY, f32::INFINITY), |a, b| (a.0.min(b.0), a.1.min(b.1)));
+        let (u, v) = fp
+            .iter()
+            .map(|q| to_px(q[0], q[1]))
+            .fold((f32::INFINITY, f32::INFINITY), |a, b| (a.0.min(b.0), a.1.min(b.1)));
         let text = format!("{} {}", inst.id, inst.label);
         let y = (v as i32 - 8 * opts.text_scale as i32 - 4).max(2);
         let text_w = (text.chars().count() as u32 * 8 * opts.text_scale.max(1) + 4) as i32;

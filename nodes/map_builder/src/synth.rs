@@ -87,7 +87,14 @@ impl SynthScene {
     /// A 6 x 5 m living room: floor, four walls, and `n_objects` (1..=10) pieces of furniture.
     pub fn living_room(n_objects: usize) -> Self {
         let mut boxes = Vec::new();
-        let structure = |id, label: &str, c: [f64; 3], h: [f64; 3], col| SynthBox { id, label: label.into(), center_m: c, half_extents_m: h, yaw_rad: 0.0, color_rgb8: col };
+        let structure = |id, label: &str, c: [f64; 3], h: [f64; 3], col| SynthBox {
+            id,
+            label: label.into(),
+            center_m: c,
+            half_extents_m: h,
+            yaw_rad: 0.0,
+            color_rgb8: col,
+        };
         boxes.push(structure(1, "floor", [0.0, 0.0, -0.05], [3.0, 2.5, 0.05], [150, 130, 110]));
         boxes.push(structure(2, "wall", [3.05, 0.0, 1.25], [0.05, 2.5, 1.25], [220, 220, 210]));
         boxes.push(structure(3, "wall", [-3.05, 0.0, 1.25], [0.05, 2.5, 1.25], [210, 220, 220]));
@@ -108,7 +115,14 @@ impl SynthScene {
         ];
         for (k, (label, xy, h, yaw, col)) in furniture.iter().take(n_objects.clamp(1, 10)).enumerate() {
             let z = if *label == "tv" { 1.1 } else { h[2] };
-            boxes.push(SynthBox { id: 10 + k as u32, label: label.to_string(), center_m: [xy[0], xy[1], z], half_extents_m: *h, yaw_rad: *yaw, color_rgb8: *col });
+            boxes.push(SynthBox {
+                id: 10 + k as u32,
+                label: label.to_string(),
+                center_m: [xy[0], xy[1], z],
+                half_extents_m: *h,
+                yaw_rad: *yaw,
+                color_rgb8: *col,
+            });
         }
         let mut vocabulary: Vec<String> = boxes.iter().map(|b| b.label.clone()).collect();
         vocabulary.sort();
@@ -132,7 +146,13 @@ impl SynthScene {
 
     /// Renders the RGB-D frame seen from `world_from_camera` (depth = optical z, GT instance ids,
     /// flat colours with a little shading, depth noise of about `depth_noise_m`).
-    pub fn render(&self, intr: &Intrinsics, world_from_camera: &Isometry3<f64>, stamp_ns: i64, depth_noise_m: f64) -> PosedFrame {
+    pub fn render(
+        &self,
+        intr: &Intrinsics,
+        world_from_camera: &Isometry3<f64>,
+        stamp_ns: i64,
+        depth_noise_m: f64,
+    ) -> PosedFrame {
         let (w, h) = (intr.width as usize, intr.height as usize);
         let mut depth_m = vec![0f32; w * h];
         let mut color_rgb8 = vec![0u8; 3 * w * h];

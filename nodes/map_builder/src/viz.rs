@@ -8,7 +8,11 @@ use crate::render::palette;
 
 /// The scene cloud as an XYZRGB PointCloud2 in the map frame.
 pub fn scene_cloud(map: &Map, stamp_ns: i64) -> PointCloud2 {
-    PointCloud2::xyz_rgb(Header::new(stamp_ns, map.header.frame_id.clone()), &map.scene.points_m, &map.scene.colors_rgb8)
+    PointCloud2::xyz_rgb(
+        Header::new(stamp_ns, map.header.frame_id.clone()),
+        &map.scene.points_m,
+        &map.scene.colors_rgb8,
+    )
 }
 
 /// All instance points as one XYZRGB PointCloud2, each instance in its palette colour
@@ -36,8 +40,12 @@ pub fn instance_markers(map: &Map, stamp_ns: i64) -> MarkerArray {
         let [r, g, b] = palette(k).map(|c| c as f32 / 255.0);
         let c = inst.obb.center_m;
         let size = inst.obb.size_m();
-        let pose = Pose { position: Point { x: c[0] as f64, y: c[1] as f64, z: c[2] as f64 }, orientation: Quaternion::from_yaw(inst.obb.yaw_rad as f64) };
-        let base = Marker { header: header.clone(), id: inst.id as i32, action: Marker::ADD, pose, ..Default::default() };
+        let pose = Pose {
+            position: Point { x: c[0] as f64, y: c[1] as f64, z: c[2] as f64 },
+            orientation: Quaternion::from_yaw(inst.obb.yaw_rad as f64),
+        };
+        let base =
+            Marker { header: header.clone(), id: inst.id as i32, action: Marker::ADD, pose, ..Default::default() };
         markers.push(Marker {
             ns: "boxes".into(),
             marker_type: Marker::CUBE,
@@ -60,7 +68,10 @@ pub fn instance_markers(map: &Map, stamp_ns: i64) -> MarkerArray {
         markers.push(Marker {
             ns: "centroids".into(),
             marker_type: Marker::SPHERE,
-            pose: Pose { position: Point { x: m[0] as f64, y: m[1] as f64, z: m[2] as f64 }, orientation: Quaternion::default() },
+            pose: Pose {
+                position: Point { x: m[0] as f64, y: m[1] as f64, z: m[2] as f64 },
+                orientation: Quaternion::default(),
+            },
             scale: Vector3 { x: 0.08, y: 0.08, z: 0.08 },
             color: ColorRGBA { r, g, b, a: 1.0 },
             ..base

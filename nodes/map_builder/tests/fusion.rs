@@ -48,7 +48,13 @@ fn refinement_merges_duplicates_but_not_different_classes() {
     let scene = SynthScene::living_room(3); // sofa, table, chair
     let intr = intr(320, 240);
     // match_threshold 2.0 can never be passed: every detection starts its own instance.
-    let params = FusionParams { match_threshold: 2.0, refine_every_frames: 0, obj_min_detections: 1, obj_min_points: 1, ..Default::default() };
+    let params = FusionParams {
+        match_threshold: 2.0,
+        refine_every_frames: 0,
+        obj_min_detections: 1,
+        obj_min_points: 1,
+        ..Default::default()
+    };
     let mut fusion = Fusion::new(params).unwrap();
     for i in 0..2 {
         let frame = scene.render(&intr, &SynthScene::orbit_pose(0, 8), i, 0.0);
@@ -95,7 +101,8 @@ fn check_accuracy(n_objects: usize, n_views: usize, depth_noise_m: f64) -> Map {
     let truth: Vec<_> = scene.objects().collect();
     let mut matched = Vec::new();
     for inst in &map.instances {
-        let counts: Vec<usize> = truth.iter().map(|b| inst.points_m.iter().filter(|p| b.contains(p, 0.05)).count()).collect();
+        let counts: Vec<usize> =
+            truth.iter().map(|b| inst.points_m.iter().filter(|p| b.contains(p, 0.05)).count()).collect();
         let (best, &n) = counts.iter().enumerate().max_by_key(|(_, n)| **n).unwrap();
         let purity = n as f64 / inst.points_m.len() as f64;
         assert!(purity >= 0.9, "instance {} ({}) is only {:.2} one object: {counts:?}", inst.id, inst.label, purity);
@@ -106,8 +113,13 @@ fn check_accuracy(n_objects: usize, n_views: usize, depth_noise_m: f64) -> Map {
     let n_matched = matched.len();
     matched.dedup();
     assert_eq!(matched.len(), n_matched, "two instances for one object: {matched:?} stats {stats:?}");
-    assert_eq!(map.instances.len(), truth.len(), "instances {:?} vs truth {}; stats {stats:?}",
-        map.instances.iter().map(|i| (&i.label, i.points_m.len(), i.num_detections)).collect::<Vec<_>>(), truth.len());
+    assert_eq!(
+        map.instances.len(),
+        truth.len(),
+        "instances {:?} vs truth {}; stats {stats:?}",
+        map.instances.iter().map(|i| (&i.label, i.points_m.len(), i.num_detections)).collect::<Vec<_>>(),
+        truth.len()
+    );
     map
 }
 
@@ -130,7 +142,13 @@ fn synthetic_room_with_depth_noise_and_all_objects() {
 #[test]
 fn map_from_fusion_survives_a_file_round_trip_and_renders() {
     let scene = SynthScene::living_room(4);
-    let (map, _) = build_map(scene.frames(12, intr(240, 180), 0.0), |f| scene.gt_detections(f, 60), &FusionParams::default(), |_| {}).unwrap();
+    let (map, _) = build_map(
+        scene.frames(12, intr(240, 180), 0.0),
+        |f| scene.gt_detections(f, 60),
+        &FusionParams::default(),
+        |_| {},
+    )
+    .unwrap();
     assert!(!map.instances.is_empty());
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("room.o3dsim");

@@ -28,12 +28,17 @@ fn repo_root() -> PathBuf {
 
 fn workspace_bin(name: &str) -> PathBuf {
     let p = Path::new(env!("CARGO_BIN_EXE_map_builder")).with_file_name(name);
-    assert!(p.is_file(), "{} is missing: build the workspace binaries first (`cargo build --workspace --bins`)", p.display());
+    assert!(
+        p.is_file(),
+        "{} is missing: build the workspace binaries first (`cargo build --workspace --bins`)",
+        p.display()
+    );
     p
 }
 
 fn o3dsim(args: &[&str]) {
-    let out = Command::new(workspace_bin("o3dsim")).current_dir(repo_root()).args(args).output().expect("running o3dsim");
+    let out =
+        Command::new(workspace_bin("o3dsim")).current_dir(repo_root()).args(args).output().expect("running o3dsim");
     assert!(out.status.success(), "o3dsim {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
 }
 
@@ -60,19 +65,38 @@ fn a_late_object_is_unmatched_early_and_reached_once_mapped_without_restarts() {
     let mut chosen = None;
     for seed in [3u64, 5, 7, 11, 13] {
         let scene = dir.path().join(format!("scene{seed}"));
-        o3dsim(&["synth", "--seed", &seed.to_string(), "--frames", &FRAMES.to_string(), "-o", &scene.display().to_string()]);
+        o3dsim(&[
+            "synth",
+            "--seed",
+            &seed.to_string(),
+            "--frames",
+            &FRAMES.to_string(),
+            "-o",
+            &scene.display().to_string(),
+        ]);
         let bag = scene.join("scene.mcap");
         let build = |frames: usize, out: &Path| {
             o3dsim(&[
-                "map", "build", &bag.display().to_string(), "-o", &out.display().to_string(), "--params",
-                &params.display().to_string(), "--perception", &perception.display().to_string(), "--ground-truth",
-                "--max-frames", &frames.to_string(),
+                "map",
+                "build",
+                &bag.display().to_string(),
+                "-o",
+                &out.display().to_string(),
+                "--params",
+                &params.display().to_string(),
+                "--perception",
+                &perception.display().to_string(),
+                "--ground-truth",
+                "--max-frames",
+                &frames.to_string(),
             ]);
             Map::load(out).expect("offline map")
         };
         let full = label_counts(&build(FRAMES, &dir.path().join("full.o3dsim")));
         let early = label_counts(&build(EARLY_FRAMES, &dir.path().join("early.o3dsim")));
-        if let Some((label, _)) = full.iter().find(|(l, n)| **n == 1 && !early.contains_key(*l) && l.chars().all(|c| c.is_ascii_alphabetic())) {
+        if let Some((label, _)) =
+            full.iter().find(|(l, n)| **n == 1 && !early.contains_key(*l) && l.chars().all(|c| c.is_ascii_alphabetic()))
+        {
             chosen = Some((bag, label.clone()));
             break;
         }
@@ -85,7 +109,13 @@ fn a_late_object_is_unmatched_early_and_reached_once_mapped_without_restarts() {
     std::fs::create_dir(&maps_dir).expect("maps dir");
     let p = |k: &str, v: &str| ["-p".to_string(), format!("{k}:={v}")];
     let mut nodes = vec![
-        ChildGuard::spawn(&workspace_bin("map_server"), "map_server", domain, &root, &p("maps_dir", &maps_dir.display().to_string())),
+        ChildGuard::spawn(
+            &workspace_bin("map_server"),
+            "map_server",
+            domain,
+            &root,
+            &p("maps_dir", &maps_dir.display().to_string()),
+        ),
         ChildGuard::spawn(
             &workspace_bin("llm_bridge"),
             "llm_bridge",
@@ -123,14 +153,20 @@ fn a_late_object_is_unmatched_early_and_reached_once_mapped_without_restarts() {
             "rgbd_ingest",
             domain,
             &root,
-            &[vec!["--params-file".to_string(), root.join("params/rgbd_ingest.yaml").display().to_string()], p("iceoryx_service", &service).to_vec()]
-                .concat(),
+            &[
+                vec!["--params-file".to_string(), root.join("params/rgbd_ingest.yaml").display().to_string()],
+                p("iceoryx_service", &service).to_vec(),
+            ]
+            .concat(),
         ),
     ];
 
     let mut ctx = NodeCtx::new("live_map_test", RosArgs::default()).expect("test node");
-    let commands = ctx.publisher::<StringMsg>("/o3dsim/command", o3dsim_kit::qos::reliable()).expect("command publisher");
-    let statuses = ctx.subscription::<CommandStatus>("/o3dsim/command_status", o3dsim_kit::qos::reliable()).expect("status subscription");
+    let commands =
+        ctx.publisher::<StringMsg>("/o3dsim/command", o3dsim_kit::qos::reliable()).expect("command publisher");
+    let statuses = ctx
+        .subscription::<CommandStatus>("/o3dsim/command_status", o3dsim_kit::qos::reliable())
+        .expect("status subscription");
 
     // Before any frame: the bridge has no map, or a map without the object. Give discovery and
     // model loading time, then play the bag slowly in another process while commanding.
@@ -138,7 +174,17 @@ fn a_late_object_is_unmatched_early_and_reached_once_mapped_without_restarts() {
     let mut player = Command::new(workspace_bin("o3dsim"))
         .current_dir(&root)
         .env("ROS_DOMAIN_ID", domain.to_string())
-        .args(["bag", "play", &bag.display().to_string(), "--rate", "0.5", "--delay-s", "2", "--wait-subscribers-s", "30"])
+        .args([
+            "bag",
+            "play",
+            &bag.display().to_string(),
+            "--rate",
+            "0.5",
+            "--delay-s",
+            "2",
+            "--wait-subscribers-s",
+            "30",
+        ])
         .spawn()
         .expect("bag play");
     let mut outcomes: Vec<(u8, String)> = Vec::new();
@@ -151,7 +197,8 @@ fn a_late_object_is_unmatched_early_and_reached_once_mapped_without_restarts() {
             last_sent = Instant::now();
         }
         while let Ok(Some((s, _))) = statuses.take() {
-            if [CommandStatus::FAILED, CommandStatus::SUCCEEDED, CommandStatus::NEEDS_CLARIFICATION].contains(&s.state) {
+            if [CommandStatus::FAILED, CommandStatus::SUCCEEDED, CommandStatus::NEEDS_CLARIFICATION].contains(&s.state)
+            {
                 succeeded |= s.state == CommandStatus::SUCCEEDED;
                 outcomes.push((s.state, s.message.clone()));
             }

@@ -29,7 +29,11 @@ fn repo_root() -> PathBuf {
 /// A workspace binary next to this test's `map_builder` (target/<profile>/NAME).
 fn workspace_bin(name: &str) -> PathBuf {
     let p = Path::new(env!("CARGO_BIN_EXE_map_builder")).with_file_name(name);
-    assert!(p.is_file(), "{} is missing: build the workspace binaries first (`cargo build --workspace --bins`)", p.display());
+    assert!(
+        p.is_file(),
+        "{} is missing: build the workspace binaries first (`cargo build --workspace --bins`)",
+        p.display()
+    );
     p
 }
 
@@ -81,18 +85,31 @@ fn spawn(exe: &Path, name: &'static str, domain: u16, args: &[String]) -> ChildG
 }
 
 fn o3dsim(args: &[&str]) -> String {
-    let out = Command::new(workspace_bin("o3dsim")).current_dir(repo_root()).args(args).output().expect("running o3dsim");
-    assert!(out.status.success(), "o3dsim {args:?} failed:\n{}\n{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    let out =
+        Command::new(workspace_bin("o3dsim")).current_dir(repo_root()).args(args).output().expect("running o3dsim");
+    assert!(
+        out.status.success(),
+        "o3dsim {args:?} failed:\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
 /// Calls `/map_builder/save_map`, resending until answered (the first request may precede
 /// discovery, and the node answers only once its models are loaded).
-fn save_map(client: &ros2_client::Client<Ros<SaveMapRequest>, Ros<SaveMapResponse>>, path: &Path, timeout: Duration, node: &mut ChildGuard) -> SaveMapResponse {
+fn save_map(
+    client: &ros2_client::Client<Ros<SaveMapRequest>, Ros<SaveMapResponse>>,
+    path: &Path,
+    timeout: Duration,
+    node: &mut ChildGuard,
+) -> SaveMapResponse {
     let end = Instant::now() + timeout;
     while Instant::now() < end {
         node.assert_running();
-        let id = client.send_request(Ros(SaveMapRequest { path: path.display().to_string() })).expect("send save_map request");
+        let id = client
+            .send_request(Ros(SaveMapRequest { path: path.display().to_string() }))
+            .expect("send save_map request");
         let sent = Instant::now();
         while sent.elapsed() < Duration::from_secs(1) {
             if let Ok(Some((rid, Ros(resp)))) = client.receive_response() {
@@ -132,7 +149,14 @@ fn assert_same_map(online: &Map, offline: &Map, what: &str) {
     assert_eq!(sorted_labels(online), sorted_labels(offline), "{what}: labels");
     for off in &offline.instances {
         let (on, d) = counterpart(off, online).unwrap_or_else(|| panic!("{what}: no online {}", off.label));
-        assert!(d <= CENTROID_TOL_M, "{what}: {} #{} centroid {:?} vs offline {:?} ({d:.4} m)", off.label, on.id, on.centroid_m, off.centroid_m);
+        assert!(
+            d <= CENTROID_TOL_M,
+            "{what}: {} #{} centroid {:?} vs offline {:?} ({d:.4} m)",
+            off.label,
+            on.id,
+            on.centroid_m,
+            off.centroid_m
+        );
         assert_eq!(on.num_detections, off.num_detections, "{what}: detections of {} #{}", off.label, on.id);
     }
     // The trajectory and the ray-carved free space are built online as offline.
@@ -160,11 +184,23 @@ fn online_map_equals_offline_map_of_the_same_bag() {
     let params = root.join("params/map_builder.yaml");
     let perception = root.join("params/perception.yaml");
     o3dsim(&[
-        "map", "build", &bag.display().to_string(), "-o", &offline_path.display().to_string(),
-        "--params", &params.display().to_string(), "--perception", &perception.display().to_string(), "--ground-truth",
+        "map",
+        "build",
+        &bag.display().to_string(),
+        "-o",
+        &offline_path.display().to_string(),
+        "--params",
+        &params.display().to_string(),
+        "--perception",
+        &perception.display().to_string(),
+        "--ground-truth",
     ]);
     let offline = Map::load(&offline_path).expect("offline map");
-    assert!(offline.instances.len() >= 5, "the synthetic scene should give several instances, got {}", offline.instances.len());
+    assert!(
+        offline.instances.len() >= 5,
+        "the synthetic scene should give several instances, got {}",
+        offline.instances.len()
+    );
     assert_eq!(offline.header.created.frames as usize, FRAMES, "offline frames");
 
     // The map builder first (its models load; frames sent before it subscribes are lost).
@@ -212,9 +248,19 @@ fn online_map_equals_offline_map_of_the_same_bag() {
         &workspace_bin("rgbd_ingest"),
         "rgbd_ingest",
         domain,
-        &["--params-file".into(), root.join("params/rgbd_ingest.yaml").display().to_string(), "-p".into(), format!("iceoryx_service:={service}")],
+        &[
+            "--params-file".into(),
+            root.join("params/rgbd_ingest.yaml").display().to_string(),
+            "-p".into(),
+            format!("iceoryx_service:={service}"),
+        ],
     );
-    let opts = PlayOptions { rate: 1.0, wait_for_subscribers: Duration::from_secs(30), start_delay: Duration::from_millis(1500), ..PlayOptions::default() };
+    let opts = PlayOptions {
+        rate: 1.0,
+        wait_for_subscribers: Duration::from_secs(30),
+        start_delay: Duration::from_millis(1500),
+        ..PlayOptions::default()
+    };
     let stats = play(&mut ctx, &bag, &opts, &o3dsim_kit::node::Shutdown::manual()).expect("bag play");
     assert_eq!(stats.skipped, 0, "{stats:?}");
 
@@ -250,11 +296,15 @@ fn online_map_equals_offline_map_of_the_same_bag() {
     }
     assert_eq!(std::fs::read_to_string(&victim).expect("victim"), "keep");
     assert!(std::fs::symlink_metadata(&link).expect("link").file_type().is_symlink());
-    assert!(!outside.path().join("new.o3dsim").exists() && !dir.path().parent().expect("parent").join("escaped.o3dsim").exists());
+    assert!(
+        !outside.path().join("new.o3dsim").exists()
+            && !dir.path().parent().expect("parent").join("escaped.o3dsim").exists()
+    );
 
     // The ~/save topic (std_msgs/String path).
     let topic_path = dir.path().join("topic.o3dsim");
-    let save_pub = ctx.publisher::<StringMsg>("/map_builder/save", o3dsim_kit::qos::reliable()).expect("save publisher");
+    let save_pub =
+        ctx.publisher::<StringMsg>("/map_builder/save", o3dsim_kit::qos::reliable()).expect("save publisher");
     let end = Instant::now() + Duration::from_secs(20);
     while !topic_path.exists() && Instant::now() < end {
         save_pub.publish(StringMsg { data: topic_path.display().to_string() }).expect("publish save");

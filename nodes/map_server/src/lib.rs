@@ -15,7 +15,9 @@ use goal_planner::{Grid, GridParams, OccupancyLayer, PlanError};
 use o3dsim_msgs::map::{Map, MapFileError, MapInstance};
 use o3dsim_msgs::snapshot::{map_of, snapshot_of_bytes};
 use o3dsim_msgs::MapSnapshot;
-use o3dsim_msgs::{ColorRGBA, Header, InstanceArray, Marker, MarkerArray, OccupancyGrid, Point, PointCloud2, Pose, Quaternion, Vector3};
+use o3dsim_msgs::{
+    ColorRGBA, Header, InstanceArray, Marker, MarkerArray, OccupancyGrid, Point, PointCloud2, Pose, Quaternion, Vector3,
+};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 use tracing::{info, warn};
@@ -121,7 +123,11 @@ impl Default for MapServerParams {
             map_path: String::new(),
             maps_dir: String::new(),
             max_map_bytes: o3dsim_msgs::map::MAX_MAP_FILE_BYTES,
-            frame_id: "map".into(), publish_inflated_grid: false, markers: MarkerParams::default(), grid: GridParams::default() }
+            frame_id: "map".into(),
+            publish_inflated_grid: false,
+            markers: MarkerParams::default(),
+            grid: GridParams::default(),
+        }
     }
 }
 
@@ -191,7 +197,12 @@ fn box_corners(inst: &MapInstance) -> Option<[[f64; 3]; 8]> {
 /// instance a box (ns `instance_boxes`, id = instance id) and a TEXT_VIEW_FACING label
 /// "label #id" (ns `instance_labels`). `highlight` draws one instance thicker with a `>` mark.
 /// Instances with non-finite geometry are skipped (logged).
-pub fn instance_markers(instances: &[MapInstance], header: &Header, params: &MarkerParams, highlight: Option<u32>) -> MarkerArray {
+pub fn instance_markers(
+    instances: &[MapInstance],
+    header: &Header,
+    params: &MarkerParams,
+    highlight: Option<u32>,
+) -> MarkerArray {
     let mut markers = vec![Marker { header: header.clone(), action: Marker::DELETEALL, ..Marker::default() }];
     let mut skipped = 0usize;
     for inst in instances {
@@ -219,7 +230,11 @@ pub fn instance_markers(instances: &[MapInstance], header: &Header, params: &Mar
                 position: Point { x: f64::from(center[0]), y: f64::from(center[1]), z: f64::from(center[2]) },
                 orientation: Quaternion::from_yaw(f64::from(inst.obb.yaw_rad)),
             };
-            bx.scale = Vector3 { x: f64::from(size[0]).max(0.01), y: f64::from(size[1]).max(0.01), z: f64::from(size[2]).max(0.01) };
+            bx.scale = Vector3 {
+                x: f64::from(size[0]).max(0.01),
+                y: f64::from(size[1]).max(0.01),
+                z: f64::from(size[2]).max(0.01),
+            };
         } else {
             bx.marker_type = Marker::LINE_LIST;
             bx.scale = Vector3 { x: params.line_width_m * if hl { 3.0 } else { 1.0 }, y: 0.0, z: 0.0 };
@@ -232,14 +247,20 @@ pub fn instance_markers(instances: &[MapInstance], header: &Header, params: &Mar
                 .collect();
         }
         let top = corners.iter().map(|c| c[2]).fold(f64::NEG_INFINITY, f64::max);
-        let (cx, cy) = (corners[..4].iter().map(|c| c[0]).sum::<f64>() / 4.0, corners[..4].iter().map(|c| c[1]).sum::<f64>() / 4.0);
+        let (cx, cy) = (
+            corners[..4].iter().map(|c| c[0]).sum::<f64>() / 4.0,
+            corners[..4].iter().map(|c| c[1]).sum::<f64>() / 4.0,
+        );
         let label = Marker {
             header: header.clone(),
             ns: "instance_labels".into(),
             id,
             marker_type: Marker::TEXT_VIEW_FACING,
             action: Marker::ADD,
-            pose: Pose { position: Point { x: cx, y: cy, z: top + params.text_offset_m }, orientation: Quaternion::default() },
+            pose: Pose {
+                position: Point { x: cx, y: cy, z: top + params.text_offset_m },
+                orientation: Quaternion::default(),
+            },
             scale: Vector3 { x: 0.0, y: 0.0, z: params.text_height_m },
             color: ColorRGBA { a: 1.0, ..color },
             text: format!("{}{} #{}", if hl { "> " } else { "" }, inst.label, inst.id),
@@ -301,9 +322,17 @@ pub struct ServedMap {
 impl ServedMap {
     /// Builds the grid and messages for `map` (encoded as `bytes`) as `version`, stamped
     /// `stamp_ns`. A grid failure is not fatal: the cloud, markers and instances are still served.
-    pub fn build(path: PathBuf, map: Map, bytes: Vec<u8>, version: u64, params: &MapServerParams, stamp_ns: i64) -> Self {
+    pub fn build(
+        path: PathBuf,
+        map: Map,
+        bytes: Vec<u8>,
+        version: u64,
+        params: &MapServerParams,
+        stamp_ns: i64,
+    ) -> Self {
         let header = Header::new(stamp_ns, params.frame_id.clone());
-        let source = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| path.display().to_string());
+        let source =
+            path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| path.display().to_string());
         let snapshot = snapshot_of_bytes(bytes, map.instances.len(), &params.frame_id, version, &source, stamp_ns);
         let (grid, grid_error) = match build_grid(&map, &params.grid) {
             Ok(g) => (Some(g), None),
@@ -381,7 +410,14 @@ impl MapState {
         let map = Arc::try_unwrap(version.map).unwrap_or_else(|shared| (*shared).clone());
         self.version += 1;
         let source = if update.source.is_empty() { "map_builder" } else { update.source.as_str() };
-        let served = Arc::new(ServedMap::build(PathBuf::from(source), map, update.data.clone(), self.version, &self.params, stamp_ns));
+        let served = Arc::new(ServedMap::build(
+            PathBuf::from(source),
+            map,
+            update.data.clone(),
+            self.version,
+            &self.params,
+            stamp_ns,
+        ));
         info!(version = self.version, instances = served.map.instances.len(), source, "live map update served");
         self.path = None;
         self.current = Some(served.clone());
@@ -413,7 +449,10 @@ impl MapState {
                 success: true,
             },
             Err(e) => {
-                let kept = self.current().map(|c| format!("; still serving '{}'", maps.display_name(&c.path))).unwrap_or_default();
+                let kept = self
+                    .current()
+                    .map(|c| format!("; still serving '{}'", maps.display_name(&c.path)))
+                    .unwrap_or_default();
                 warn!(request = %name, error = %e, "load_map refused{kept}");
                 LoadReply { served: None, success: false, message: format!("{}{kept}", e.reply_reason(&shown)) }
             }
@@ -458,7 +497,11 @@ mod tests {
         }
         scene.points_m.push([f32::NAN, 0.0, 0.0]);
         scene.colors_rgb8.push([0, 0, 0]);
-        Map { instances: vec![inst(3, "chair", [1.0, 1.0, 0.4]), inst(5, "table", [0.5, 1.5, 0.4])], scene, ..Map::default() }
+        Map {
+            instances: vec![inst(3, "chair", [1.0, 1.0, 0.4]), inst(5, "table", [0.5, 1.5, 0.4])],
+            scene,
+            ..Map::default()
+        }
     }
 
     #[test]
@@ -478,7 +521,8 @@ mod tests {
         assert!((label.pose.position.z - 0.9).abs() < 1e-6);
         assert_eq!(a.markers[4].text, "> table #5");
         assert_ne!(a.markers[1].color, a.markers[3].color, "distinct colours");
-        let solid = instance_markers(&m.instances, &h, &MarkerParams { solid_boxes: true, ..MarkerParams::default() }, None);
+        let solid =
+            instance_markers(&m.instances, &h, &MarkerParams { solid_boxes: true, ..MarkerParams::default() }, None);
         assert_eq!(solid.markers[1].marker_type, Marker::CUBE);
         assert!((solid.markers[1].scale.y - 0.6).abs() < 1e-6);
     }
@@ -541,7 +585,9 @@ mod tests {
         let mut state = MapState::new(MapServerParams { max_map_bytes: 1 << 20, ..MapServerParams::default() });
         assert!(state.handle_request(&maps, "room.o3dsim", 1).success);
         let outer_s = outer.path().to_str().unwrap();
-        for bad in [secret.to_str().unwrap(), "../secret.o3dsim", "/dev/zero", "junk.o3dsim", "fifo.o3dsim", "none.o3dsim"] {
+        for bad in
+            [secret.to_str().unwrap(), "../secret.o3dsim", "/dev/zero", "junk.o3dsim", "fifo.o3dsim", "none.o3dsim"]
+        {
             let r = state.handle_request(&maps, bad, 2);
             assert!(!r.success, "{bad}");
             assert!(!r.message.contains("TOP-SECRET") && !r.message.contains("54 4f 50"), "{bad}: {}", r.message);
@@ -586,7 +632,8 @@ mod tests {
 
     #[test]
     fn params_yaml_matches_defaults() {
-        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../params/map_server.yaml")).unwrap();
+        let text =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../params/map_server.yaml")).unwrap();
         assert_eq!(MapServerParams::from_ros_yaml(&text, NODE_NAME).unwrap(), MapServerParams::default());
         // The file's entry is the node's (an entry under another name would be ignored, and this
         // comparison with the defaults would pass without reading anything).

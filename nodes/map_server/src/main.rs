@@ -31,8 +31,6 @@ use o3dsim_msgs::{InstanceArray, MapSnapshot, MarkerArray, OccupancyGrid, PointC
 use ros2_client::{Name, ServiceTypeName};
 use tracing::{error, info, warn};
 
-
-
 /// The four latched publishers of a served map.
 struct MapPublishers {
     /// Scene cloud.
@@ -62,7 +60,10 @@ impl MapPublishers {
         report("map_snapshot", self.snapshot.publish(m.snapshot.clone()).map_err(|e| format!("{e:?}")));
         match &m.grid {
             Some(g) => report("map", self.grid.publish(g.clone()).map_err(|e| format!("{e:?}"))),
-            None => warn!(reason = served.grid_error.as_deref().unwrap_or("?"), "no occupancy grid for this map; grid topic not updated"),
+            None => warn!(
+                reason = served.grid_error.as_deref().unwrap_or("?"),
+                "no occupancy grid for this map; grid topic not updated"
+            ),
         }
         info!(
             path = %served.path.display(),

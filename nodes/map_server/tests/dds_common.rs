@@ -152,7 +152,8 @@ impl TestNode {
     pub fn new(name: &str, domain: u16) -> TestNode {
         o3dsim_kit::testing::require_netns();
         let context = Context::with_options(ContextOptions::new().domain_id(domain)).expect("DDS participant");
-        let mut node = context.new_node(NodeName::new("/", name).expect("node name"), NodeOptions::new()).expect("node");
+        let mut node =
+            context.new_node(NodeName::new("/", name).expect("node name"), NodeOptions::new()).expect("node");
         let spinner = node.spinner().expect("spinner");
         std::thread::spawn(move || {
             let _ = smol::block_on(spinner.spin());
@@ -167,7 +168,11 @@ impl TestNode {
     }
 
     /// A subscription on `topic`.
-    pub fn sub<T: RosMessage + 'static>(&mut self, topic: &str, q: ros2_client::QosProfile) -> ros2_client::Subscription<T> {
+    pub fn sub<T: RosMessage + 'static>(
+        &mut self,
+        topic: &str,
+        q: ros2_client::QosProfile,
+    ) -> ros2_client::Subscription<T> {
         let t = self.topic::<T>(topic, &q);
         self.node.create_subscription::<T>(&t, Some(q)).expect("subscription")
     }

@@ -54,6 +54,7 @@ fn launch_files_start_the_map_server_under_its_name_with_its_parameters() {
         check_launch_file(&repo_root().join(f));
     }
     // The ROS 2 launch file (launch_ros, not parsed here) names the node the same way.
-    let py = std::fs::read_to_string(repo_root().join("nodes/o3dsim/launch/o3dsim.launch.py")).expect("o3dsim.launch.py");
+    let py =
+        std::fs::read_to_string(repo_root().join("nodes/o3dsim/launch/o3dsim.launch.py")).expect("o3dsim.launch.py");
     assert!(py.contains(&format!("node(\"map_server\", name=\"{}\"", map_server::NODE_NAME)), "o3dsim.launch.py");
 }

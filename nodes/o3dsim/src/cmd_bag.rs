@@ -87,7 +87,8 @@ fn parse_static_pose(s: &str) -> Result<[f64; 6], String> {
 }
 
 fn parse_intrinsics(s: &str) -> Result<[f64; 4], String> {
-    let v: Vec<f64> = s.split(',').map(|x| x.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|e| format!("{s:?}: {e}"))?;
+    let v: Vec<f64> =
+        s.split(',').map(|x| x.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|e| format!("{s:?}: {e}"))?;
     match v.as_slice() {
         [fx, fy, cx, cy] if v.iter().all(|x| x.is_finite()) && *fx > 0.0 && *fy > 0.0 => Ok([*fx, *fy, *cx, *cy]),
         _ => Err(format!("{s:?}: expected fx,fy,cx,cy with positive focal lengths")),
@@ -132,8 +133,10 @@ fn run_import(a: ImportArgs) -> anyhow::Result<()> {
     };
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{spinner} importing [{bar:40}] {pos}/{len} frames {per_sec} eta {eta}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        indicatif::ProgressStyle::with_template(
+            "{spinner} importing [{bar:40}] {pos}/{len} frames {per_sec} eta {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let t0 = std::time::Instant::now();
     let summary = import::import(&a.source, &a.output, &opts, &mut |done, total| {
@@ -183,7 +186,10 @@ fn run_info(bag: &std::path::Path, json: bool) -> anyhow::Result<()> {
     println!("Messages:          {}", info.message_count);
     println!("Topic information:");
     for t in &info.topics {
-        println!("  Topic: {} | Type: {} | Count: {} | Rate: {:.2} Hz | Serialization Format: {}", t.name, t.type_name, t.count, t.rate_hz, t.serialization_format);
+        println!(
+            "  Topic: {} | Type: {} | Count: {} | Rate: {:.2} Hz | Serialization Format: {}",
+            t.name, t.type_name, t.count, t.rate_hz, t.serialization_format
+        );
     }
     Ok(())
 }

@@ -46,11 +46,20 @@ pub fn run_build(a: BuildArgs) -> anyhow::Result<()> {
     let cfg = BuildConfig {
         perception_params: a.perception.clone(),
         map_params: Some(a.params.clone()),
-        ground_truth: if a.ground_truth { Some(true) } else if a.detector { Some(false) } else { None },
+        ground_truth: if a.ground_truth {
+            Some(true)
+        } else if a.detector {
+            Some(false)
+        } else {
+            None
+        },
         max_frames: a.max_frames,
     };
     let bar = indicatif::ProgressBar::new_spinner();
-    bar.set_style(indicatif::ProgressStyle::with_template("{spinner} fusing frame {pos} {msg}").unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()));
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} fusing frame {pos} {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
+    );
     let t0 = std::time::Instant::now();
     let (map, stats, times) = pipeline::build_map_from_bag(&a.bag, &cfg, |p| {
         let r = &p.report;
@@ -101,7 +110,16 @@ pub fn run_build(a: BuildArgs) -> anyhow::Result<()> {
     );
     for inst in &map.instances {
         let c = inst.centroid_m;
-        println!("  #{:<3} {:<16} {:>6} points {:>4} detections  at ({:.2}, {:.2}, {:.2})", inst.id, inst.label, inst.points_m.len(), inst.num_detections, c[0], c[1], c[2]);
+        println!(
+            "  #{:<3} {:<16} {:>6} points {:>4} detections  at ({:.2}, {:.2}, {:.2})",
+            inst.id,
+            inst.label,
+            inst.points_m.len(),
+            inst.num_detections,
+            c[0],
+            c[1],
+            c[2]
+        );
     }
     let total: f64 = budget.iter().map(|(_, v)| v).sum();
     let rows: Vec<String> = budget.iter().filter(|(_, v)| *v >= 0.05).map(|(k, v)| format!("{k} {v:.1}")).collect();
@@ -177,7 +195,10 @@ pub fn run_perceive(a: PerceiveArgs) -> anyhow::Result<()> {
         } else {
             println!("frame {i}: {} detections ({:.1} ms)", dets.len(), summary.timings.total_ms);
             for d in &summary.detections {
-                println!("  {:<14} {:.2}  box [{:.0}, {:.0}, {:.0}, {:.0}]  mask {} px", d.label, d.score, d.bbox_px[0], d.bbox_px[1], d.bbox_px[2], d.bbox_px[3], d.mask_px);
+                println!(
+                    "  {:<14} {:.2}  box [{:.0}, {:.0}, {:.0}, {:.0}]  mask {} px",
+                    d.label, d.score, d.bbox_px[0], d.bbox_px[1], d.bbox_px[2], d.bbox_px[3], d.mask_px
+                );
             }
         }
         if let Some(dir) = &a.overlay {

@@ -80,7 +80,8 @@ fn follow(
     goal_sub: &Subscription<PoseStamped>,
     timeout: Duration,
 ) -> anyhow::Result<Option<Outcome>> {
-    publ.publish(StringMsg { data: text.to_string() }).map_err(|e| anyhow::anyhow!("publishing /o3dsim/command: {e:?}"))?;
+    publ.publish(StringMsg { data: text.to_string() })
+        .map_err(|e| anyhow::anyhow!("publishing /o3dsim/command: {e:?}"))?;
     let end = Instant::now() + timeout;
     let mut id: Option<u64> = None;
     let mut goals = Vec::new();
@@ -88,7 +89,13 @@ fn follow(
         let mut idle = true;
         while let Ok(Some((g, _))) = goal_sub.take() {
             idle = false;
-            println!("   /goal_pose  x={:.2} y={:.2} yaw={:.2} rad in {}", g.pose.position.x, g.pose.position.y, yaw_rad(&g), g.header.frame_id);
+            println!(
+                "   /goal_pose  x={:.2} y={:.2} yaw={:.2} rad in {}",
+                g.pose.position.x,
+                g.pose.position.y,
+                yaw_rad(&g),
+                g.header.frame_id
+            );
             goals.push(g);
         }
         while let Ok(Some((s, _))) = status.take() {
@@ -112,7 +119,13 @@ fn follow(
                 let grace = Instant::now() + Duration::from_millis(200);
                 while Instant::now() < grace {
                     while let Ok(Some((g, _))) = goal_sub.take() {
-                        println!("   /goal_pose  x={:.2} y={:.2} yaw={:.2} rad in {}", g.pose.position.x, g.pose.position.y, yaw_rad(&g), g.header.frame_id);
+                        println!(
+                            "   /goal_pose  x={:.2} y={:.2} yaw={:.2} rad in {}",
+                            g.pose.position.x,
+                            g.pose.position.y,
+                            yaw_rad(&g),
+                            g.header.frame_id
+                        );
                         goals.push(g);
                     }
                     std::thread::sleep(Duration::from_millis(5));
@@ -143,7 +156,14 @@ fn draw(map_path: &std::path::Path, goals: &[PoseStamped], png: &std::path::Path
     let red = image::Rgb([220u8, 20, 30]);
     for i in &map.instances {
         let (x, y) = to_px(f64::from(i.centroid_m[0]), f64::from(i.centroid_m[1]));
-        map_builder::render::draw_label(&mut img, x as i32 + 6, y as i32 - 4, &format!("{} #{}", i.label, i.id), image::Rgb([40, 40, 40]), 1);
+        map_builder::render::draw_label(
+            &mut img,
+            x as i32 + 6,
+            y as i32 - 4,
+            &format!("{} #{}", i.label, i.id),
+            image::Rgb([40, 40, 40]),
+            1,
+        );
     }
     for (k, g) in goals.iter().enumerate() {
         let (x, y) = to_px(g.pose.position.x, g.pose.position.y);
@@ -152,7 +172,14 @@ fn draw(map_path: &std::path::Path, goals: &[PoseStamped], png: &std::path::Path
         imageproc::drawing::draw_filled_circle_mut(&mut img, (x as i32, y as i32), radius as i32, red);
         let tip = (x + 3.0 * radius * yaw.cos() as f32, y - 3.0 * radius * yaw.sin() as f32);
         imageproc::drawing::draw_line_segment_mut(&mut img, (x, y), tip, red);
-        map_builder::render::draw_label(&mut img, x as i32 + radius as i32 + 2, y as i32 + 2, &format!("{}", k + 1), red, 2);
+        map_builder::render::draw_label(
+            &mut img,
+            x as i32 + radius as i32 + 2,
+            y as i32 + 2,
+            &format!("{}", k + 1),
+            red,
+            2,
+        );
     }
     crate::out::save_image(&img, png)?;
     Ok(())
@@ -179,7 +206,10 @@ pub fn run(args: CommandArgs) -> anyhow::Result<()> {
         },
     ));
     if !matched {
-        bail!("no subscriber on /o3dsim/command after {:.0} s: is the llm_bridge node running in this ROS_DOMAIN_ID?", args.wait_bridge_s);
+        bail!(
+            "no subscriber on /o3dsim/command after {:.0} s: is the llm_bridge node running in this ROS_DOMAIN_ID?",
+            args.wait_bridge_s
+        );
     }
     // Let the status and goal writers match our readers too.
     std::thread::sleep(Duration::from_millis(500));

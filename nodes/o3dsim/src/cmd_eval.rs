@@ -14,15 +14,18 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use goal_planner::{GoalPlannerNodeParams, Grid};
 use llm_bridge::{
-    AmbiguityPolicy, CancelToken, ExecConfig, NavError, NavGoal, NavOutcome, Navigator, Resolver,
-    RuleParser, SceneObject, StatusEvent, StepContext, Viewer,
+    AmbiguityPolicy, CancelToken, ExecConfig, NavError, NavGoal, NavOutcome, Navigator, Resolver, RuleParser,
+    SceneObject, StatusEvent, StepContext, Viewer,
 };
 use map_builder::{Detection, FusionParams};
 use o3dsim_kit::bag::BagReader;
 use o3dsim_msgs::frame::PosedFrame;
 use o3dsim_msgs::map::Map;
 use o3dsim_msgs::LabelTable;
-use synth::eval::{evaluate_scene, EvalConfig, EvalReport, GoalOutcome, MapInstance, MapSummary, Pipeline, PipelineError, ReferenceAccuracy, SceneInput};
+use synth::eval::{
+    evaluate_scene, EvalConfig, EvalReport, GoalOutcome, MapInstance, MapSummary, Pipeline, PipelineError,
+    ReferenceAccuracy, SceneInput,
+};
 use synth::oracle::OraclePipeline;
 use synth::StartPose;
 
@@ -141,7 +144,14 @@ impl Pipeline for FullPipeline {
                 tracing::warn!(stamp = f.stamp_ns, "frame without instance ids");
                 return Vec::new();
             };
-            match perception::detections_from_instance_ids(ids, f.intrinsics.width, f.intrinsics.height, &labels, self.min_mask_px, None) {
+            match perception::detections_from_instance_ids(
+                ids,
+                f.intrinsics.width,
+                f.intrinsics.height,
+                &labels,
+                self.min_mask_px,
+                None,
+            ) {
                 Ok(mut dets) => {
                     for d in &mut dets {
                         d.text = one_hot(&vocabulary, &d.label);
@@ -156,7 +166,9 @@ impl Pipeline for FullPipeline {
         };
         let (map, stats) = map_builder::try_build_map(frames, perceive, &self.fusion, |_| {})?;
         tracing::info!(instances = map.instances.len(), frames = stats.frames, "map built");
-        let planner = match Grid::from_map(&map, &self.planner.grid).and_then(|g| goal_planner::GoalPlanner::new(g, self.planner.planner.clone())) {
+        let planner = match Grid::from_map(&map, &self.planner.grid)
+            .and_then(|g| goal_planner::GoalPlanner::new(g, self.planner.planner.clone()))
+        {
             Ok(p) => Some(p),
             Err(e) => {
                 tracing::warn!(error = %e, "no occupancy grid from the map; goals fall back to geometry only");
@@ -188,7 +200,11 @@ impl Pipeline for FullPipeline {
         let viewer = Viewer { position: start.position, yaw_rad: start.yaw_rad };
         let parser = RuleParser::default();
         let resolver = Resolver::with_policy(self.policy);
-        let goals = llm_bridge::GridGoals { planner: map.planner.as_ref(), map: &map.map, geometric: llm_bridge::GeometricGoalPlanner::default() };
+        let goals = llm_bridge::GridGoals {
+            planner: map.planner.as_ref(),
+            map: &map.map,
+            geometric: llm_bridge::GeometricGoalPlanner::default(),
+        };
         let mut nav = ArriveAtOnce;
         let mut outcomes: Vec<GoalOutcome> = Vec::new();
         let mut notes: Vec<String> = Vec::new();
@@ -205,7 +221,18 @@ impl Pipeline for FullPipeline {
             _ => {}
         };
         let cfg = ExecConfig { step_timeout_s: 5.0, update_viewer: true };
-        let result = llm_bridge::run_command(text, &parser, &map.objects, &viewer, &resolver, &goals, &mut nav, &CancelToken::new(), &cfg, &mut on_event);
+        let result = llm_bridge::run_command(
+            text,
+            &parser,
+            &map.objects,
+            &viewer,
+            &resolver,
+            &goals,
+            &mut nav,
+            &CancelToken::new(),
+            &cfg,
+            &mut on_event,
+        );
         if let Some(last) = outcomes.last_mut() {
             last.message = notes.join("; ");
         }
@@ -254,7 +281,8 @@ pub fn referit3d(dir: &Path) -> Result<Vec<ReferenceAccuracy>> {
         }
         let cases = llm_bridge::referit::load_cases(&csv).with_context(|| format!("reading {}", csv.display()))?;
         let (_, summary) = llm_bridge::referit::evaluate(&cases, &source, &parser, &resolver);
-        let by_type = summary.groups.iter().map(|(g, (c, t))| (g.clone(), (*t, *c, *c as f64 / (*t).max(1) as f64))).collect();
+        let by_type =
+            summary.groups.iter().map(|(g, (c, t))| (g.clone(), (*t, *c, *c as f64 / (*t).max(1) as f64))).collect();
         out.push(ReferenceAccuracy {
             name: name.trim_end_matches(".csv").to_string(),
             n: summary.overall.1,
@@ -274,12 +302,14 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let mut dirs: Vec<PathBuf> = args.scenes.clone();
     for seed in &args.seeds {
         let dir = args.cache.join(format!("seed_{seed}"));
-        synth::demo::ensure_scene(&dir, *seed, &synth::SynthConfig::default()).with_context(|| format!("generating seed {seed}"))?;
+        synth::demo::ensure_scene(&dir, *seed, &synth::SynthConfig::default())
+            .with_context(|| format!("generating seed {seed}"))?;
         dirs.push(dir);
     }
     if dirs.is_empty() {
         let demo = synth::demo::default_demo_dir();
-        let bag = synth::ensure_demo(&demo).with_context(|| format!("preparing the demo scene in {}", demo.display()))?;
+        let bag =
+            synth::ensure_demo(&demo).with_context(|| format!("preparing the demo scene in {}", demo.display()))?;
         dirs.push(bag.parent().map(Path::to_path_buf).unwrap_or(demo));
     }
     let cfg = EvalConfig { success_radius_m: args.success_radius_m, ..EvalConfig::default() };

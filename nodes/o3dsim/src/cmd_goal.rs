@@ -69,7 +69,9 @@ pub struct GoalArgs {
 pub(crate) fn read_params(given: &Option<PathBuf>, default: &str) -> Result<Option<String>> {
     match given {
         Some(p) => Ok(Some(std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?)),
-        None if Path::new(default).is_file() => Ok(Some(std::fs::read_to_string(default).with_context(|| format!("reading {default}"))?)),
+        None if Path::new(default).is_file() => {
+            Ok(Some(std::fs::read_to_string(default).with_context(|| format!("reading {default}"))?))
+        }
         None => Ok(None),
     }
 }
@@ -86,10 +88,10 @@ fn parse_start(s: &str) -> Result<Pose2D> {
     }
 }
 
-
 fn open_clip(path: &Option<PathBuf>) -> Result<Encoder> {
     let p = path.as_ref().context("no CLIP text tower configured (--clip-text-model or clip_text_model_path)")?;
-    let enc = perception::ClipTextEncoder::open(p, 77, 2).with_context(|| format!("opening CLIP text tower {}", p.display()))?;
+    let enc = perception::ClipTextEncoder::open(p, 77, 2)
+        .with_context(|| format!("opening CLIP text tower {}", p.display()))?;
     Ok(Encoder(Box::new(enc)))
 }
 
@@ -110,7 +112,13 @@ fn open_text(map: &Map, clip: &Option<PathBuf>, minilm: &Option<PathBuf>) -> Res
 }
 
 /// Picks the space and encoder; in `auto`, falls back to the lexical label match with a warning.
-fn choose(map: &Map, requested: Option<EmbeddingSpace>, clip: &Option<PathBuf>, minilm: &Option<PathBuf>, warnings: &mut Vec<String>) -> Result<(EmbeddingSpace, Option<Encoder>)> {
+fn choose(
+    map: &Map,
+    requested: Option<EmbeddingSpace>,
+    clip: &Option<PathBuf>,
+    minilm: &Option<PathBuf>,
+    warnings: &mut Vec<String>,
+) -> Result<(EmbeddingSpace, Option<Encoder>)> {
     let has_clip = clip_query::map_has_space(map, EmbeddingSpace::Clip);
     let has_text = clip_query::map_has_space(map, EmbeddingSpace::Text);
     match requested {
@@ -136,7 +144,13 @@ fn choose(map: &Map, requested: Option<EmbeddingSpace>, clip: &Option<PathBuf>, 
     }
 }
 
-fn run_query(phrase: &str, map: &Map, space: EmbeddingSpace, enc: &Option<Encoder>, params: &clip_query::QueryParams) -> Result<QueryOutcome> {
+fn run_query(
+    phrase: &str,
+    map: &Map,
+    space: EmbeddingSpace,
+    enc: &Option<Encoder>,
+    params: &clip_query::QueryParams,
+) -> Result<QueryOutcome> {
     let cands = clip_query::candidates(map, space);
     Ok(match enc {
         Some(e) => clip_query::query(phrase, space, e, &cands, params)?,
@@ -152,7 +166,10 @@ pub(crate) fn instance_marks(map: &Map) -> Vec<RenderMark> {
         .iter()
         .map(|i| {
             let c = map_server::instance_color(i.id, 1.0);
-            RenderMark { xy_m: [f64::from(i.centroid_m[0]), f64::from(i.centroid_m[1])], rgb: [c.r, c.g, c.b].map(|v| (v * 255.0) as u8) }
+            RenderMark {
+                xy_m: [f64::from(i.centroid_m[0]), f64::from(i.centroid_m[1])],
+                rgb: [c.r, c.g, c.b].map(|v| (v * 255.0) as u8),
+            }
         })
         .collect()
 }
@@ -171,8 +188,14 @@ pub fn run(args: GoalArgs) -> Result<()> {
     if let Some(s) = &args.space {
         qp.embedding_space = s.clone();
     }
-    let clip_path = args.clip_text_model.clone().or_else(|| (!qp.clip_text_model_path.is_empty()).then(|| PathBuf::from(&qp.clip_text_model_path)));
-    let minilm_dir = args.minilm_dir.clone().or_else(|| (!qp.minilm_model_dir.is_empty()).then(|| PathBuf::from(&qp.minilm_model_dir)));
+    let clip_path = args
+        .clip_text_model
+        .clone()
+        .or_else(|| (!qp.clip_text_model_path.is_empty()).then(|| PathBuf::from(&qp.clip_text_model_path)));
+    let minilm_dir = args
+        .minilm_dir
+        .clone()
+        .or_else(|| (!qp.minilm_model_dir.is_empty()).then(|| PathBuf::from(&qp.minilm_model_dir)));
     let mut warnings = Vec::new();
     let (space, encoder) = choose(&map, qp.space()?, &clip_path, &minilm_dir, &mut warnings)?;
     if let Some(t) = args.threshold {
@@ -187,7 +210,8 @@ pub fn run(args: GoalArgs) -> Result<()> {
     if kind == TargetKind::GoBetween {
         phrases.push(args.and_phrase.as_deref().context("go_between needs --and \"<second object>\"")?);
     }
-    let outcomes: Vec<QueryOutcome> = phrases.iter().map(|p| run_query(p, &map, space, &encoder, &qp.query)).collect::<Result<_>>()?;
+    let outcomes: Vec<QueryOutcome> =
+        phrases.iter().map(|p| run_query(p, &map, space, &encoder, &qp.query)).collect::<Result<_>>()?;
 
     let grid = Grid::from_map(&map, &gp.grid).context("building the occupancy grid")?;
     if let Some(y) = &args.export_grid {
@@ -271,7 +295,8 @@ pub fn run(args: GoalArgs) -> Result<()> {
         }
         for o in &outcomes {
             println!("query: {}", o.message);
-            let top: Vec<String> = o.ranked.iter().take(5).map(|r| format!("{} #{} {:.3}", r.label, r.id, r.score)).collect();
+            let top: Vec<String> =
+                o.ranked.iter().take(5).map(|r| format!("{} #{} {:.3}", r.label, r.id, r.score)).collect();
             println!("  ranked ({} space, threshold {:.3}): {}", o.space, o.threshold, top.join(", "));
         }
         println!("start: x={:.2} y={:.2} yaw={:.2} rad ({start_source})", start.x_m, start.y_m, start.yaw_rad);
@@ -292,7 +317,11 @@ pub fn run(args: GoalArgs) -> Result<()> {
                 p.goal.yaw_rad.to_degrees(),
                 p.goal_to_footprint_m
             );
-            println!("path: {:.2} m along {} cells (8-connected, sqrt(2) per diagonal step)", p.path_length_m, p.path_cells.len());
+            println!(
+                "path: {:.2} m along {} cells (8-connected, sqrt(2) per diagonal step)",
+                p.path_length_m,
+                p.path_cells.len()
+            );
             for w in &p.warnings {
                 println!("warning: {w}");
             }

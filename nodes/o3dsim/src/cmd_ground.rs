@@ -62,15 +62,11 @@ pub fn run(args: GroundArgs) -> Result<()> {
     };
     let source = if scene_path.is_dir() {
         if args.csv.is_none() {
-            bail!(
-                "{} is a folder: a single --utterance needs one scene file",
-                scene_path.display()
-            );
+            bail!("{} is a folder: a single --utterance needs one scene file", scene_path.display());
         }
         SceneSource::Dir(scene_path.clone())
     } else {
-        let scene = load_scene(&scene_path)
-            .with_context(|| format!("loading scene {}", scene_path.display()))?;
+        let scene = load_scene(&scene_path).with_context(|| format!("loading scene {}", scene_path.display()))?;
         SceneSource::Single(scene)
     };
     let cases: Vec<GroundingCase> = match (&args.utterance, &args.csv) {
@@ -81,9 +77,7 @@ pub fn run(args: GroundArgs) -> Result<()> {
             utterance: u.clone(),
             groups: Vec::new(),
         }],
-        (None, Some(csv)) => {
-            load_cases(csv).with_context(|| format!("reading {}", csv.display()))?
-        }
+        (None, Some(csv)) => load_cases(csv).with_context(|| format!("reading {}", csv.display()))?,
         (None, None) => bail!("give --utterance TEXT or --csv FILE"),
     };
     let (results, summary) = evaluate(&cases, &source, &parser, &resolver);
@@ -108,10 +102,7 @@ pub fn run(args: GroundArgs) -> Result<()> {
                 .iter()
                 .map(|(g, (c, t))| {
                     let acc = *c as f64 / (*t).max(1) as f64;
-                    (
-                        g.clone(),
-                        serde_json::json!({"correct": c, "total": t, "accuracy": acc}),
-                    )
+                    (g.clone(), serde_json::json!({"correct": c, "total": t, "accuracy": acc}))
                 })
                 .collect();
             println!(
@@ -124,12 +115,7 @@ pub fn run(args: GroundArgs) -> Result<()> {
                 }})
             );
         } else {
-            eprintln!(
-                "selection accuracy {:.3} ({}/{})",
-                summary.accuracy(),
-                summary.overall.0,
-                summary.overall.1
-            );
+            eprintln!("selection accuracy {:.3} ({}/{})", summary.accuracy(), summary.overall.0, summary.overall.1);
             for (g, (c, t)) in &summary.groups {
                 eprintln!("  {g:<14} {:.3} ({c}/{t})", *c as f64 / (*t).max(1) as f64);
             }

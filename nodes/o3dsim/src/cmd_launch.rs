@@ -25,10 +25,7 @@ pub struct LaunchArgs {
 fn print_reports(reports: &[NodeReport]) {
     for r in reports {
         let abandoned = if r.abandoned { ", abandoned" } else { "" };
-        println!(
-            "[launch] {}: started {} time(s), exits {:?}{abandoned}",
-            r.name, r.starts, r.exits
-        );
+        println!("[launch] {}: started {} time(s), exits {:?}{abandoned}", r.name, r.starts, r.exits);
     }
 }
 
@@ -43,20 +40,16 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<()> {
     let _lock = LaunchLock::acquire(&args.file)?;
     let stop = Arc::new(AtomicBool::new(false));
     let s = stop.clone();
-    ctrlc::set_handler(move || s.store(true, Ordering::SeqCst))
-        .context("installing the Ctrl-C handler")?;
+    ctrlc::set_handler(move || s.store(true, Ordering::SeqCst)).context("installing the Ctrl-C handler")?;
     if args.duration_s > 0.0 {
         let s = stop.clone();
-        let d = std::time::Duration::try_from_secs_f64(args.duration_s)
-            .unwrap_or(std::time::Duration::MAX);
+        let d = std::time::Duration::try_from_secs_f64(args.duration_s).unwrap_or(std::time::Duration::MAX);
         std::thread::spawn(move || {
             std::thread::sleep(d);
             s.store(true, Ordering::SeqCst);
         });
     }
-    let beside = std::env::current_exe()
-        .ok()
-        .and_then(|p| p.parent().map(|d| d.to_owned()));
+    let beside = std::env::current_exe().ok().and_then(|p| p.parent().map(|d| d.to_owned()));
     let width = lf.nodes.iter().map(|n| n.name.len()).max().unwrap_or(8);
     let log = Arc::new(move |node: &str, line: &str| println!("[{node:>width$}] {line}"));
     // On this (the main) thread: each node's parent-death signal is tied to the thread that
@@ -66,22 +59,9 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<()> {
             print_reports(&reports);
             Ok(())
         }
-        Err(LaunchError::Exhausted {
-            node,
-            exits,
-            max_restarts,
-            last,
-            reports,
-        }) => {
+        Err(LaunchError::Exhausted { node, exits, max_restarts, last, reports }) => {
             print_reports(&reports);
-            Err(LaunchError::Exhausted {
-                node,
-                exits,
-                max_restarts,
-                last,
-                reports: Vec::new(),
-            }
-            .into())
+            Err(LaunchError::Exhausted { node, exits, max_restarts, last, reports: Vec::new() }.into())
         }
         Err(e) => Err(e.into()),
     }

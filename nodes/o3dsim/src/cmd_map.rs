@@ -71,7 +71,9 @@ pub fn run(cmd: MapCmd) -> anyhow::Result<()> {
         MapCmd::Info { map, json } => info(&map, json),
         MapCmd::Render { map, output, px_per_m, planner_params } => render(&map, &output, px_per_m, &planner_params),
         MapCmd::Export { map, output } => export(&map, &output),
-        MapCmd::Synth { output, frames, objects, width, params } => synth(&output, frames, objects, width, params.as_deref()),
+        MapCmd::Synth { output, frames, objects, width, params } => {
+            synth(&output, frames, objects, width, params.as_deref())
+        }
     }
 }
 
@@ -130,19 +132,42 @@ fn info(path: &Path, json: bool) -> anyhow::Result<()> {
     }
     let h = &map.header;
     println!("{}: o3dsim map format {}.{}", path.display(), h.format_major, h.format_minor);
-    println!("  frame {} (up {}), voxel {} m, scene cloud {} points at {} m", h.frame_id, h.up_axis, h.voxel_size_m, map.scene.points_m.len(), map.scene.voxel_size_m);
-    println!("  created by {} at unix {} from {:?}: {} frames, {} detections", h.created.tool, h.created.created_unix_s, h.created.source, h.created.frames, h.created.detections);
+    println!(
+        "  frame {} (up {}), voxel {} m, scene cloud {} points at {} m",
+        h.frame_id,
+        h.up_axis,
+        h.voxel_size_m,
+        map.scene.points_m.len(),
+        map.scene.voxel_size_m
+    );
+    println!(
+        "  created by {} at unix {} from {:?}: {} frames, {} detections",
+        h.created.tool, h.created.created_unix_s, h.created.source, h.created.frames, h.created.detections
+    );
     for m in &h.models {
         println!("  model {:<9} {} sha256 {}", m.role, m.name, m.sha256.as_deref().unwrap_or("-"));
     }
     println!("  {} instances; embedding spaces {:?}", map.instances.len(), map.embedding_spaces());
-    println!("  {:>4}  {:<16} {:>5} {:>7} {:>5}  {:>24}  {:>18}", "id", "label", "conf", "points", "dets", "centroid m", "obb size m");
+    println!(
+        "  {:>4}  {:<16} {:>5} {:>7} {:>5}  {:>24}  {:>18}",
+        "id", "label", "conf", "points", "dets", "centroid m", "obb size m"
+    );
     for i in &map.instances {
         let c = i.centroid_m;
         let s = i.obb.size_m();
         println!(
             "  {:>4}  {:<16} {:>5.2} {:>7} {:>5}  {:>7.2} {:>7.2} {:>7.2}  {:>5.2} {:>5.2} {:>5.2}",
-            i.id, i.label, i.label_confidence(), i.points_m.len(), i.num_detections, c[0], c[1], c[2], s[0], s[1], s[2]
+            i.id,
+            i.label,
+            i.label_confidence(),
+            i.points_m.len(),
+            i.num_detections,
+            c[0],
+            c[1],
+            c[2],
+            s[0],
+            s[1],
+            s[2]
         );
     }
     Ok(())
@@ -199,7 +224,11 @@ fn export(path: &Path, output: &Path) -> anyhow::Result<()> {
     bag.write("/o3dsim/instance_markers", log_ns, &map_builder::viz::instance_markers(&map, stamp_ns))?;
     bag.write("/o3dsim/instances", log_ns, &map.to_ros_instances(stamp_ns))?;
     bag.finish()?;
-    println!("wrote {}: /o3dsim/scene_cloud, /o3dsim/instance_cloud, /o3dsim/instance_markers, /o3dsim/instances (frame {})", output.display(), map.header.frame_id);
+    println!(
+        "wrote {}: /o3dsim/scene_cloud, /o3dsim/instance_cloud, /o3dsim/instance_markers, /o3dsim/instances (frame {})",
+        output.display(),
+        map.header.frame_id
+    );
     Ok(())
 }
 
@@ -212,9 +241,14 @@ fn synth(output: &Path, frames: usize, objects: usize, width: u32, params: Optio
     let f = 0.82 * width as f64;
     let intr = Intrinsics { width, height, fx: f, fy: f, cx: width as f64 / 2.0, cy: height as f64 / 2.0 };
     let scene = SynthScene::living_room(objects);
-    let (mut map, stats) = map_builder::build_map(scene.frames(frames, intr, 0.003), |fr| scene.gt_detections(fr, 100), &params, |p| {
-        tracing::info!(frame = p.report.frame_index, instances = p.report.instances, "fused");
-    })?;
+    let (mut map, stats) = map_builder::build_map(
+        scene.frames(frames, intr, 0.003),
+        |fr| scene.gt_detections(fr, 100),
+        &params,
+        |p| {
+            tracing::info!(frame = p.report.frame_index, instances = p.report.instances, "fused");
+        },
+    )?;
     map.header.created.source = format!("synthetic living room, {} objects, {frames} views", scene.objects().count());
     map.header.models = vec![ModelInfo { role: "text".into(), name: "one-hot-labels".into(), sha256: None }];
     map_builder::stamp_embedding_models(&mut map);

@@ -50,7 +50,8 @@ pub fn run(args: PlayArgs) -> anyhow::Result<()> {
         start_delay: Duration::from_secs_f64(args.delay_s.max(0.0)),
     };
     let shutdown = ctx.shutdown().clone();
-    let stats = play(&mut ctx, &args.bag, &opts, &shutdown).with_context(|| format!("playing {}", args.bag.display()))?;
+    let stats =
+        play(&mut ctx, &args.bag, &opts, &shutdown).with_context(|| format!("playing {}", args.bag.display()))?;
     println!(
         "played {}: {} messages published, {} skipped, {} passes, {} clock messages",
         args.bag.display(),

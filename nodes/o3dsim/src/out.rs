@@ -12,7 +12,8 @@ where
 {
     let format = image::ImageFormat::from_path(path).unwrap_or(image::ImageFormat::Png);
     let mut bytes = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut bytes), format).with_context(|| format!("encoding {}", path.display()))?;
+    img.write_to(&mut std::io::Cursor::new(&mut bytes), format)
+        .with_context(|| format!("encoding {}", path.display()))?;
     o3dsim_msgs::files::write_atomic(path, &[], &bytes).with_context(|| format!("writing {}", path.display()))
 }
 

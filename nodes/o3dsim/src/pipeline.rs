@@ -10,7 +10,7 @@ use map_builder::{FusionParams, FusionStats, Progress};
 use o3dsim_kit::bag::BagReader;
 use o3dsim_msgs::map::Map;
 use o3dsim_msgs::LabelTable;
-use perception::{DetectorKind, PerceptionParams, Perceiver};
+use perception::{DetectorKind, Perceiver, PerceptionParams};
 use rgbd_ingest::SyncConfig;
 
 /// Where the parameters live unless given: `<repo>/params/`, found from the working directory.
@@ -33,7 +33,12 @@ pub struct BuildConfig {
 
 impl Default for BuildConfig {
     fn default() -> Self {
-        Self { perception_params: default_params_dir().join("perception.yaml"), map_params: None, ground_truth: None, max_frames: None }
+        Self {
+            perception_params: default_params_dir().join("perception.yaml"),
+            map_params: None,
+            ground_truth: None,
+            max_frames: None,
+        }
     }
 }
 
@@ -84,7 +89,11 @@ impl StageTimes {
             ("clip image", p.clip_image_ms),
             ("dinov2", p.dinov2_ms),
             ("text", p.text_ms),
-            ("perception other", (p.total_ms - p.tagger_ms - p.detector_ms - p.segmenter_ms - p.clip_image_ms - p.dinov2_ms - p.text_ms).max(0.0)),
+            (
+                "perception other",
+                (p.total_ms - p.tagger_ms - p.detector_ms - p.segmenter_ms - p.clip_image_ms - p.dinov2_ms - p.text_ms)
+                    .max(0.0),
+            ),
             ("fusion", self.fusion_ms),
             ("setup + other", (self.wall_ms - self.read_decode_ms - p.total_ms - self.fusion_ms).max(0.0)),
         ];
@@ -110,7 +119,11 @@ impl<I: Iterator> Iterator for Timed<'_, I> {
 
 /// Builds a map from a bag; `progress` is called after each fused frame. Also says where the
 /// time went ([`StageTimes`]).
-pub fn build_map_from_bag(bag_path: &Path, cfg: &BuildConfig, mut progress: impl FnMut(&Progress)) -> anyhow::Result<(Map, FusionStats, StageTimes)> {
+pub fn build_map_from_bag(
+    bag_path: &Path,
+    cfg: &BuildConfig,
+    mut progress: impl FnMut(&Progress),
+) -> anyhow::Result<(Map, FusionStats, StageTimes)> {
     let wall = std::time::Instant::now();
     let bag = BagReader::open(bag_path)?;
     let labels = label_table(&bag)?;
@@ -157,22 +170,35 @@ pub fn build_map_from_bag(bag_path: &Path, cfg: &BuildConfig, mut progress: impl
             Vec::new()
         })
     };
-    let (mut map, stats) = map_builder::try_build_map(frames, perceive, &params, |p| progress(p)).with_context(|| format!("building a map from {}", bag_path.display()))?;
+    let (mut map, stats) = map_builder::try_build_map(frames, perceive, &params, |p| progress(p))
+        .with_context(|| format!("building a map from {}", bag_path.display()))?;
     if stats.frames == 0 {
         // An empty map with exit 0 would look like success: say what the bag lacks.
-        let topics: Vec<String> = bag.info().map(|i| i.topics.into_iter().map(|t| t.name).collect()).unwrap_or_default();
-        anyhow::bail!("{}: nothing to fuse: {}", bag_path.display(), rgbd_ingest::bag::no_frames_reason(frame_iter.stats(), &sync, &topics));
+        let topics: Vec<String> =
+            bag.info().map(|i| i.topics.into_iter().map(|t| t.name).collect()).unwrap_or_default();
+        anyhow::bail!(
+            "{}: nothing to fuse: {}",
+            bag_path.display(),
+            rgbd_ingest::bag::no_frames_reason(frame_iter.stats(), &sync, &topics)
+        );
     }
     map.header.created.source = bag_path.display().to_string();
     map.header.created.tool = concat!("o3dsim ", env!("CARGO_PKG_VERSION")).into();
     let pp = perceiver.params();
     if !ground_truth {
         if let Some(p) = pp.resolve(&pp.centernet.model_path) {
-            map.header.models.push(map_builder::model_info_from_file("detector", "centernet_mobilenetv3_coco80", &p).with_context(|| format!("hashing {}", p.display()))?);
+            map.header.models.push(
+                map_builder::model_info_from_file("detector", "centernet_mobilenetv3_coco80", &p)
+                    .with_context(|| format!("hashing {}", p.display()))?,
+            );
         }
     }
     if let Some(enc) = perceiver.text_encoder() {
-        map.header.models.push(o3dsim_msgs::map::ModelInfo { role: "text".into(), name: enc.space().to_string(), sha256: None });
+        map.header.models.push(o3dsim_msgs::map::ModelInfo {
+            role: "text".into(),
+            name: enc.space().to_string(),
+            sha256: None,
+        });
     }
     map_builder::stamp_embedding_models(&mut map);
     if failures > 0 {

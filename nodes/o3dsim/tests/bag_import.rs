@@ -26,8 +26,11 @@ fn livingroom1_imports_and_independent_readers_agree() {
     let out = o3dsim_ok(&["bag", "import", src.to_str().unwrap(), "-o", bag.to_str().unwrap()]);
     assert!(out.contains("211 frames"), "{out}");
 
-    let info: serde_json::Value = serde_json::from_str(&o3dsim_ok(&["bag", "info", bag.to_str().unwrap(), "--json"])).unwrap();
-    let count = |topic: &str| info["topics"].as_array().unwrap().iter().find(|t| t["name"] == topic).map(|t| t["count"].as_u64().unwrap());
+    let info: serde_json::Value =
+        serde_json::from_str(&o3dsim_ok(&["bag", "info", bag.to_str().unwrap(), "--json"])).unwrap();
+    let count = |topic: &str| {
+        info["topics"].as_array().unwrap().iter().find(|t| t["name"] == topic).map(|t| t["count"].as_u64().unwrap())
+    };
     assert_eq!(count("/rgb/image_raw/compressed"), Some(211));
     assert_eq!(count("/depth_to_rgb/image_raw"), Some(211));
     assert_eq!(count("/rgb/camera_info"), Some(211));
@@ -36,7 +39,15 @@ fn livingroom1_imports_and_independent_readers_agree() {
 
     let report = python(
         "check_bag.py",
-        &[bag.to_str().unwrap(), "--count", "/rgb/image_raw/compressed=211", "--count", "/depth_to_rgb/image_raw=211", "--depth-png-dir", src.join("depth").to_str().unwrap()],
+        &[
+            bag.to_str().unwrap(),
+            "--count",
+            "/rgb/image_raw/compressed=211",
+            "--count",
+            "/depth_to_rgb/image_raw=211",
+            "--depth-png-dir",
+            src.join("depth").to_str().unwrap(),
+        ],
     );
     let report: serde_json::Value = serde_json::from_str(report.trim()).unwrap();
     assert_eq!(report["depth_frames_compared"], 211);
@@ -50,7 +61,10 @@ fn livingroom1_imports_and_independent_readers_agree() {
     assert_eq!((t0.header.frame_id.as_str(), t0.child_frame_id.as_str()), ("map", "rgb_camera_link"));
     let pose = o3dsim_kit::import::isometry_from_msg(&t0.transform);
     assert!((pose.translation.vector.z - 0.5730).abs() < 1e-3, "{pose}");
-    assert!((pose.translation.vector.x + 0.3106).abs() < 1e-3 && (pose.translation.vector.y + 2.1265).abs() < 1e-3, "{pose}");
+    assert!(
+        (pose.translation.vector.x + 0.3106).abs() < 1e-3 && (pose.translation.vector.y + 2.1265).abs() < 1e-3,
+        "{pose}"
+    );
     let down = pose.rotation * nalgebra::Vector3::y();
     assert!(down.z < -0.99, "camera y axis should point down, got {down}");
     // Frames 1..4 agree with the ground truth to about a millimetre (the README's claim).
@@ -78,11 +92,15 @@ fn tum_folder_pairs_by_stamp_and_scales_depth() {
     let mut gt_txt = String::from("# ground truth trajectory\n# timestamp tx ty tz qx qy qz qw\n");
     for i in 0..4u32 {
         let t = 1305031102.0 + i as f64 * 0.1;
-        image::RgbImage::from_pixel(w, h, image::Rgb([i as u8 * 10, 20, 30])).save(tum.join(format!("rgb/{i}.png"))).unwrap();
+        image::RgbImage::from_pixel(w, h, image::Rgb([i as u8 * 10, 20, 30]))
+            .save(tum.join(format!("rgb/{i}.png")))
+            .unwrap();
         rgb_txt += &format!("{t:.6} rgb/{i}.png\n");
         // Frame 3 has no depth within 0.02 s: it must be skipped.
         if i != 3 {
-            image::ImageBuffer::<image::Luma<u16>, _>::from_pixel(w, h, image::Luma([5000 * (i as u16 + 1)])).save(tum.join(format!("depth/{i}.png"))).unwrap();
+            image::ImageBuffer::<image::Luma<u16>, _>::from_pixel(w, h, image::Luma([5000 * (i as u16 + 1)]))
+                .save(tum.join(format!("depth/{i}.png")))
+                .unwrap();
             depth_txt += &format!("{:.6} depth/{i}.png\n", t + 0.011);
         }
         gt_txt += &format!("{:.4} {} 0.5 1.5 0 0 0 1\n", t - 0.003, i as f64 * 0.25);
@@ -109,7 +127,8 @@ fn tum_folder_pairs_by_stamp_and_scales_depth() {
 #[test]
 fn azure_kinect_mkv_gives_a_pair_with_the_calibration() {
     let mkv = shared_data("azure_kinect/recording.mkv");
-    let cal: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(shared_data("azure_kinect/calibration.json")).unwrap()).unwrap();
+    let cal: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(shared_data("azure_kinect/calibration.json")).unwrap()).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let bag = dir.path().join("k4a.mcap");
     o3dsim_ok(&["bag", "import", mkv.to_str().unwrap(), "-o", bag.to_str().unwrap()]);
@@ -128,7 +147,8 @@ fn azure_kinect_mkv_gives_a_pair_with_the_calibration() {
     // the 4096-wide sensor and crops the 4:3 image to 16:9; pixel-centre convention (-0.5).
     let cams = cal["CalibrationInformation"]["Cameras"].as_array().unwrap();
     let pv = cams.iter().find(|c| c["Location"] == "CALIBRATION_CameraLocationPV0").unwrap();
-    let p: Vec<f64> = pv["Intrinsics"]["ModelParameters"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    let p: Vec<f64> =
+        pv["Intrinsics"]["ModelParameters"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
     let (sw, sh) = (1280.0, 1280.0 * 3072.0 / 4096.0);
     let want = [p[2] * sw, p[3] * sh, p[0] * sw - 0.5, p[1] * sh - 0.5 - (sh - 720.0) / 2.0];
     let info = &reader.read_topic::<CameraInfo>("/rgb/camera_info").unwrap()[0].1;
@@ -153,7 +173,12 @@ fn azure_kinect_mkv_gives_a_pair_with_the_calibration() {
 }
 
 fn assert_no_output(dir: &Path) {
-    let left: Vec<_> = std::fs::read_dir(dir).unwrap().filter_map(|e| e.ok()).map(|e| e.file_name()).filter(|n| n.to_string_lossy().contains("mcap") || n.to_string_lossy().contains(".part")).collect();
+    let left: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name())
+        .filter(|n| n.to_string_lossy().contains("mcap") || n.to_string_lossy().contains(".part"))
+        .collect();
     assert!(left.is_empty(), "partial output left behind: {left:?}");
 }
 

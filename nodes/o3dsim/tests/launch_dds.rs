@@ -51,11 +51,20 @@ fn launched_nodes_answer_commands_over_dds() {
             .expect("o3dsim launch"),
     );
     let stdout = launcher.0.stdout.take().expect("launcher stdout");
-    let lines = std::thread::spawn(move || BufReader::new(stdout).lines().map_while(Result::ok).collect::<Vec<String>>());
+    let lines =
+        std::thread::spawn(move || BufReader::new(stdout).lines().map_while(Result::ok).collect::<Vec<String>>());
 
     let png = dir.path().join("goals.png");
     let out = Command::new(env!("CARGO_BIN_EXE_o3dsim"))
-        .args(["command", "--map", map.to_str().expect("path"), "--png", png.to_str().expect("path"), "--wait-bridge-s", "60"])
+        .args([
+            "command",
+            "--map",
+            map.to_str().expect("path"),
+            "--png",
+            png.to_str().expect("path"),
+            "--wait-bridge-s",
+            "60",
+        ])
         .args(["go to the sofa", "stop between the bed and the tv", "go to the unicorn", "go to the chair"])
         .env("ROS_DOMAIN_ID", &domain)
         .output()
@@ -66,10 +75,28 @@ fn launched_nodes_answer_commands_over_dds() {
     // One block per command, in order.
     let blocks: Vec<&str> = report.split("command: ").skip(1).collect();
     assert_eq!(blocks.len(), 4, "{report}");
-    assert!(blocks[0].contains("sofa #") && blocks[0].contains("=> SUCCEEDED (1 goal(s) on /goal_pose)"), "{}", blocks[0]);
-    assert!(blocks[1].contains("GoBetween bed #") && blocks[1].contains("tv #") && blocks[1].contains("=> SUCCEEDED (1 goal(s)"), "{}", blocks[1]);
-    assert!(blocks[2].contains("no instance matches 'unicorn'") && blocks[2].contains("=> FAILED (0 goal(s)"), "{}", blocks[2]);
-    assert!(blocks[3].contains("which chair? candidates") && blocks[3].contains("=> NEEDS_CLARIFICATION (0 goal(s)"), "{}", blocks[3]);
+    assert!(
+        blocks[0].contains("sofa #") && blocks[0].contains("=> SUCCEEDED (1 goal(s) on /goal_pose)"),
+        "{}",
+        blocks[0]
+    );
+    assert!(
+        blocks[1].contains("GoBetween bed #")
+            && blocks[1].contains("tv #")
+            && blocks[1].contains("=> SUCCEEDED (1 goal(s)"),
+        "{}",
+        blocks[1]
+    );
+    assert!(
+        blocks[2].contains("no instance matches 'unicorn'") && blocks[2].contains("=> FAILED (0 goal(s)"),
+        "{}",
+        blocks[2]
+    );
+    assert!(
+        blocks[3].contains("which chair? candidates") && blocks[3].contains("=> NEEDS_CLARIFICATION (0 goal(s)"),
+        "{}",
+        blocks[3]
+    );
     // The goal heard on /goal_pose is the one the bridge reported, in the map frame.
     let heard = blocks[0].lines().find(|l| l.contains("/goal_pose")).expect("a /goal_pose line");
     assert!(heard.ends_with("in map"), "{heard}");
@@ -89,10 +116,16 @@ fn launched_nodes_answer_commands_over_dds() {
     assert!(status.success(), "launcher exit {status:?}");
     let lines = lines.join().expect("launcher log");
     for node in ["o3dsim_map_server", "clip_query", "llm_bridge"] {
-        let summary = lines.iter().find(|l| l.starts_with(&format!("[launch] {node}:"))).unwrap_or_else(|| panic!("no summary for {node}: {lines:#?}"));
+        let summary = lines
+            .iter()
+            .find(|l| l.starts_with(&format!("[launch] {node}:")))
+            .unwrap_or_else(|| panic!("no summary for {node}: {lines:#?}"));
         assert!(summary.contains("started 1 time(s)"), "{node} restarted or never started: {summary}");
     }
     // Prefixes are right-aligned to the longest node name (`o3dsim_map_server`).
     let bridge_prefixed = |l: &str| l.strip_prefix('[').is_some_and(|r| r.trim_start().starts_with("llm_bridge]"));
-    assert!(lines.iter().any(|l| bridge_prefixed(l) && l.contains("ready on /o3dsim/command")), "bridge log not prefixed");
+    assert!(
+        lines.iter().any(|l| bridge_prefixed(l) && l.contains("ready on /o3dsim/command")),
+        "bridge log not prefixed"
+    );
 }

@@ -30,10 +30,7 @@ fn pid_then_sleep(dir: &Path, name: &str) -> String {
 
 fn write_launch(dir: &Path, restart: &str, nodes: &[String]) -> std::path::PathBuf {
     let file = dir.join("launch.yaml");
-    let text = format!(
-        "o3dsim_launch:\n  restart: {{{restart}}}\n  nodes:\n{}",
-        nodes.concat()
-    );
+    let text = format!("o3dsim_launch:\n  restart: {{{restart}}}\n  nodes:\n{}", nodes.concat());
     std::fs::write(&file, text).expect("write launch file");
     file
 }
@@ -45,20 +42,14 @@ fn launch(file: &Path) -> Command {
 }
 
 fn pid_of(dir: &Path, name: &str) -> Option<i32> {
-    std::fs::read_to_string(dir.join(format!("{name}.pid")))
-        .ok()?
-        .trim()
-        .parse()
-        .ok()
+    std::fs::read_to_string(dir.join(format!("{name}.pid"))).ok()?.trim().parse().ok()
 }
 
 /// True while `pid` is a live process (a zombie waiting for a reaper counts as gone).
 fn alive(pid: i32) -> bool {
     match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
         // The state follows the parenthesised command name.
-        Ok(stat) => stat
-            .rsplit_once(')')
-            .is_some_and(|(_, rest)| !rest.trim_start().starts_with(['Z', 'X'])),
+        Ok(stat) => stat.rsplit_once(')').is_some_and(|(_, rest)| !rest.trim_start().starts_with(['Z', 'X'])),
         Err(_) => false,
     }
 }
@@ -83,27 +74,16 @@ fn wait_for_pids(dir: &Path, names: &[&str]) -> Vec<i32> {
 
 fn kill_all(pids: &[i32]) {
     for p in pids {
-        let _ = Command::new("kill")
-            .args(["-KILL", &p.to_string()])
-            .status();
+        let _ = Command::new("kill").args(["-KILL", &p.to_string()]).status();
     }
 }
 
 #[test]
 fn sigkill_of_the_launcher_stops_every_node() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let nodes = [
-        node("a", "", &pid_then_sleep(dir.path(), "a")),
-        node("b", "", &pid_then_sleep(dir.path(), "b")),
-    ];
+    let nodes = [node("a", "", &pid_then_sleep(dir.path(), "a")), node("b", "", &pid_then_sleep(dir.path(), "b"))];
     let file = write_launch(dir.path(), "", &nodes);
-    let mut launcher = Child(
-        launch(&file)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("o3dsim launch"),
-    );
+    let mut launcher = Child(launch(&file).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("o3dsim launch"));
     let pids = wait_for_pids(dir.path(), &["a", "b"]);
     assert!(pids.iter().all(|p| alive(*p)), "{pids:?}");
     launcher.0.kill().expect("SIGKILL the launcher");
@@ -118,18 +98,8 @@ fn sigkill_of_the_launcher_stops_every_node() {
 #[test]
 fn second_launch_of_the_same_file_is_refused() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let file = write_launch(
-        dir.path(),
-        "",
-        &[node("a", "", &pid_then_sleep(dir.path(), "a"))],
-    );
-    let mut first = Child(
-        launch(&file)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("o3dsim launch"),
-    );
+    let file = write_launch(dir.path(), "", &[node("a", "", &pid_then_sleep(dir.path(), "a"))]);
+    let mut first = Child(launch(&file).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("o3dsim launch"));
     let pids = wait_for_pids(dir.path(), &["a"]);
     // The same file by another path.
     let same = dir.path().join(".").join("launch.yaml");
@@ -138,71 +108,37 @@ fn second_launch_of_the_same_file_is_refused() {
     assert!(!second.status.success(), "second launch ran: {stderr}");
     let holder = format!("already being launched by pid {}", first.0.id());
     assert!(stderr.contains(&holder), "{stderr}");
-    assert!(
-        pid_of(dir.path(), "a") == Some(pids[0]),
-        "the second launch started a node"
-    );
+    assert!(pid_of(dir.path(), "a") == Some(pids[0]), "the second launch started a node");
     // Ctrl-C ends the first launch cleanly, and the file can be launched again.
-    let sent = Command::new("kill")
-        .args(["-INT", &first.0.id().to_string()])
-        .status()
-        .expect("kill(1)");
+    let sent = Command::new("kill").args(["-INT", &first.0.id().to_string()]).status().expect("kill(1)");
     assert!(sent.success());
     let status = first.0.wait().expect("wait");
     assert!(status.success(), "{status}");
     assert!(poll_until(30, || !alive(pids[0])), "node survived the stop");
-    let again = launch(&file)
-        .arg("--duration-s")
-        .arg("0.5")
-        .output()
-        .expect("third o3dsim launch");
-    assert!(
-        again.status.success(),
-        "{}",
-        String::from_utf8_lossy(&again.stderr)
-    );
+    let again = launch(&file).arg("--duration-s").arg("0.5").output().expect("third o3dsim launch");
+    assert!(again.status.success(), "{}", String::from_utf8_lossy(&again.stderr));
 }
 
 #[test]
 fn exhausted_restarts_fail_the_launch() {
     let dir = tempfile::tempdir().expect("tempdir");
     let restart = "initial_backoff_s: 0.05, max_backoff_s: 0.1, max_restarts: 2";
-    let nodes = [
-        node("crasher", "", "exit 7"),
-        node("sleeper", "", &pid_then_sleep(dir.path(), "sleeper")),
-    ];
+    let nodes = [node("crasher", "", "exit 7"), node("sleeper", "", &pid_then_sleep(dir.path(), "sleeper"))];
     let file = write_launch(dir.path(), restart, &nodes);
     // --duration-s is only a backstop: a launcher that ignored the exhaustion would end there,
     // successfully, and fail the exit-code assertion below.
-    let out = launch(&file)
-        .args(["--duration-s", "120"])
-        .output()
-        .expect("o3dsim launch");
-    let (stdout, stderr) = (
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr),
-    );
+    let out = launch(&file).args(["--duration-s", "120"]).output().expect("o3dsim launch");
+    let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
     assert_eq!(out.status.code(), Some(1), "{stdout}\n{stderr}");
-    assert!(
-        stderr.contains("node crasher exited 3 times in a row (max_restarts 2)"),
-        "{stderr}"
-    );
+    assert!(stderr.contains("node crasher exited 3 times in a row (max_restarts 2)"), "{stderr}");
     assert!(stderr.contains("exit status: 7"), "{stderr}");
     assert!(
-        stdout.contains(
-            "[launch] crasher: started 3 time(s), exits [Some(7), Some(7), Some(7)], abandoned"
-        ),
+        stdout.contains("[launch] crasher: started 3 time(s), exits [Some(7), Some(7), Some(7)], abandoned"),
         "{stdout}"
     );
-    assert!(
-        stdout.contains("[launch] sleeper: started 1 time(s), exits [None]"),
-        "{stdout}"
-    );
+    assert!(stdout.contains("[launch] sleeper: started 1 time(s), exits [None]"), "{stdout}");
     let sleeper = pid_of(dir.path(), "sleeper").expect("sleeper pid");
-    assert!(
-        poll_until(30, || !alive(sleeper)),
-        "the healthy node was left running"
-    );
+    assert!(poll_until(30, || !alive(sleeper)), "the healthy node was left running");
 }
 
 #[test]
@@ -213,10 +149,7 @@ fn on_exhausted_continue_keeps_the_launch_going() {
     // given up on, no node is left and the launch ends by itself, successfully.
     let d = dir.path().display();
     let waiter = format!("echo $$ > {d}/waiter.pid; while [ ! -e {d}/done ]; do sleep 0.05; done");
-    let nodes = [
-        node("crasher", ", on_exhausted: continue", "exit 5"),
-        node("waiter", ", respawn: false", &waiter),
-    ];
+    let nodes = [node("crasher", ", on_exhausted: continue", "exit 5"), node("waiter", ", respawn: false", &waiter)];
     let file = write_launch(dir.path(), restart, &nodes);
     let mut child = Child(
         launch(&file)
@@ -226,34 +159,16 @@ fn on_exhausted_continue_keeps_the_launch_going() {
             .spawn()
             .expect("launch"),
     );
-    let mut lines = BufReader::new(child.0.stdout.take().expect("stdout"))
-        .lines()
-        .map_while(Result::ok);
-    let gave_up = lines
-        .by_ref()
-        .find(|l| l.contains("giving up on this node"));
-    assert!(
-        gave_up.is_some_and(|l| l.contains("crasher")),
-        "no give-up line"
-    );
-    assert!(
-        matches!(child.0.try_wait(), Ok(None)),
-        "the launch ended when the crasher gave up"
-    );
+    let mut lines = BufReader::new(child.0.stdout.take().expect("stdout")).lines().map_while(Result::ok);
+    let gave_up = lines.by_ref().find(|l| l.contains("giving up on this node"));
+    assert!(gave_up.is_some_and(|l| l.contains("crasher")), "no give-up line");
+    assert!(matches!(child.0.try_wait(), Ok(None)), "the launch ended when the crasher gave up");
     let waiter_pid = wait_for_pids(dir.path(), &["waiter"])[0];
     assert!(alive(waiter_pid), "the other node was stopped");
     std::fs::write(dir.path().join("done"), "").expect("touch done");
     let rest: Vec<String> = lines.collect();
     let status = child.0.wait().expect("wait");
     assert!(status.success(), "{status}: {rest:?}");
-    assert!(
-        rest.iter()
-            .any(|l| l.contains("crasher: started 3 time(s)") && l.ends_with("abandoned")),
-        "{rest:?}"
-    );
-    assert!(
-        rest.iter()
-            .any(|l| l.contains("waiter: started 1 time(s), exits [Some(0)]")),
-        "{rest:?}"
-    );
+    assert!(rest.iter().any(|l| l.contains("crasher: started 3 time(s)") && l.ends_with("abandoned")), "{rest:?}");
+    assert!(rest.iter().any(|l| l.contains("waiter: started 1 time(s), exits [Some(0)]")), "{rest:?}");
 }

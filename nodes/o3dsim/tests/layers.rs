@@ -18,7 +18,9 @@ fn layers() -> BTreeMap<String, u32> {
     for line in text.lines() {
         let cells: Vec<&str> = line.split('|').map(str::trim).collect();
         if cells.len() > 3 {
-            if let (Ok(layer), Some(name)) = (cells[1].parse::<u32>(), cells[2].strip_prefix('`').and_then(|c| c.strip_suffix('`'))) {
+            if let (Ok(layer), Some(name)) =
+                (cells[1].parse::<u32>(), cells[2].strip_prefix('`').and_then(|c| c.strip_suffix('`')))
+            {
                 out.insert(name.to_string(), layer);
             }
         }

@@ -26,7 +26,15 @@ fn vec3(v: &Value) -> [f64; 3] {
 
 /// The boxes (`[x0, y0, x1, y1]` pixels) the detector reports for `label` in frame `frame`.
 fn detector_boxes(bag: &str, perception: &str, frame: usize, label: &str) -> Vec<[f64; 4]> {
-    let out = o3dsim_ok(&["perceive", bag, "--frames", &format!("{frame}..{}", frame + 1), "--perception", perception, "--json"]);
+    let out = o3dsim_ok(&[
+        "perceive",
+        bag,
+        "--frames",
+        &format!("{frame}..{}", frame + 1),
+        "--perception",
+        perception,
+        "--json",
+    ]);
     let line = out.lines().find(|l| l.starts_with('{')).unwrap_or_else(|| panic!("no JSON line from perceive:\n{out}"));
     let summary: Value = serde_json::from_str(line).expect("perceive JSON");
     summary["detections"]
@@ -52,12 +60,16 @@ fn livingroom1_map_has_one_chair_and_one_tv() {
     let map = dir.path().join("livingroom1.o3dsim").display().to_string();
     let t0 = std::time::Instant::now();
     o3dsim_ok(&["bag", "import", src.to_str().expect("utf-8 path"), "-o", &bag]);
-    let build = o3dsim_ok(&["map", "build", &bag, "-o", &map, "--detector", "--perception", &perception, "--params", &params]);
+    let build =
+        o3dsim_ok(&["map", "build", &bag, "-o", &map, "--detector", "--perception", &perception, "--params", &params]);
     let build_s = t0.elapsed().as_secs_f64();
     let info: Value = serde_json::from_str(&o3dsim_ok(&["map", "info", &map, "--json"])).expect("map info JSON");
     println!("import + build {build_s:.1} s\n{build}");
     assert_eq!(info["created"]["frames"], 211, "every frame fused");
-    assert!(info["models"].as_array().expect("models").iter().any(|m| m["role"] == "detector"), "built with the detector");
+    assert!(
+        info["models"].as_array().expect("models").iter().any(|m| m["role"] == "detector"),
+        "built with the detector"
+    );
 
     let chairs = with_label(&info, "chair");
     let tvs = with_label(&info, "tv");

@@ -48,7 +48,8 @@ fn main() {
             }
         };
         let depth_path = data.join("depth").join(f.file_name().unwrap_or_default()).with_extension("png");
-        let depth: Option<Vec<f32>> = image::open(depth_path).ok().map(|d| d.into_luma16().pixels().map(|p| p.0[0] as f32 / 1000.0).collect());
+        let depth: Option<Vec<f32>> =
+            image::open(depth_path).ok().map(|d| d.into_luma16().pixels().map(|p| p.0[0] as f32 / 1000.0).collect());
         loaded.push((rgb, depth));
     }
     // Warm-up.
@@ -88,7 +89,16 @@ fn main() {
 
     // MiniLM uncached: one short query at a time, and a batch of 8.
     if let Some(enc) = perceiver.text_encoder() {
-        let queries = ["a chair", "the television on the wall", "a vase on a low cabinet", "a sofa", "curtains", "a window", "a lamp", "a table"];
+        let queries = [
+            "a chair",
+            "the television on the wall",
+            "a vase on a low cabinet",
+            "a sofa",
+            "curtains",
+            "a window",
+            "a lamp",
+            "a table",
+        ];
         let reps = 20;
         let t0 = Instant::now();
         for i in 0..reps {

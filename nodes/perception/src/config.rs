@@ -165,13 +165,26 @@ pub struct PerceptionParams {
 // (say `tagger: {model_path: ...}`) keeps the others at their defaults, not at zero.
 impl Default for TaggerParams {
     fn default() -> Self {
-        Self { model_path: String::new(), tags_path: String::new(), input_size_px: 384, threshold: 0.68, drop_tags: Vec::new(), add_classes: Vec::new() }
+        Self {
+            model_path: String::new(),
+            tags_path: String::new(),
+            input_size_px: 384,
+            threshold: 0.68,
+            drop_tags: Vec::new(),
+            add_classes: Vec::new(),
+        }
     }
 }
 
 impl Default for GroundingDinoParams {
     fn default() -> Self {
-        Self { model_path: String::new(), tokenizer_path: String::new(), input_height_px: 800, input_width_px: 1200, max_text_len: 256 }
+        Self {
+            model_path: String::new(),
+            tokenizer_path: String::new(),
+            input_height_px: 800,
+            input_width_px: 1200,
+            max_text_len: 256,
+        }
     }
 }
 
@@ -287,13 +300,9 @@ impl PerceptionParams {
     /// Reads a parameter file; relative paths resolve against the folder above the file's
     /// folder (the repository root for `params/perception.yaml`).
     pub fn from_yaml_file(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| PerceptionError::Io { path: path.to_path_buf(), source })?;
-        let base = path
-            .parent()
-            .and_then(Path::parent)
-            .map(Path::to_path_buf)
-            .unwrap_or_else(|| PathBuf::from("."));
+        let text =
+            std::fs::read_to_string(path).map_err(|source| PerceptionError::Io { path: path.to_path_buf(), source })?;
+        let base = path.parent().and_then(Path::parent).map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
         let base = if base.as_os_str().is_empty() { PathBuf::from(".") } else { base };
         Self::from_yaml_str(&text, &base)
             .map_err(|e| PerceptionError::Params { path: path.to_path_buf(), message: e.to_string() })

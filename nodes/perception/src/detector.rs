@@ -37,7 +37,11 @@ pub fn iou(a: [f32; 4], b: [f32; 4]) -> f32 {
     let inter = iw * ih;
     let area = |r: [f32; 4]| (r[2] - r[0]).max(0.0) * (r[3] - r[1]).max(0.0);
     let union = area(a) + area(b) - inter;
-    if union > 0.0 { inter / union } else { 0.0 }
+    if union > 0.0 {
+        inter / union
+    } else {
+        0.0
+    }
 }
 
 /// Greedy non-maximum suppression: highest score first, dropping boxes (of the same label,
@@ -50,9 +54,8 @@ pub fn nms(mut boxes: Vec<RawBox>, iou_threshold: f32, class_agnostic: bool, max
         if kept.len() >= max_keep {
             break;
         }
-        let suppressed = kept
-            .iter()
-            .any(|k| (class_agnostic || k.label == b.label) && iou(k.bbox_px, b.bbox_px) > iou_threshold);
+        let suppressed =
+            kept.iter().any(|k| (class_agnostic || k.label == b.label) && iou(k.bbox_px, b.bbox_px) > iou_threshold);
         if !suppressed {
             kept.push(b);
         }
@@ -64,7 +67,8 @@ fn read_lines(role: &'static str, path: &Path) -> Result<Vec<String>> {
     if !path.is_file() {
         return Err(PerceptionError::ModelMissing { role, path: path.to_path_buf() });
     }
-    let text = std::fs::read_to_string(path).map_err(|source| PerceptionError::Io { path: path.to_path_buf(), source })?;
+    let text =
+        std::fs::read_to_string(path).map_err(|source| PerceptionError::Io { path: path.to_path_buf(), source })?;
     Ok(text.lines().map(|l| l.trim().to_lowercase()).filter(|l| !l.is_empty()).collect())
 }
 
@@ -85,7 +89,13 @@ pub struct CenterNet {
 
 impl CenterNet {
     /// Opens the model and its label list (one class per line, index = class id).
-    pub fn open(model_path: &Path, labels_path: &Path, input_size_px: u32, score_threshold: f32, intra_threads: usize) -> Result<Self> {
+    pub fn open(
+        model_path: &Path,
+        labels_path: &Path,
+        input_size_px: u32,
+        score_threshold: f32,
+        intra_threads: usize,
+    ) -> Result<Self> {
         let model = OrtModel::open(
             "detector",
             model_path,
@@ -116,7 +126,8 @@ impl Detector for CenterNet {
                 input[[0, y as usize, x as usize, c]] = f32::from(p.0[c]);
             }
         }
-        let mut out = self.model.run(vec![(CENTERNET_INPUT, InputArray::F32(input.into_dyn()))], &[CENTERNET_DETECTIONS])?;
+        let mut out =
+            self.model.run(vec![(CENTERNET_INPUT, InputArray::F32(input.into_dyn()))], &[CENTERNET_DETECTIONS])?;
         let det = take(&mut out, &self.model, CENTERNET_DETECTIONS)?;
         let shape = det.shape().to_vec();
         if shape.len() != 3 || shape[2] < 6 {
@@ -132,11 +143,7 @@ impl Detector for CenterNet {
                 continue;
             }
             let class = det[[0, i, 5]];
-            let label = if class.is_finite() && class >= 0.0 {
-                self.labels.get(class as usize).cloned()
-            } else {
-                None
-            };
+            let label = if class.is_finite() && class >= 0.0 { self.labels.get(class as usize).cloned() } else { None };
             let Some(label) = label else { continue };
             let bbox_px = [
                 (det[[0, i, 0]] * sx).clamp(0.0, w),
@@ -302,7 +309,8 @@ impl GroundingDino {
     pub fn run_raw(&self, img: Array4<f32>, prompt: &GdinoPrompt) -> Result<(Array2<f32>, Array2<f32>)> {
         let l = prompt.input_ids.len();
         let (mask, pos) = gdino_text_masks(&prompt.input_ids);
-        let ids = Array2::from_shape_vec((1, l), prompt.input_ids.clone()).map_err(|e| PerceptionError::BadInput(e.to_string()))?;
+        let ids = Array2::from_shape_vec((1, l), prompt.input_ids.clone())
+            .map_err(|e| PerceptionError::BadInput(e.to_string()))?;
         let pos = Array2::from_shape_vec((1, l), pos).map_err(|e| PerceptionError::BadInput(e.to_string()))?;
         let mask3: Array3<bool> = mask.insert_axis(ndarray::Axis(0));
         let ones = Array2::<i64>::ones((1, l));

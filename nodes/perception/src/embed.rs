@@ -6,7 +6,9 @@ use image::RgbImage;
 use ndarray::{Array4, Axis, Ix2, Ix3};
 
 use crate::error::Result;
-use crate::preprocess::{l2_normalise, resize_shortest_center_crop, to_nchw_normalised, CLIP_MEAN, CLIP_STD, IMAGENET_MEAN, IMAGENET_STD};
+use crate::preprocess::{
+    l2_normalise, resize_shortest_center_crop, to_nchw_normalised, CLIP_MEAN, CLIP_STD, IMAGENET_MEAN, IMAGENET_STD,
+};
 use crate::runtime::{take, InputArray, OrtModel, PortSpec};
 
 /// Embeds image crops into one embedding space.
@@ -58,14 +60,21 @@ pub struct ClipImageEmbedder {
 impl ClipImageEmbedder {
     /// Opens the tower.
     pub fn open(path: &Path, resize_px: u32, crop_px: u32, intra_threads: usize) -> Result<Self> {
-        let model = OrtModel::open("clip_image", path, &[PortSpec::new("pixel_values", 4)], &[PortSpec::new("image_embeds", 2)], intra_threads)?;
+        let model = OrtModel::open(
+            "clip_image",
+            path,
+            &[PortSpec::new("pixel_values", 4)],
+            &[PortSpec::new("image_embeds", 2)],
+            intra_threads,
+        )?;
         let (resize_px, crop_px) = crop_geometry(&model, resize_px, crop_px);
         Ok(Self { model, resize_px, crop_px })
     }
 
     /// The preprocessed tensor for crops.
     pub fn prepare(&self, crops: &[RgbImage]) -> Array4<f32> {
-        let prepared: Vec<RgbImage> = crops.iter().map(|c| resize_shortest_center_crop(c, self.resize_px, self.crop_px)).collect();
+        let prepared: Vec<RgbImage> =
+            crops.iter().map(|c| resize_shortest_center_crop(c, self.resize_px, self.crop_px)).collect();
         to_nchw_normalised(&prepared, CLIP_MEAN, CLIP_STD)
     }
 
@@ -112,7 +121,13 @@ pub struct Dinov2Embedder {
 impl Dinov2Embedder {
     /// Opens the model.
     pub fn open(path: &Path, resize_px: u32, crop_px: u32, intra_threads: usize) -> Result<Self> {
-        let model = OrtModel::open("dinov2", path, &[PortSpec::new("pixel_values", 4)], &[PortSpec::new("last_hidden_state", 3)], intra_threads)?;
+        let model = OrtModel::open(
+            "dinov2",
+            path,
+            &[PortSpec::new("pixel_values", 4)],
+            &[PortSpec::new("last_hidden_state", 3)],
+            intra_threads,
+        )?;
         let (resize_px, crop_px) = crop_geometry(&model, resize_px, crop_px);
         let use_pooler = model.has_output("pooler_output");
         Ok(Self { model, resize_px, crop_px, use_pooler })
@@ -120,21 +135,26 @@ impl Dinov2Embedder {
 
     /// The preprocessed tensor for crops.
     pub fn prepare(&self, crops: &[RgbImage]) -> Array4<f32> {
-        let prepared: Vec<RgbImage> = crops.iter().map(|c| resize_shortest_center_crop(c, self.resize_px, self.crop_px)).collect();
+        let prepared: Vec<RgbImage> =
+            crops.iter().map(|c| resize_shortest_center_crop(c, self.resize_px, self.crop_px)).collect();
         to_nchw_normalised(&prepared, IMAGENET_MEAN, IMAGENET_STD)
     }
 
     /// CLS embeddings (unit-norm rows) of a prepared tensor.
     pub fn embed_tensor(&self, pixels: Array4<f32>) -> Result<Vec<Vec<f32>>> {
         if self.use_pooler {
-            let mut out = self.model.run(vec![("pixel_values", InputArray::F32(pixels.into_dyn()))], &["pooler_output"])?;
+            let mut out =
+                self.model.run(vec![("pixel_values", InputArray::F32(pixels.into_dyn()))], &["pooler_output"])?;
             let e = take(&mut out, &self.model, "pooler_output")?;
-            let e = e.into_dimensionality::<Ix2>().map_err(|err| self.model.mismatch(format!("pooler_output: {err}")))?;
+            let e =
+                e.into_dimensionality::<Ix2>().map_err(|err| self.model.mismatch(format!("pooler_output: {err}")))?;
             return Ok(rows(e.view()));
         }
-        let mut out = self.model.run(vec![("pixel_values", InputArray::F32(pixels.into_dyn()))], &["last_hidden_state"])?;
+        let mut out =
+            self.model.run(vec![("pixel_values", InputArray::F32(pixels.into_dyn()))], &["last_hidden_state"])?;
         let h = take(&mut out, &self.model, "last_hidden_state")?;
-        let h = h.into_dimensionality::<Ix3>().map_err(|err| self.model.mismatch(format!("last_hidden_state: {err}")))?;
+        let h =
+            h.into_dimensionality::<Ix3>().map_err(|err| self.model.mismatch(format!("last_hidden_state: {err}")))?;
         Ok(rows(h.index_axis(Axis(1), 0)))
     }
 }

@@ -6,9 +6,7 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum PerceptionError {
     /// The ONNX Runtime shared library was not found where we looked.
-    #[error(
-        "ONNX Runtime library not found at {path} (set ORT_DYLIB_PATH, or run scripts/fetch_onnxruntime.sh)"
-    )]
+    #[error("ONNX Runtime library not found at {path} (set ORT_DYLIB_PATH, or run scripts/fetch_onnxruntime.sh)")]
     OrtLibraryMissing {
         /// The path that was tried.
         path: PathBuf,

@@ -86,7 +86,13 @@ impl Perceiver {
         let tagger: Option<Box<dyn Tagger>> = match params.resolve(&params.tagger.model_path) {
             Some(model) => {
                 let tags = req("tagger tags_path", &params.tagger.tags_path)?;
-                Some(Box::new(RamTagger::open(&model, &tags, params.tagger.input_size_px, params.tagger.threshold, threads)?))
+                Some(Box::new(RamTagger::open(
+                    &model,
+                    &tags,
+                    params.tagger.input_size_px,
+                    params.tagger.threshold,
+                    threads,
+                )?))
             }
             None => None,
         };
@@ -120,15 +126,27 @@ impl Perceiver {
             DetectorKind::GroundTruth => None,
         };
         let sam = match params.resolve(&params.sam.encoder_path) {
-            Some(enc) => Some(SamSegmenter::open(&enc, &req("sam decoder_path", &params.sam.decoder_path)?, params.sam.input_size_px, threads)?),
+            Some(enc) => Some(SamSegmenter::open(
+                &enc,
+                &req("sam decoder_path", &params.sam.decoder_path)?,
+                params.sam.input_size_px,
+                threads,
+            )?),
             None => None,
         };
         let clip_image: Option<Box<dyn ImageEmbedder>> = match params.resolve(&params.clip_image.model_path) {
-            Some(p) => Some(Box::new(ClipImageEmbedder::open(&p, params.clip_image.resize_px, params.clip_image.input_size_px, threads)?)),
+            Some(p) => Some(Box::new(ClipImageEmbedder::open(
+                &p,
+                params.clip_image.resize_px,
+                params.clip_image.input_size_px,
+                threads,
+            )?)),
             None => None,
         };
         let dinov2: Option<Box<dyn ImageEmbedder>> = match params.resolve(&params.dinov2.model_path) {
-            Some(p) => Some(Box::new(Dinov2Embedder::open(&p, params.dinov2.resize_px, params.dinov2.input_size_px, threads)?)),
+            Some(p) => {
+                Some(Box::new(Dinov2Embedder::open(&p, params.dinov2.resize_px, params.dinov2.input_size_px, threads)?))
+            }
             None => None,
         };
         let text: Option<Box<dyn TextEncoder>> = match params.resolve(&params.clip_text.model_path) {
@@ -139,7 +157,10 @@ impl Perceiver {
             }
             None => None,
         };
-        if detector.as_ref().is_some_and(|d| d.is_text_prompted()) && tagger.is_none() && params.tagger.add_classes.is_empty() {
+        if detector.as_ref().is_some_and(|d| d.is_text_prompted())
+            && tagger.is_none()
+            && params.tagger.add_classes.is_empty()
+        {
             tracing::warn!("text-prompted detector without tagger or tagger.add_classes: it will find nothing");
         }
         let depth_segmenter = DepthBoxSegmenter { band_m: params.depth_band_m };
@@ -164,13 +185,22 @@ impl Perceiver {
     }
 
     /// [`Perceiver::perceive`] plus the time spent in each role.
-    pub fn perceive_timed(&self, rgb: &[u8], width: u32, height: u32, depth_m: Option<&[f32]>) -> Result<(Vec<Detection>, RoleTimings)> {
+    pub fn perceive_timed(
+        &self,
+        rgb: &[u8],
+        width: u32,
+        height: u32,
+        depth_m: Option<&[f32]>,
+    ) -> Result<(Vec<Detection>, RoleTimings)> {
         let start = Instant::now();
         let mut t = RoleTimings::default();
         let image = rgb_image(rgb, width, height)?;
         if let Some(d) = depth_m {
             if d.len() != width as usize * height as usize {
-                return Err(PerceptionError::BadInput(format!("depth of {} values for a {width}x{height} image", d.len())));
+                return Err(PerceptionError::BadInput(format!(
+                    "depth of {} values for a {width}x{height} image",
+                    d.len()
+                )));
             }
         }
         let Some(detector) = self.detector.as_ref() else {
@@ -197,7 +227,8 @@ impl Perceiver {
         let raw: Vec<RawBox> = raw
             .into_iter()
             .filter(|b| {
-                self.params.keep_labels.is_empty() || self.params.keep_labels.iter().any(|k| k.trim().eq_ignore_ascii_case(&b.label))
+                self.params.keep_labels.is_empty()
+                    || self.params.keep_labels.iter().any(|k| k.trim().eq_ignore_ascii_case(&b.label))
             })
             .collect();
         let boxes = nms(raw, self.params.nms_iou_threshold, self.params.nms_class_agnostic, self.params.max_detections);
@@ -262,7 +293,13 @@ impl Perceiver {
 
     /// Ground-truth mode: detections from a simulator's instance-id image, with label text
     /// embeddings from the configured text encoder.
-    pub fn perceive_ground_truth(&self, instance_ids: &[u32], width: u32, height: u32, labels: &HashMap<u32, String>) -> Result<Vec<Detection>> {
+    pub fn perceive_ground_truth(
+        &self,
+        instance_ids: &[u32],
+        width: u32,
+        height: u32,
+        labels: &HashMap<u32, String>,
+    ) -> Result<Vec<Detection>> {
         detections_from_instance_ids(instance_ids, width, height, labels, self.params.min_mask_px, self.text_encoder())
     }
 

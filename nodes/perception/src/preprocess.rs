@@ -33,7 +33,11 @@ pub fn rgb_image(rgb: &[u8], width: u32, height: u32) -> Result<RgbImage> {
 /// least one pixel wide and high.
 pub fn box_rect(bbox_px: [f32; 4], width: u32, height: u32) -> (u32, u32, u32, u32) {
     let clamp = |v: f32, hi: u32| -> u32 {
-        if v.is_finite() { v.max(0.0).min(hi as f32) as u32 } else { 0 }
+        if v.is_finite() {
+            v.max(0.0).min(hi as f32) as u32
+        } else {
+            0
+        }
     };
     let x0 = clamp(bbox_px[0].floor(), width.saturating_sub(1));
     let y0 = clamp(bbox_px[1].floor(), height.saturating_sub(1));

@@ -89,10 +89,7 @@ fn source_checkout_candidates(rel: &Path) -> Vec<PathBuf> {
 /// Expands a configured path that starts with `$O3DSIM_HOME/` or `${O3DSIM_HOME}/` to
 /// [`data_path`] of the rest (parameter files name models that way); `None` for other paths.
 pub fn expand_home(configured: &str) -> Option<PathBuf> {
-    ["$O3DSIM_HOME/", "${O3DSIM_HOME}/"]
-        .iter()
-        .find_map(|prefix| configured.strip_prefix(prefix))
-        .map(data_path)
+    ["$O3DSIM_HOME/", "${O3DSIM_HOME}/"].iter().find_map(|prefix| configured.strip_prefix(prefix)).map(data_path)
 }
 
 /// The repository root this crate was compiled in (two folders above its manifest): the
@@ -127,10 +124,7 @@ pub fn environment() -> Result<&'static Environment> {
         let builder = ort::init_from(&path).map_err(|e| e.to_string())?;
         builder.with_name("o3dsim").build().map_err(|e| e.to_string())
     });
-    env.as_ref().map_err(|message| PerceptionError::OrtLibraryLoad {
-        path,
-        message: message.clone(),
-    })
+    env.as_ref().map_err(|message| PerceptionError::OrtLibraryLoad { path, message: message.clone() })
 }
 
 /// Names and element type a role requires of one model input or output.
@@ -188,9 +182,7 @@ impl OrtModel {
         let ort_err = |e: String| PerceptionError::Ort { role, message: e };
         let mut builder = Session::builder(env).map_err(|e| ort_err(e.to_string()))?;
         if intra_threads > 0 {
-            builder = builder
-                .with_intra_threads(intra_threads)
-                .map_err(|e| ort_err(e.to_string()))?;
+            builder = builder.with_intra_threads(intra_threads).map_err(|e| ort_err(e.to_string()))?;
         }
         let session = builder.commit_from_file(path).map_err(|e| PerceptionError::ModelMismatch {
             role,
@@ -203,18 +195,15 @@ impl OrtModel {
                 _ => (None, Vec::new()),
             }
         };
-        let input_types: HashMap<String, (Option<TensorElementType>, Vec<i64>)> = session
-            .inputs()
-            .iter()
-            .map(|o| (o.name().to_string(), describe(o.dtype())))
-            .collect();
-        let output_types: HashMap<String, (Option<TensorElementType>, Vec<i64>)> = session
-            .outputs()
-            .iter()
-            .map(|o| (o.name().to_string(), describe(o.dtype())))
-            .collect();
+        let input_types: HashMap<String, (Option<TensorElementType>, Vec<i64>)> =
+            session.inputs().iter().map(|o| (o.name().to_string(), describe(o.dtype()))).collect();
+        let output_types: HashMap<String, (Option<TensorElementType>, Vec<i64>)> =
+            session.outputs().iter().map(|o| (o.name().to_string(), describe(o.dtype()))).collect();
         let output_names = session.outputs().iter().map(|o| o.name().to_string()).collect();
-        let check = |kind: &str, have: &HashMap<String, (Option<TensorElementType>, Vec<i64>)>, want: &[PortSpec]| -> Result<()> {
+        let check = |kind: &str,
+                     have: &HashMap<String, (Option<TensorElementType>, Vec<i64>)>,
+                     want: &[PortSpec]|
+         -> Result<()> {
             for spec in want {
                 let Some((_, shape)) = have.get(spec.name) else {
                     let mut names: Vec<&String> = have.keys().collect();
@@ -305,16 +294,12 @@ impl OrtModel {
             };
             values.push((std::borrow::Cow::Owned(name.to_string()), value));
         }
-        let mut session = self
-            .session
-            .lock()
-            .map_err(|_| PerceptionError::Ort { role, message: "session mutex poisoned".into() })?;
+        let mut session =
+            self.session.lock().map_err(|_| PerceptionError::Ort { role, message: "session mutex poisoned".into() })?;
         let result = session.run(values).map_err(ort_err)?;
         let mut out = HashMap::new();
         for name in outputs {
-            let value = result
-                .get(name)
-                .ok_or_else(|| self.mismatch(format!("run produced no output `{name}`")))?;
+            let value = result.get(name).ok_or_else(|| self.mismatch(format!("run produced no output `{name}`")))?;
             let array = match value.try_extract_array::<f32>() {
                 Ok(view) => view.to_owned(),
                 Err(_) => match value.try_extract_array::<i64>() {
@@ -325,7 +310,10 @@ impl OrtModel {
                         .mapv(|v| if v { 1.0 } else { 0.0 }),
                 },
             };
-            out.insert((*name).to_string(), array.into_dimensionality::<IxDyn>().map_err(|e| self.mismatch(e.to_string()))?);
+            out.insert(
+                (*name).to_string(),
+                array.into_dimensionality::<IxDyn>().map_err(|e| self.mismatch(e.to_string()))?,
+            );
         }
         Ok(out)
     }

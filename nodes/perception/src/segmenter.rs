@@ -38,7 +38,13 @@ impl SamSegmenter {
     /// Opens both graphs; the encoder's input side (1024 for the real SAM) comes from the
     /// graph when static, else from `input_size_px`.
     pub fn open(encoder_path: &Path, decoder_path: &Path, input_size_px: u32, intra_threads: usize) -> Result<Self> {
-        let encoder = OrtModel::open("segmenter", encoder_path, &[PortSpec::new("image", 4)], &[PortSpec::new("image_embeddings", 4)], intra_threads)?;
+        let encoder = OrtModel::open(
+            "segmenter",
+            encoder_path,
+            &[PortSpec::new("image", 4)],
+            &[PortSpec::new("image_embeddings", 4)],
+            intra_threads,
+        )?;
         let decoder = OrtModel::open(
             "segmenter",
             decoder_path,
@@ -90,14 +96,21 @@ impl SamSegmenter {
 
     /// Runs the prompt decoder for one box given in image pixels; returns the mask logits
     /// `[H, W]` at the original image size.
-    pub fn decode_box(&self, embeddings: &ArrayD<f32>, bbox_px: [f32; 4], width: u32, height: u32) -> Result<Array2<f32>> {
+    pub fn decode_box(
+        &self,
+        embeddings: &ArrayD<f32>,
+        bbox_px: [f32; 4],
+        width: u32,
+        height: u32,
+    ) -> Result<Array2<f32>> {
         let scale = self.input_size_px as f32 / width.max(height).max(1) as f32;
         let coords = Array3::from_shape_vec(
             (1, 2, 2),
             vec![bbox_px[0] * scale, bbox_px[1] * scale, bbox_px[2] * scale, bbox_px[3] * scale],
         )
         .map_err(|e| self.decoder.mismatch(e.to_string()))?;
-        let labels = Array2::from_shape_vec((1, 2), vec![2.0f32, 3.0]).map_err(|e| self.decoder.mismatch(e.to_string()))?;
+        let labels =
+            Array2::from_shape_vec((1, 2), vec![2.0f32, 3.0]).map_err(|e| self.decoder.mismatch(e.to_string()))?;
         let m = self.mask_input_px;
         let mut out = self.decoder.run(
             vec![
@@ -184,7 +197,13 @@ pub struct DepthBoxSegmenter {
 
 impl DepthBoxSegmenter {
     /// Masks for boxes with optional depth.
-    pub fn segment_with_depth(&self, width: u32, height: u32, boxes_px: &[[f32; 4]], depth_m: Option<&[f32]>) -> Vec<Mask> {
+    pub fn segment_with_depth(
+        &self,
+        width: u32,
+        height: u32,
+        boxes_px: &[[f32; 4]],
+        depth_m: Option<&[f32]>,
+    ) -> Vec<Mask> {
         boxes_px.iter().map(|b| depth_box_mask(*b, width, height, depth_m, self.band_m)).collect()
     }
 }

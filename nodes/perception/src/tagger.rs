@@ -30,12 +30,25 @@ pub struct RamTagger {
 
 impl RamTagger {
     /// Opens the model and its tag list (one tag per line, index = logit index).
-    pub fn open(model_path: &Path, tags_path: &Path, input_size_px: u32, threshold: f32, intra_threads: usize) -> Result<Self> {
-        let model = OrtModel::open("tagger", model_path, &[PortSpec::new("image", 4)], &[PortSpec::new("tag_logits", 2)], intra_threads)?;
+    pub fn open(
+        model_path: &Path,
+        tags_path: &Path,
+        input_size_px: u32,
+        threshold: f32,
+        intra_threads: usize,
+    ) -> Result<Self> {
+        let model = OrtModel::open(
+            "tagger",
+            model_path,
+            &[PortSpec::new("image", 4)],
+            &[PortSpec::new("tag_logits", 2)],
+            intra_threads,
+        )?;
         if !tags_path.is_file() {
             return Err(PerceptionError::ModelMissing { role: "tagger", path: tags_path.to_path_buf() });
         }
-        let text = std::fs::read_to_string(tags_path).map_err(|source| PerceptionError::Io { path: tags_path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(tags_path)
+            .map_err(|source| PerceptionError::Io { path: tags_path.to_path_buf(), source })?;
         let tags: Vec<String> = text.lines().map(|l| l.trim().to_lowercase()).filter(|l| !l.is_empty()).collect();
         let side = model.input_shape("image").and_then(|s| s.get(3).copied()).unwrap_or(-1);
         let input_size_px = if side > 0 { side as u32 } else { input_size_px.max(1) };
@@ -48,7 +61,11 @@ impl RamTagger {
         let logits = take(&mut out, &self.model, "tag_logits")?;
         let v: Vec<f32> = logits.iter().copied().collect();
         if v.len() != self.tags.len() {
-            return Err(self.model.mismatch(format!("{} tag logits but {} tags in the tag list", v.len(), self.tags.len())));
+            return Err(self.model.mismatch(format!(
+                "{} tag logits but {} tags in the tag list",
+                v.len(),
+                self.tags.len()
+            )));
         }
         Ok(v)
     }

@@ -232,9 +232,8 @@ impl ClipTextEncoder {
         }
         let mut out = self.model.run(inputs, &["text_embeds"])?;
         let emb = take(&mut out, &self.model, "text_embeds")?;
-        let emb = emb
-            .into_dimensionality::<ndarray::Ix2>()
-            .map_err(|e| self.model.mismatch(format!("text_embeds: {e}")))?;
+        let emb =
+            emb.into_dimensionality::<ndarray::Ix2>().map_err(|e| self.model.mismatch(format!("text_embeds: {e}")))?;
         Ok(emb
             .outer_iter()
             .map(|row| {
@@ -321,7 +320,8 @@ impl MiniLmEncoder {
         let device = Device::Cpu;
         let candle_err = |e: candle_core::Error| PerceptionError::Candle { role: MINILM_ROLE, message: e.to_string() };
         // SAFETY: the weights file is memory-mapped read-only and not modified while mapped.
-        let vb = unsafe { VarBuilder::from_mmaped_safetensors(&[&weights], DType::F32, &device) }.map_err(candle_err)?;
+        let vb =
+            unsafe { VarBuilder::from_mmaped_safetensors(&[&weights], DType::F32, &device) }.map_err(candle_err)?;
         let model = BertModel::load(vb, &config).map_err(|e| PerceptionError::ModelMismatch {
             role: MINILM_ROLE,
             path: weights.clone(),
@@ -396,7 +396,11 @@ pub fn cosine(a: &[f32], b: &[f32]) -> f32 {
     let dot: f32 = a.iter().zip(b).map(|(x, y)| x * y).sum();
     let na = a.iter().map(|x| x * x).sum::<f32>().sqrt();
     let nb = b.iter().map(|x| x * x).sum::<f32>().sqrt();
-    if na == 0.0 || nb == 0.0 { 0.0 } else { dot / (na * nb) }
+    if na == 0.0 || nb == 0.0 {
+        0.0
+    } else {
+        dot / (na * nb)
+    }
 }
 
 #[cfg(test)]

@@ -52,7 +52,9 @@ fn centernet_finds_chair_and_tv_in_livingroom1() {
             for (i, on) in d.mask.bits.iter().enumerate() {
                 if *on {
                     let (x, y) = ((i % w as usize) as f32, (i / w as usize) as f32);
-                    assert!(x + 1.0 >= d.bbox_px[0] && x <= d.bbox_px[2] && y + 1.0 >= d.bbox_px[1] && y <= d.bbox_px[3]);
+                    assert!(
+                        x + 1.0 >= d.bbox_px[0] && x <= d.bbox_px[2] && y + 1.0 >= d.bbox_px[1] && y <= d.bbox_px[3]
+                    );
                 }
             }
             let t = d.text.as_ref().expect("MiniLM label embedding");

@@ -41,7 +41,8 @@ fn clip_text_matches_reference() {
     require_ort();
     let r = read_ref("tiny_clip_text");
     let (_, want) = read_output(&r, "text_embeds_normalised");
-    let sentences: Vec<String> = r["inputs"]["sentences"].as_array().unwrap().iter().map(|s| s.as_str().unwrap().to_string()).collect();
+    let sentences: Vec<String> =
+        r["inputs"]["sentences"].as_array().unwrap().iter().map(|s| s.as_str().unwrap().to_string()).collect();
     let ref_ids: Vec<Vec<i64>> = serde_json::from_value(r["inputs"]["input_ids"].clone()).unwrap();
     let tok = ClipTokenizer::new();
     for (s, ids) in sentences.iter().zip(&ref_ids) {
@@ -92,7 +93,13 @@ fn dinov2_matches_reference() {
 #[test]
 fn sam_encoder_and_decoder_match_reference() {
     require_ort();
-    let sam = SamSegmenter::open(&models_dir().join("tiny_sam_encoder.onnx"), &models_dir().join("tiny_sam_decoder.onnx"), 1024, 1).unwrap();
+    let sam = SamSegmenter::open(
+        &models_dir().join("tiny_sam_encoder.onnx"),
+        &models_dir().join("tiny_sam_decoder.onnx"),
+        1024,
+        1,
+    )
+    .unwrap();
     assert_eq!(sam.input_size_px(), 256);
     let r = read_ref("tiny_sam_encoder");
     let (eshape, want) = read_output(&r, "image_embeddings");
@@ -111,7 +118,9 @@ fn sam_encoder_and_decoder_match_reference() {
 
     // Whole role on an image: one full-size mask per box.
     let img = image::RgbImage::from_fn(80, 60, |x, y| image::Rgb([x as u8 * 3, y as u8 * 4, 50]));
-    let out = perception::segmenter::Segmenter::segment(&sam, &img, &[[10.0, 12.0, 50.0, 40.0], [0.0, 0.0, 80.0, 60.0]]).unwrap();
+    let out =
+        perception::segmenter::Segmenter::segment(&sam, &img, &[[10.0, 12.0, 50.0, 40.0], [0.0, 0.0, 80.0, 60.0]])
+            .unwrap();
     assert_eq!(out.len(), 2);
     assert!(out.iter().all(|m| m.width == 80 && m.height == 60 && m.bits.len() == 4800));
 }
@@ -121,7 +130,9 @@ fn ram_tagger_matches_reference_and_filters() {
     require_ort();
     let r = read_ref("tiny_ram");
     let (_, want) = read_output(&r, "tag_logits");
-    let tagger = RamTagger::open(&models_dir().join("tiny_ram.onnx"), &models_dir().join("tiny_ram_tags.txt"), 384, 0.0, 1).unwrap();
+    let tagger =
+        RamTagger::open(&models_dir().join("tiny_ram.onnx"), &models_dir().join("tiny_ram_tags.txt"), 384, 0.0, 1)
+            .unwrap();
     let got = tagger.logits(pattern4([1, 3, 64, 64])).unwrap();
     let err = rel_err(&got, &want);
     assert!(err <= TOL, "tagger relative error {err}");
@@ -143,7 +154,16 @@ fn grounding_dino_matches_reference() {
     require_ort();
     let minilm = require_minilm();
     let r = read_ref("tiny_grounding_dino");
-    let gd = GroundingDino::open(&models_dir().join("tiny_grounding_dino.onnx"), &minilm.join("tokenizer.json"), (800, 1200), 256, 0.4, 0.32, 1).unwrap();
+    let gd = GroundingDino::open(
+        &models_dir().join("tiny_grounding_dino.onnx"),
+        &minilm.join("tokenizer.json"),
+        (800, 1200),
+        256,
+        0.4,
+        0.32,
+        1,
+    )
+    .unwrap();
     // Our prompt tokenisation gives the ids the export used.
     let prompt = gd.tokenize_prompt(&["chair".to_string(), "TV".to_string()]).unwrap();
     let ref_ids: Vec<Vec<i64>> = serde_json::from_value(r["inputs"]["input_ids"].clone()).unwrap();
@@ -179,7 +199,11 @@ fn grounding_dino_matches_reference() {
     let dets = perception::detector::Detector::detect(&gd, &img, &["chair".into(), "tv".into()]).unwrap();
     for d in dets {
         assert!(d.bbox_px[0] >= 0.0 && d.bbox_px[2] <= 120.0 && d.bbox_px[3] <= 90.0);
-        assert!(d.label == "chair" || d.label == "tv" || d.label.contains("chair") || d.label.contains("tv"), "{}", d.label);
+        assert!(
+            d.label == "chair" || d.label == "tv" || d.label.contains("chair") || d.label.contains("tv"),
+            "{}",
+            d.label
+        );
     }
 }
 

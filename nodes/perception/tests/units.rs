@@ -6,7 +6,9 @@ use std::path::Path;
 use perception::detector::{iou, nms, RawBox};
 use perception::segmenter::depth_box_mask;
 use perception::text::TextEncoder;
-use perception::{detections_from_instance_ids, draw_overlay, summarize, DetectorKind, FrameSummary, PerceptionParams, RoleTimings};
+use perception::{
+    detections_from_instance_ids, draw_overlay, summarize, DetectorKind, FrameSummary, PerceptionParams, RoleTimings,
+};
 
 #[test]
 fn params_file_parses_with_paper_thresholds() {
@@ -24,7 +26,8 @@ fn params_file_parses_with_paper_thresholds() {
 #[test]
 fn nms_keeps_best_per_label() {
     let b = |x: f32, s: f32, l: &str| RawBox { bbox_px: [x, 0.0, x + 10.0, 10.0], score: s, label: l.into() };
-    let kept = nms(vec![b(0.0, 0.5, "chair"), b(1.0, 0.9, "chair"), b(1.0, 0.8, "tv"), b(50.0, 0.3, "chair")], 0.5, false, 10);
+    let kept =
+        nms(vec![b(0.0, 0.5, "chair"), b(1.0, 0.9, "chair"), b(1.0, 0.8, "tv"), b(50.0, 0.3, "chair")], 0.5, false, 10);
     assert_eq!(kept.len(), 3);
     assert_eq!(kept[0].score, 0.9);
     let agnostic = nms(vec![b(0.0, 0.5, "chair"), b(1.0, 0.9, "chair"), b(1.0, 0.8, "tv")], 0.5, true, 10);
@@ -71,7 +74,8 @@ fn ground_truth_detections() {
             ids[y * w as usize + x] = 3; // 8 px
         }
     }
-    let labels: HashMap<u32, String> = [(7, "Chair".to_string()), (3, "tv".to_string()), (9, "vase".to_string())].into();
+    let labels: HashMap<u32, String> =
+        [(7, "Chair".to_string()), (3, "tv".to_string()), (9, "vase".to_string())].into();
     let dets = detections_from_instance_ids(&ids, w, h, &labels, 2, Some(&FakeText)).unwrap();
     assert_eq!(dets.len(), 2);
     assert_eq!(dets[0].gt_instance_id, Some(3));

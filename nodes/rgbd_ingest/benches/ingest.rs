@@ -26,13 +26,29 @@ struct Sizes {
 
 fn color(s: &Sizes, st: i64, i: usize) -> Image {
     let data: Vec<u8> = (0..s.w * s.h).flat_map(|p| [(p % 251) as u8, i as u8, 7, 255]).collect();
-    Image { header: Header::new(st, "rgb_camera_link"), width: s.w, height: s.h, encoding: "bgra8".into(), is_bigendian: 0, step: s.w * 4, data }
+    Image {
+        header: Header::new(st, "rgb_camera_link"),
+        width: s.w,
+        height: s.h,
+        encoding: "bgra8".into(),
+        is_bigendian: 0,
+        step: s.w * 4,
+        data,
+    }
 }
 
 fn depth(s: &Sizes, st: i64, i: usize) -> Image {
     let mm = 1000u16 + i as u16;
     let data: Vec<u8> = (0..s.w * s.h).flat_map(|_| mm.to_le_bytes()).collect();
-    Image { header: Header::new(st, "rgb_camera_link"), width: s.w, height: s.h, encoding: "16UC1".into(), is_bigendian: 0, step: s.w * 2, data }
+    Image {
+        header: Header::new(st, "rgb_camera_link"),
+        width: s.w,
+        height: s.h,
+        encoding: "16UC1".into(),
+        is_bigendian: 0,
+        step: s.w * 2,
+        data,
+    }
 }
 
 fn tf(st: i64, parent: &str, child: &str, x: f64) -> TFMessage {
@@ -75,8 +91,15 @@ fn local(s: &Sizes, n: usize) {
     sync.push(SyncInput::CameraInfo(info(s)));
     sync.push(SyncInput::TfStatic(tf(0, "base_link", "rgb_camera_link", 0.1)));
     // Pre-build inputs so that message construction is not measured.
-    let inputs: Vec<(Image, Image, TFMessage)> =
-        (0..n).map(|i| (color(s, T0 + i as i64 * PERIOD_NS, i), depth(s, T0 + i as i64 * PERIOD_NS, i), tf(T0 + i as i64 * PERIOD_NS, "map", "base_link", i as f64))).collect();
+    let inputs: Vec<(Image, Image, TFMessage)> = (0..n)
+        .map(|i| {
+            (
+                color(s, T0 + i as i64 * PERIOD_NS, i),
+                depth(s, T0 + i as i64 * PERIOD_NS, i),
+                tf(T0 + i as i64 * PERIOD_NS, "map", "base_link", i as f64),
+            )
+        })
+        .collect();
     let (tx, rx) = std::sync::mpsc::channel::<(i64, i64)>();
     let (ready_tx, ready_rx) = std::sync::mpsc::channel::<()>();
     let svc = service.clone();
@@ -118,7 +141,8 @@ fn local(s: &Sizes, n: usize) {
     let _ = recv.join();
     let wall = wall0.elapsed().as_secs_f64();
     let cpu = cpu_s(std::process::id()) - cpu0;
-    let mut lat: Vec<f64> = rx.try_iter().filter_map(|(st, t)| in_wall.get(&st).map(|t0| (t - t0) as f64 * 1e-6)).collect();
+    let mut lat: Vec<f64> =
+        rx.try_iter().filter_map(|(st, t)| in_wall.get(&st).map(|t0| (t - t0) as f64 * 1e-6)).collect();
     println!(
         "local  {}x{} bgra8 + {}x{} 16UC1 @30Hz: frames in {n}, out {}, per-frame sync+publish p50 {:.2} ms p99 {:.2} ms, \
          in->consumer latency p50 {:.2} ms p99 {:.2} ms, CPU {:.0}% of one core (producer+consumer threads)",
@@ -164,7 +188,13 @@ fn dds(s: &Sizes, n: usize) {
     let mut child = Command::new(&node_bin)
         .env("ROS_DOMAIN_ID", domain.to_string())
         .env("RUST_LOG", "warn")
-        .args(["--ros-args", "-p", &format!("iceoryx_service:={service}"), "-p", &format!("reliable_images:={reliable}")])
+        .args([
+            "--ros-args",
+            "-p",
+            &format!("iceoryx_service:={service}"),
+            "-p",
+            &format!("reliable_images:={reliable}"),
+        ])
         .stdout(Stdio::inherit())
         .stderr(Stdio::inherit())
         .spawn()

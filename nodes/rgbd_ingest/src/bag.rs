@@ -9,7 +9,12 @@ use crate::IngestError;
 
 /// Decodes one raw bag (or DDS) message into a synchroniser input, by topic and type name.
 /// `Ok(None)` for topics ingestion does not use.
-pub fn input_from_raw(topics: &IngestTopics, topic: &str, type_name: &str, cdr: &[u8]) -> Result<Option<SyncInput>, o3dsim_msgs::CdrError> {
+pub fn input_from_raw(
+    topics: &IngestTopics,
+    topic: &str,
+    type_name: &str,
+    cdr: &[u8],
+) -> Result<Option<SyncInput>, o3dsim_msgs::CdrError> {
     let is = |t: &str| !t.is_empty() && t == topic;
     Ok(Some(if is(&topics.color) || is(&topics.color_compressed) {
         if type_name == CompressedImage::TYPE_NAME {
@@ -70,7 +75,9 @@ impl Iterator for BagFrames<'_> {
                 Some(Ok(m)) => match input_from_raw(&self.sync.config().topics, &m.topic, &m.type_name, &m.data) {
                     Ok(Some(input)) => self.ready.extend(self.sync.push(input)),
                     Ok(None) => {}
-                    Err(e) => self.sync.count_warning(WarningKind::BadMessage, &format_args!("{} ({}): {e}", m.topic, m.type_name)),
+                    Err(e) => self
+                        .sync
+                        .count_warning(WarningKind::BadMessage, &format_args!("{} ({}): {e}", m.topic, m.type_name)),
                 },
             }
         }
@@ -81,7 +88,12 @@ impl Iterator for BagFrames<'_> {
 /// the synchroniser's queues). Default topics are the Azure Kinect driver's; a broken bag ends
 /// the iteration with an [`IngestError::Bag`] item after every frame before the break.
 pub fn frames_from_bag<'a>(bag: &'a BagReader, cfg: &SyncConfig) -> BagFrames<'a> {
-    BagFrames { messages: Box::new(bag.messages()), sync: Synchronizer::new(cfg.clone()), ready: Default::default(), done: false }
+    BagFrames {
+        messages: Box::new(bag.messages()),
+        sync: Synchronizer::new(cfg.clone()),
+        ready: Default::default(),
+        done: false,
+    }
 }
 
 /// Every posed frame of a bag, collected, with the synchroniser's counters.
@@ -146,10 +158,5 @@ pub fn no_frames_reason(stats: &SyncStats, cfg: &SyncConfig, bag_topics: &[Strin
     if reasons.is_empty() {
         reasons.push("no colour/depth pair completed".into());
     }
-    format!(
-        "{} colour and {} depth images but no usable frame: {}",
-        stats.color_in,
-        stats.depth_in,
-        reasons.join("; ")
-    )
+    format!("{} colour and {} depth images but no usable frame: {}", stats.color_in, stats.depth_in, reasons.join("; "))
 }

@@ -209,12 +209,20 @@ pub fn compressed_to_rgb8(img: &CompressedImage, expected: Option<(u32, u32)>) -
 
 fn read_u16(px: &[u8], big_endian: bool) -> u16 {
     let b = [px[0], px[1]];
-    if big_endian { u16::from_be_bytes(b) } else { u16::from_le_bytes(b) }
+    if big_endian {
+        u16::from_be_bytes(b)
+    } else {
+        u16::from_le_bytes(b)
+    }
 }
 
 fn read_4(px: &[u8], big_endian: bool) -> [u8; 4] {
     let b = [px[0], px[1], px[2], px[3]];
-    if big_endian { [b[3], b[2], b[1], b[0]] } else { b }
+    if big_endian {
+        [b[3], b[2], b[1], b[0]]
+    } else {
+        b
+    }
 }
 
 /// The pixel bytes of row `y` of a checked image, or the size error (never expected).
@@ -245,7 +253,11 @@ pub fn depth_to_m(img: &Image, expected: Option<(u32, u32)>) -> Result<Vec<f32>,
         if float {
             out.extend(row.chunks_exact(4).map(|px| {
                 let v = f32::from_le_bytes(read_4(px, be));
-                if v.is_finite() && v > 0.0 { v } else { 0.0 }
+                if v.is_finite() && v > 0.0 {
+                    v
+                } else {
+                    0.0
+                }
             }));
         } else {
             out.extend(row.chunks_exact(2).map(|px| f32::from(read_u16(px, be)) * 1e-3));
@@ -273,7 +285,11 @@ pub fn instance_ids(img: &Image, expected: Option<(u32, u32)>) -> Result<Vec<u32
         } else {
             out.extend(row.chunks_exact(4).map(|px| {
                 let b = read_4(px, be);
-                if signed { u32::try_from(i32::from_le_bytes(b)).unwrap_or(0) } else { u32::from_le_bytes(b) }
+                if signed {
+                    u32::try_from(i32::from_le_bytes(b)).unwrap_or(0)
+                } else {
+                    u32::from_le_bytes(b)
+                }
             }));
         }
     }

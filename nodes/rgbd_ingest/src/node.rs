@@ -61,7 +61,10 @@ impl IngestParams {
         let tf_cache_s: f64 = ctx.param("tf_cache_s", d.tf_cache_ns as f64 * 1e-9)?;
         let queue_size: i64 = ctx.param("queue_size", d.queue_size as i64)?;
         if !(max_diff_ms >= 0.0 && tf_tol_ms >= 0.0 && tf_cache_s > 0.0) {
-            return Err(NodeRunError::BadParam { name: "max_stamp_diff_ms/tf_tolerance_ms/tf_cache_s", why: "must be >= 0 (cache > 0)".into() });
+            return Err(NodeRunError::BadParam {
+                name: "max_stamp_diff_ms/tf_tolerance_ms/tf_cache_s",
+                why: "must be >= 0 (cache > 0)".into(),
+            });
         }
         if !(1..=1000).contains(&queue_size) {
             return Err(NodeRunError::BadParam { name: "queue_size", why: format!("{queue_size} is not in 1..=1000") });
@@ -96,9 +99,33 @@ pub fn rgbd_frame_msg(f: &PosedFrame) -> RgbdFrame {
     let depth: Vec<u8> = f.depth_m.iter().flat_map(|d| d.to_le_bytes()).collect();
     RgbdFrame {
         header: header.clone(),
-        color: Image { header: header.clone(), height: h, width: w, encoding: "rgb8".into(), is_bigendian: 0, step: w * 3, data: f.color_rgb8.clone() },
-        depth: Image { header: header.clone(), height: h, width: w, encoding: "32FC1".into(), is_bigendian: 0, step: w * 4, data: depth },
-        camera_info: CameraInfo::pinhole(header, w, h, f.intrinsics.fx, f.intrinsics.fy, f.intrinsics.cx, f.intrinsics.cy),
+        color: Image {
+            header: header.clone(),
+            height: h,
+            width: w,
+            encoding: "rgb8".into(),
+            is_bigendian: 0,
+            step: w * 3,
+            data: f.color_rgb8.clone(),
+        },
+        depth: Image {
+            header: header.clone(),
+            height: h,
+            width: w,
+            encoding: "32FC1".into(),
+            is_bigendian: 0,
+            step: w * 4,
+            data: depth,
+        },
+        camera_info: CameraInfo::pinhole(
+            header,
+            w,
+            h,
+            f.intrinsics.fx,
+            f.intrinsics.fy,
+            f.intrinsics.cx,
+            f.intrinsics.cy,
+        ),
         world_frame_id: f.world_frame_id.clone(),
         world_from_camera: crate::tf::msg_from_isometry(&f.world_from_camera),
     }
@@ -113,19 +140,31 @@ enum Event {
 
 /// Runs the node until SIGINT/SIGTERM: `topics` are the (remappable) input topic names and
 /// `rgbd_frame_topic` the DDS output. Returns the synchroniser's final counters.
-pub fn run(ctx: &mut NodeCtx, topics: &IngestTopics, rgbd_frame_topic: &str, p: &IngestParams) -> Result<SyncStats, NodeRunError> {
+pub fn run(
+    ctx: &mut NodeCtx,
+    topics: &IngestTopics,
+    rgbd_frame_topic: &str,
+    p: &IngestParams,
+) -> Result<SyncStats, NodeRunError> {
     let image_qos = if p.reliable_images { qos::reliable() } else { qos::sensor_data() };
     let tf_qos = qos::reliable().history(ros2_client::qos::History::KeepLast { depth: 100 });
     let tf_static_qos = qos::latched().history(ros2_client::qos::History::KeepLast { depth: 100 });
-    let color_raw = if p.compressed_color { None } else { Some(ctx.subscription::<Image>(&topics.color, image_qos.clone())?) };
-    let color_jpeg = if p.compressed_color { Some(ctx.subscription::<CompressedImage>(&topics.color_compressed, image_qos.clone())?) } else { None };
+    let color_raw =
+        if p.compressed_color { None } else { Some(ctx.subscription::<Image>(&topics.color, image_qos.clone())?) };
+    let color_jpeg = if p.compressed_color {
+        Some(ctx.subscription::<CompressedImage>(&topics.color_compressed, image_qos.clone())?)
+    } else {
+        None
+    };
     let depth = ctx.subscription::<Image>(&topics.depth, image_qos.clone())?;
     let info = ctx.subscription::<CameraInfo>(&topics.camera_info, image_qos.clone())?;
     let tf = ctx.subscription::<TFMessage>(&topics.tf, tf_qos)?;
     let tf_static = ctx.subscription::<TFMessage>(&topics.tf_static, tf_static_qos)?;
     let ids = if p.instance_ids { Some(ctx.subscription::<Image>(&topics.instance_ids, image_qos)?) } else { None };
-    let rgbd_pub = if p.publish_rgbd_frame { Some(ctx.publisher::<RgbdFrame>(rgbd_frame_topic, qos::reliable())?) } else { None };
-    let mut frames_pub = if p.iceoryx_service.is_empty() { None } else { Some(FramePublisher::new(&p.iceoryx_service)?) };
+    let rgbd_pub =
+        if p.publish_rgbd_frame { Some(ctx.publisher::<RgbdFrame>(rgbd_frame_topic, qos::reliable())?) } else { None };
+    let mut frames_pub =
+        if p.iceoryx_service.is_empty() { None } else { Some(FramePublisher::new(&p.iceoryx_service)?) };
     tracing::info!(
         color = %ctx.resolve_topic(if p.compressed_color { &topics.color_compressed } else { &topics.color }),
         depth = %ctx.resolve_topic(&topics.depth),
@@ -165,11 +204,13 @@ pub fn run(ctx: &mut NodeCtx, topics: &IngestTopics, rgbd_frame_topic: &str, p: 
         }
         let sd = shutdown.clone();
         streams.push(futures::stream::once(async move { sd.wait().await }).map(|_| Event::Shutdown).boxed_local());
-        streams.push(futures::stream::unfold((), move |_| async move {
-            smol::Timer::after(stats_period).await;
-            Some((Event::Tick, ()))
-        })
-        .boxed_local());
+        streams.push(
+            futures::stream::unfold((), move |_| async move {
+                smol::Timer::after(stats_period).await;
+                Some((Event::Tick, ()))
+            })
+            .boxed_local(),
+        );
         let mut all = futures::stream::select_all(streams);
         let mut last_out = 0u64;
         let started = Instant::now();
@@ -230,7 +271,10 @@ impl TfListener {
     pub fn new(ctx: &mut NodeCtx) -> Result<TfListener, NodeError> {
         Ok(TfListener {
             dynamic: ctx.subscription::<TFMessage>("/tf", qos::reliable_depth(100))?,
-            fixed: ctx.subscription::<TFMessage>("/tf_static", qos::latched().history(ros2_client::qos::History::KeepLast { depth: 100 }))?,
+            fixed: ctx.subscription::<TFMessage>(
+                "/tf_static",
+                qos::latched().history(ros2_client::qos::History::KeepLast { depth: 100 }),
+            )?,
         })
     }
 

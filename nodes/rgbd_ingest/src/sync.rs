@@ -336,10 +336,19 @@ impl Synchronizer {
             }
             SyncInput::CameraInfo(ci) => {
                 let [fx, fy, cx, cy] = ci.fx_fy_cx_cy();
-                if [fx, fy, cx, cy].iter().all(|v| v.is_finite()) && fx > 0.0 && fy > 0.0 && ci.width > 0 && ci.height > 0 {
+                if [fx, fy, cx, cy].iter().all(|v| v.is_finite())
+                    && fx > 0.0
+                    && fy > 0.0
+                    && ci.width > 0
+                    && ci.height > 0
+                {
                     self.camera_info = Some(ci);
                 } else {
-                    warn(&mut self.stats, WarningKind::BadCameraInfo, &format_args!("camera_info with fx={fx} fy={fy} {}x{}", ci.width, ci.height));
+                    warn(
+                        &mut self.stats,
+                        WarningKind::BadCameraInfo,
+                        &format_args!("camera_info with fx={fx} fy={fy} {}x{}", ci.width, ci.height),
+                    );
                 }
             }
             SyncInput::Tf(m) => self.push_tf(&m, false),
@@ -390,11 +399,19 @@ impl Synchronizer {
         };
         match *last {
             Some(l) if stamp_ns == l => {
-                warn(&mut self.stats, WarningKind::DuplicateStamp, &format_args!("{stream:?} image with a repeated stamp {stamp_ns} ns dropped"));
+                warn(
+                    &mut self.stats,
+                    WarningKind::DuplicateStamp,
+                    &format_args!("{stream:?} image with a repeated stamp {stamp_ns} ns dropped"),
+                );
                 false
             }
             Some(l) if stamp_ns < l => {
-                warn(&mut self.stats, WarningKind::StampBackwards, &format_args!("{stream:?} stamp went back from {l} to {stamp_ns} ns: synchroniser reset"));
+                warn(
+                    &mut self.stats,
+                    WarningKind::StampBackwards,
+                    &format_args!("{stream:?} stamp went back from {l} to {stamp_ns} ns: synchroniser reset"),
+                );
                 self.reset_images();
                 // TF of the previous pass lies in the future of the new stamps: drop it (TF that
                 // already arrived for the new pass is kept).
@@ -457,7 +474,11 @@ impl Synchronizer {
                 None => {
                     if force || self.depths.iter().any(|d| d.header.stamp.as_nanos() > cs + tol) {
                         self.colors.pop_front();
-                        warn(&mut self.stats, WarningKind::Unpaired, &format_args!("colour image at {cs} ns has no depth within {tol} ns, dropped"));
+                        warn(
+                            &mut self.stats,
+                            WarningKind::Unpaired,
+                            &format_args!("colour image at {cs} ns has no depth within {tol} ns, dropped"),
+                        );
                     } else {
                         break;
                     }
@@ -475,7 +496,11 @@ impl Synchronizer {
         let s = p.color.stamp_ns();
         match self.tf.lookup(&self.cfg.world_frame, p.color.frame_id(), s) {
             Err(e) => warn(&mut self.stats, WarningKind::TfMissing, &format_args!("frame at {s} ns dropped: {e}")),
-            Ok(_) => warn(&mut self.stats, WarningKind::InstanceIdsMissing, &format_args!("frame at {s} ns dropped: no instance ids")),
+            Ok(_) => warn(
+                &mut self.stats,
+                WarningKind::InstanceIdsMissing,
+                &format_args!("frame at {s} ns dropped: no instance ids"),
+            ),
         }
     }
 
@@ -531,7 +556,11 @@ impl Synchronizer {
             let Some(p) = self.pairs.pop_front() else { break };
             let ids = ids_img.and_then(|i| self.ids.remove(i));
             if ids_img.is_none() && self.ids_seen {
-                warn(&mut self.stats, WarningKind::InstanceIdsMissing, &format_args!("no instance ids for frame at {s} ns"));
+                warn(
+                    &mut self.stats,
+                    WarningKind::InstanceIdsMissing,
+                    &format_args!("no instance ids for frame at {s} ns"),
+                );
             }
             if let Some(frame) = self.build(p, pose, ids) {
                 self.stats.frames_out += 1;
@@ -574,19 +603,27 @@ impl Synchronizer {
             warn(
                 &mut self.stats,
                 WarningKind::SizeMismatch,
-                &format_args!("depth {}x{} is not registered to colour {}x{} (use depth_to_rgb)", p.depth.width, p.depth.height, rgb.width, rgb.height),
+                &format_args!(
+                    "depth {}x{} is not registered to colour {}x{} (use depth_to_rgb)",
+                    p.depth.width, p.depth.height, rgb.width, rgb.height
+                ),
             );
             return None;
         }
         let ci = self.camera_info.as_ref()?;
         if (ci.width, ci.height) != (rgb.width, rgb.height) {
-            let msg = format!("camera_info {}x{} does not match colour {}x{}", ci.width, ci.height, rgb.width, rgb.height);
+            let msg =
+                format!("camera_info {}x{} does not match colour {}x{}", ci.width, ci.height, rgb.width, rgb.height);
             warn(&mut self.stats, WarningKind::SizeMismatch, &msg);
             return None;
         }
         let [fx, fy, cx, cy] = ci.fx_fy_cx_cy();
         if self.cfg.drop_empty_depth && !depth_m.iter().any(|d| *d > 0.0) {
-            warn(&mut self.stats, WarningKind::EmptyDepth, &format_args!("depth at {stamp_ns} ns has no valid pixel, dropped"));
+            warn(
+                &mut self.stats,
+                WarningKind::EmptyDepth,
+                &format_args!("depth at {stamp_ns} ns has no valid pixel, dropped"),
+            );
             return None;
         }
         let instance_ids = match ids {
@@ -594,7 +631,11 @@ impl Synchronizer {
             Some(img) => match decode::instance_ids(&img, expected) {
                 Ok(v) if (img.width, img.height) == (rgb.width, rgb.height) => Some(v),
                 Ok(_) => {
-                    warn(&mut self.stats, WarningKind::SizeMismatch, &format_args!("instance ids {}x{} do not match colour", img.width, img.height));
+                    warn(
+                        &mut self.stats,
+                        WarningKind::SizeMismatch,
+                        &format_args!("instance ids {}x{} do not match colour", img.width, img.height),
+                    );
                     None
                 }
                 Err(e) => {

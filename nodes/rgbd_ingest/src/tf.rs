@@ -190,7 +190,8 @@ impl TfBuffer {
         }
         self.latest_dynamic_ns = Some(self.latest_dynamic_ns.map_or(stamp, |l| l.max(stamp)));
         let cache_ns = self.cache_ns;
-        let edge = self.edges.entry(child).or_insert_with(|| Edge::Dynamic { parent: parent.clone(), samples: Vec::new() });
+        let edge =
+            self.edges.entry(child).or_insert_with(|| Edge::Dynamic { parent: parent.clone(), samples: Vec::new() });
         match edge {
             Edge::Dynamic { parent: p, samples } => {
                 if *p != parent {
@@ -275,7 +276,13 @@ impl TfBuffer {
 
     /// Like [`lookup`](Self::lookup) but with its own tolerance for stamps newer than the
     /// latest sample (0: wait for TF rather than reuse an older pose).
-    pub fn lookup_with(&self, target: &str, source: &str, stamp_ns: i64, future_tolerance_ns: i64) -> Result<Isometry3<f64>, TfError> {
+    pub fn lookup_with(
+        &self,
+        target: &str,
+        source: &str,
+        stamp_ns: i64,
+        future_tolerance_ns: i64,
+    ) -> Result<Isometry3<f64>, TfError> {
         let target = target.trim_start_matches('/');
         let source = source.trim_start_matches('/');
         if target == source {
@@ -283,7 +290,9 @@ impl TfBuffer {
         }
         let up_s = self.path_to_root(source);
         let up_t = self.path_to_root(target);
-        let Some((i_s, i_t)) = up_s.iter().enumerate().find_map(|(i, f)| up_t.iter().position(|g| g == f).map(|j| (i, j))) else {
+        let Some((i_s, i_t)) =
+            up_s.iter().enumerate().find_map(|(i, f)| up_t.iter().position(|g| g == f).map(|j| (i, j)))
+        else {
             return Err(TfError::Unconnected { target_frame: target.into(), source_frame: source.into() });
         };
         // ancestor_from_source
@@ -308,7 +317,10 @@ mod tests {
         TransformStamped {
             header: Header::new(stamp_ns, parent),
             child_frame_id: child.into(),
-            transform: Transform { translation: Vector3 { x, y: 0.0, z: 0.0 }, rotation: o3dsim_msgs::Quaternion::from_yaw(yaw) },
+            transform: Transform {
+                translation: Vector3 { x, y: 0.0, z: 0.0 },
+                rotation: o3dsim_msgs::Quaternion::from_yaw(yaw),
+            },
         }
     }
 
@@ -417,7 +429,10 @@ mod robot_pose_tests {
         let t = TransformStamped {
             header: Header { stamp: Time::from_nanos(1_000_000_000), frame_id: "map".into() },
             child_frame_id: "base_link".into(),
-            transform: Transform { translation: Vector3 { x: 1.5, y: -2.0, z: 0.0 }, rotation: QuatMsg { x: 0.0, y: 0.0, z: s, w: c } },
+            transform: Transform {
+                translation: Vector3 { x: 1.5, y: -2.0, z: 0.0 },
+                rotation: QuatMsg { x: 0.0, y: 0.0, z: s, w: c },
+            },
         };
         r.insert(&TFMessage { transforms: vec![t] }, false);
         let p = r.pose().expect("pose from TF");

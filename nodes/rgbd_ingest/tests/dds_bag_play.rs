@@ -11,7 +11,9 @@ use o3dsim_kit::bag::{BagWriter, RecordedQos};
 use o3dsim_kit::node::NodeCtx;
 use o3dsim_kit::params::RosArgs;
 use o3dsim_kit::play::{play, PlayOptions};
-use o3dsim_msgs::{CameraInfo, CompressedImage, Header, Image, Quaternion, TFMessage, Transform, TransformStamped, Vector3};
+use o3dsim_msgs::{
+    CameraInfo, CompressedImage, Header, Image, Quaternion, TFMessage, Transform, TransformStamped, Vector3,
+};
 
 const W: u32 = 64;
 const H: u32 = 48;

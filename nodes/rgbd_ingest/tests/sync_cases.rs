@@ -1,7 +1,9 @@
 //! Synchronizer and frames_from_bag behaviour, including bad input (no DDS).
 
 use o3dsim_kit::bag::{BagReader, BagWriter, RecordedQos};
-use o3dsim_msgs::{CameraInfo, CompressedImage, Header, Image, Quaternion, TFMessage, Transform, TransformStamped, Vector3};
+use o3dsim_msgs::{
+    CameraInfo, CompressedImage, Header, Image, Quaternion, TFMessage, Transform, TransformStamped, Vector3,
+};
 use rgbd_ingest::{collect_frames, SyncConfig, SyncInput, Synchronizer, WarningKind};
 
 const W: u32 = 8;
@@ -10,12 +12,28 @@ const MS: i64 = 1_000_000;
 
 fn color(stamp_ns: i64) -> Image {
     let data: Vec<u8> = (0..W * H).flat_map(|i| [i as u8, 10, 20, 255]).collect();
-    Image { header: Header::new(stamp_ns, "rgb_camera_link"), width: W, height: H, encoding: "bgra8".into(), is_bigendian: 0, step: W * 4, data }
+    Image {
+        header: Header::new(stamp_ns, "rgb_camera_link"),
+        width: W,
+        height: H,
+        encoding: "bgra8".into(),
+        is_bigendian: 0,
+        step: W * 4,
+        data,
+    }
 }
 
 fn depth(stamp_ns: i64, mm: u16) -> Image {
     let data: Vec<u8> = (0..W * H).flat_map(|_| mm.to_le_bytes()).collect();
-    Image { header: Header::new(stamp_ns, "rgb_camera_link"), width: W, height: H, encoding: "16UC1".into(), is_bigendian: 0, step: W * 2, data }
+    Image {
+        header: Header::new(stamp_ns, "rgb_camera_link"),
+        width: W,
+        height: H,
+        encoding: "16UC1".into(),
+        is_bigendian: 0,
+        step: W * 2,
+        data,
+    }
 }
 
 fn info() -> CameraInfo {

@@ -106,7 +106,13 @@ pub struct EvalConfig {
 
 impl Default for EvalConfig {
     fn default() -> Self {
-        Self { success_radius_m: 1.0, robot_radius_m: 0.2, grid_cell_m: 0.05, box_margin_m: 0.05, min_point_fraction: 0.5 }
+        Self {
+            success_radius_m: 1.0,
+            robot_radius_m: 0.2,
+            grid_cell_m: 0.05,
+            box_margin_m: 0.05,
+            min_point_fraction: 0.5,
+        }
     }
 }
 
@@ -213,11 +219,18 @@ pub fn match_instances(map: &MapSummary, truth: &SceneTruth, cfg: &EvalConfig) -
             None => (None, 0.0, false),
         };
         let matched = labels_agree && point_fraction >= cfg.min_point_fraction;
-        instances.push(InstanceMatch { map_id: inst.id, label: inst.label.clone(), best_truth_id, point_fraction, matched });
+        instances.push(InstanceMatch {
+            map_id: inst.id,
+            label: inst.label.clone(),
+            best_truth_id,
+            point_fraction,
+            matched,
+        });
     }
     let matched_instances = instances.iter().filter(|m| m.matched).count();
     let recalled: BTreeSet<u32> = instances.iter().filter(|m| m.matched).filter_map(|m| m.best_truth_id).collect();
-    let missed = truth.objects.iter().filter(|o| !recalled.contains(&o.id)).map(|o| format!("{}:{}", o.id, o.label)).collect();
+    let missed =
+        truth.objects.iter().filter(|o| !recalled.contains(&o.id)).map(|o| format!("{}:{}", o.id, o.label)).collect();
     let n_map = map.instances.len();
     let n_truth = truth.objects.len();
     MappingReport {
@@ -305,7 +318,11 @@ pub fn score_query(
             let goal = out.and_then(|o| o.goal_xy_m).filter(|g| g.iter().all(|v| v.is_finite()));
             let reachable = goal.is_some_and(|g| plan.is_reachable(g));
             let distance_to_target_m = goal.and_then(|g| {
-                step.target_ids.iter().filter_map(|id| truth.object(*id)).map(|o| o.distance_to_box_xy_m(g)).min_by(|a, b| a.total_cmp(b))
+                step.target_ids
+                    .iter()
+                    .filter_map(|id| truth.object(*id))
+                    .map(|o| o.distance_to_box_xy_m(g))
+                    .min_by(|a, b| a.total_cmp(b))
             });
             let success = reachable && distance_to_target_m.is_some_and(|d| d <= cfg.success_radius_m);
             StepResult {
@@ -434,7 +451,8 @@ pub fn evaluate_scene<P: Pipeline>(pipeline: &P, dir: &Path, cfg: &EvalConfig) -
         results.push(r);
     }
     let (overall, by_kind) = summarize_results(&results);
-    let mean_command_seconds = if results.is_empty() { 0.0 } else { results.iter().map(|r| r.seconds).sum::<f64>() / results.len() as f64 };
+    let mean_command_seconds =
+        if results.is_empty() { 0.0 } else { results.iter().map(|r| r.seconds).sum::<f64>() / results.len() as f64 };
     Ok(SceneReport {
         scan_id: truth.scan_id.clone(),
         dir: dir.to_owned(),
@@ -551,7 +569,16 @@ mod tests {
 
     fn obj(id: u32, label: &str, lo: [f64; 3], hi: [f64; 3]) -> TruthObject {
         let c = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, (lo[2] + hi[2]) / 2.0];
-        TruthObject { id, label: label.into(), center: c, centroid: c, aabb_min: lo, aabb_max: hi, yaw_rad: None, front_point: None }
+        TruthObject {
+            id,
+            label: label.into(),
+            center: c,
+            centroid: c,
+            aabb_min: lo,
+            aabb_max: hi,
+            yaw_rad: None,
+            front_point: None,
+        }
     }
 
     fn truth() -> SceneTruth {
@@ -572,7 +599,10 @@ mod tests {
                 [[-0.1, 0.0], [0.0, 5.0]],
                 [[6.0, 0.0], [6.1, 5.0]],
             ],
-            objects: vec![obj(1, "chair", [2.0, 2.0, 0.0], [2.5, 2.5, 0.9]), obj(2, "sofa", [4.0, 3.0, 0.0], [5.0, 4.0, 0.8])],
+            objects: vec![
+                obj(1, "chair", [2.0, 2.0, 0.0], [2.5, 2.5, 0.9]),
+                obj(2, "sofa", [4.0, 3.0, 0.0], [5.0, 4.0, 0.8]),
+            ],
             num_frames: 1,
             image_size: [1, 1],
         }
@@ -585,7 +615,12 @@ mod tests {
             kind: if steps.len() > 1 { QueryKind::MultiStep } else { QueryKind::Plain },
             steps: steps
                 .iter()
-                .map(|&t| QueryStep { phrase: "x".into(), label: "x".into(), target_ids: vec![t], kind: QueryKind::Plain })
+                .map(|&t| QueryStep {
+                    phrase: "x".into(),
+                    label: "x".into(),
+                    target_ids: vec![t],
+                    kind: QueryKind::Plain,
+                })
                 .collect(),
         }
     }
@@ -642,7 +677,8 @@ mod tests {
         assert!(!score_query(&q, Ok(&extra), &m, &t, &plan, &cfg).success);
         let err = score_query(&q, Err("parse failed"), &m, &t, &plan, &cfg);
         assert!(!err.success && err.message == "parse failed");
-        let no_goal = GoalOutcome { instance_id: Some(10), message: "needs clarification".into(), ..Default::default() };
+        let no_goal =
+            GoalOutcome { instance_id: Some(10), message: "needs clarification".into(), ..Default::default() };
         let r = score_query(&query(&[1]), Ok(&[no_goal]), &m, &t, &plan, &cfg);
         assert!(!r.success && r.selection_correct && r.message.contains("clarification"));
         let nan = score_query(&query(&[1]), Ok(&[goal(10, [f64::NAN, 2.0])]), &m, &t, &plan, &cfg);
@@ -654,7 +690,13 @@ mod tests {
         let t = truth();
         let cfg = EvalConfig::default();
         let pts = |c: [f32; 3], n: usize| (0..n).map(|i| [c[0] + 0.01 * i as f32, c[1], c[2]]).collect::<Vec<_>>();
-        let inst = |id, label: &str, points| MapInstance { id, label: label.into(), aabb_min: [0.0; 3], aabb_max: [0.0; 3], points_m: points };
+        let inst = |id, label: &str, points| MapInstance {
+            id,
+            label: label.into(),
+            aabb_min: [0.0; 3],
+            aabb_max: [0.0; 3],
+            points_m: points,
+        };
         let map = MapSummary {
             instances: vec![
                 inst(10, "chair", pts([2.1, 2.2, 0.5], 10)),
@@ -682,9 +724,16 @@ mod tests {
     #[test]
     fn nested_boxes_match_the_object_of_the_same_class() {
         let mut t = truth();
-        t.objects = vec![obj(1, "shelf", [0.0, 0.0, 0.0], [1.0, 0.4, 1.8]), obj(2, "bottle", [0.4, 0.1, 0.9], [0.5, 0.2, 1.2])];
+        t.objects =
+            vec![obj(1, "shelf", [0.0, 0.0, 0.0], [1.0, 0.4, 1.8]), obj(2, "bottle", [0.4, 0.1, 0.9], [0.5, 0.2, 1.2])];
         let pts: Vec<[f32; 3]> = (0..10).map(|i| [0.45, 0.15, 0.95 + 0.02 * i as f32]).collect();
-        let inst = |id, label: &str| MapInstance { id, label: label.into(), aabb_min: [0.0; 3], aabb_max: [0.0; 3], points_m: pts.clone() };
+        let inst = |id, label: &str| MapInstance {
+            id,
+            label: label.into(),
+            aabb_min: [0.0; 3],
+            aabb_max: [0.0; 3],
+            points_m: pts.clone(),
+        };
         let map = MapSummary { instances: vec![inst(7, "bottle"), inst(8, "shelf"), inst(9, "plant")] };
         let r = match_instances(&map, &t, &EvalConfig::default());
         assert_eq!((r.instances[0].best_truth_id, r.instances[0].matched), (Some(2), true));

@@ -238,7 +238,8 @@ fn cyl(r: f64, hh: f64) -> Shape {
 }
 
 const WOOD: [[f32; 3]; 4] = [[0.55, 0.38, 0.22], [0.42, 0.28, 0.16], [0.68, 0.52, 0.34], [0.30, 0.20, 0.12]];
-const FABRIC: [[f32; 3]; 5] = [[0.20, 0.30, 0.55], [0.55, 0.20, 0.20], [0.25, 0.45, 0.30], [0.45, 0.45, 0.48], [0.60, 0.50, 0.30]];
+const FABRIC: [[f32; 3]; 5] =
+    [[0.20, 0.30, 0.55], [0.55, 0.20, 0.20], [0.25, 0.45, 0.30], [0.45, 0.45, 0.48], [0.60, 0.50, 0.30]];
 const CHAIR: [[f32; 3]; 4] = [[0.75, 0.25, 0.15], [0.15, 0.35, 0.65], [0.85, 0.70, 0.20], [0.30, 0.30, 0.30]];
 const LEAF: [[f32; 3]; 3] = [[0.15, 0.45, 0.15], [0.25, 0.55, 0.20], [0.10, 0.35, 0.18]];
 const GLASS: [[f32; 3]; 3] = [[0.10, 0.45, 0.20], [0.15, 0.30, 0.60], [0.55, 0.35, 0.10]];
@@ -312,8 +313,20 @@ pub fn generate_layout(seed: u64) -> Layout {
     // Structure: floor, ceiling, walls with two doorways, an outer shell seen through them.
     let floor_c = b.pick(&WOOD);
     let wall_c = b.pick(&[[0.85, 0.83, 0.78], [0.78, 0.82, 0.85], [0.88, 0.80, 0.72]]);
-    b.structure(bx(w * 0.5 + 3.0, d * 0.5 + 3.0, 0.05), [w * 0.5, d * 0.5, -0.05], floor_c, Texture::Planks { width_m: 0.18 }, false);
-    b.structure(bx(w * 0.5 + 3.0, d * 0.5 + 3.0, 0.05), [w * 0.5, d * 0.5, h + 0.05], [0.92, 0.92, 0.9], Texture::Plain, false);
+    b.structure(
+        bx(w * 0.5 + 3.0, d * 0.5 + 3.0, 0.05),
+        [w * 0.5, d * 0.5, -0.05],
+        floor_c,
+        Texture::Planks { width_m: 0.18 },
+        false,
+    );
+    b.structure(
+        bx(w * 0.5 + 3.0, d * 0.5 + 3.0, 0.05),
+        [w * 0.5, d * 0.5, h + 0.05],
+        [0.92, 0.92, 0.9],
+        Texture::Plain,
+        false,
+    );
     let shell_c = [0.6, 0.6, 0.62];
     let (sw, sd) = (w * 0.5 + 2.5, d * 0.5 + 2.5);
     b.structure(bx(0.05, sd, h * 0.5), [w * 0.5 - sw, d * 0.5, h * 0.5], shell_c, Texture::Plain, true);
@@ -335,12 +348,24 @@ pub fn generate_layout(seed: u64) -> Layout {
     wall_x(&mut b, -WALL_T * 0.5, -WALL_T, dn0);
     wall_x(&mut b, -WALL_T * 0.5, dn1, w + WALL_T);
     let lintel_h = (h - DOOR_H) * 0.5;
-    b.structure(bx(door_near.1 * 0.5, WALL_T * 0.5, lintel_h), [(dn0 + dn1) * 0.5, -WALL_T * 0.5, DOOR_H + lintel_h], wall_c, stripes, false);
+    b.structure(
+        bx(door_near.1 * 0.5, WALL_T * 0.5, lintel_h),
+        [(dn0 + dn1) * 0.5, -WALL_T * 0.5, DOOR_H + lintel_h],
+        wall_c,
+        stripes,
+        false,
+    );
     wall_x(&mut b, d + WALL_T * 0.5, -WALL_T, w + WALL_T);
     let (dl0, dl1) = (door_left.0, door_left.0 + door_left.1);
     wall_y(&mut b, -WALL_T * 0.5, 0.0, dl0);
     wall_y(&mut b, -WALL_T * 0.5, dl1, d);
-    b.structure(bx(WALL_T * 0.5, door_left.1 * 0.5, lintel_h), [-WALL_T * 0.5, (dl0 + dl1) * 0.5, DOOR_H + lintel_h], wall_c, stripes, false);
+    b.structure(
+        bx(WALL_T * 0.5, door_left.1 * 0.5, lintel_h),
+        [-WALL_T * 0.5, (dl0 + dl1) * 0.5, DOOR_H + lintel_h],
+        wall_c,
+        stripes,
+        false,
+    );
     wall_y(&mut b, w + WALL_T * 0.5, 0.0, d);
     let doorways = vec![
         Doorway { from_xy_m: b.map_xy(dn0, 0.0), to_xy_m: b.map_xy(dn1, 0.0), height_m: DOOR_H },

@@ -62,13 +62,20 @@ pub fn read_truth_frames(bag: &std::path::Path) -> Result<(Vec<TruthFrame>, BTre
         for t in tf.transforms.iter().filter(|t| t.child_frame_id == CAMERA_FRAME) {
             let (v, q) = (t.transform.translation, t.transform.rotation);
             let rot = UnitQuaternion::from_quaternion(NaQuaternion::new(q.w, q.x, q.y, q.z));
-            poses.insert(t.header.stamp.as_nanos() as u64, Isometry3::from_parts(Translation3::new(v.x, v.y, v.z), rot));
+            poses
+                .insert(t.header.stamp.as_nanos() as u64, Isometry3::from_parts(Translation3::new(v.x, v.y, v.z), rot));
         }
     }
-    let infos: HashMap<u64, CameraInfo> =
-        reader.read_topic::<CameraInfo>(TOPIC_CAMERA_INFO)?.into_iter().map(|(_, c)| (c.header.stamp.as_nanos() as u64, c)).collect();
-    let ids: HashMap<u64, Image> =
-        reader.read_topic::<Image>(TOPIC_INSTANCE_IDS)?.into_iter().map(|(_, i)| (i.header.stamp.as_nanos() as u64, i)).collect();
+    let infos: HashMap<u64, CameraInfo> = reader
+        .read_topic::<CameraInfo>(TOPIC_CAMERA_INFO)?
+        .into_iter()
+        .map(|(_, c)| (c.header.stamp.as_nanos() as u64, c))
+        .collect();
+    let ids: HashMap<u64, Image> = reader
+        .read_topic::<Image>(TOPIC_INSTANCE_IDS)?
+        .into_iter()
+        .map(|(_, i)| (i.header.stamp.as_nanos() as u64, i))
+        .collect();
     let mut labels = BTreeMap::new();
     for (_, t) in reader.read_topic::<LabelTable>(TOPIC_LABELS)? {
         for (id, l) in t.ids.iter().zip(&t.labels) {
@@ -151,7 +158,11 @@ impl OraclePipeline {
                         continue;
                     }
                     let p = back_project(f, u, v, mm as f64 * 1e-3);
-                    let key = [(p[0] / self.voxel_m).floor() as i64, (p[1] / self.voxel_m).floor() as i64, (p[2] / self.voxel_m).floor() as i64];
+                    let key = [
+                        (p[0] / self.voxel_m).floor() as i64,
+                        (p[1] / self.voxel_m).floor() as i64,
+                        (p[2] / self.voxel_m).floor() as i64,
+                    ];
                     if voxels.entry(id).or_default().insert(key) {
                         points.entry(id).or_default().push([p[0] as f32, p[1] as f32, p[2] as f32]);
                     }
@@ -169,7 +180,13 @@ impl OraclePipeline {
                         hi[k] = hi[k].max(p[k] as f64);
                     }
                 }
-                MapInstance { id, label: labels.get(&id).cloned().unwrap_or_default(), aabb_min: lo, aabb_max: hi, points_m: pts }
+                MapInstance {
+                    id,
+                    label: labels.get(&id).cloned().unwrap_or_default(),
+                    aabb_min: lo,
+                    aabb_max: hi,
+                    points_m: pts,
+                }
             })
             .collect();
         Ok(MapSummary { instances })
@@ -232,7 +249,12 @@ impl Pipeline for OraclePipeline {
     }
 
     fn command(&self, map: &OracleMap, text: &str, _start: &StartPose) -> Result<Vec<GoalOutcome>, PipelineError> {
-        let q = map.queries.queries.iter().find(|q| q.text == text).ok_or_else(|| format!("oracle knows no query {text:?}"))?;
+        let q = map
+            .queries
+            .queries
+            .iter()
+            .find(|q| q.text == text)
+            .ok_or_else(|| format!("oracle knows no query {text:?}"))?;
         Ok(q.steps
             .iter()
             .map(|s| {

@@ -186,36 +186,67 @@ pub fn generate_queries(truth: &SceneTruth) -> QuerySet {
         by_label.entry(o.label.as_str()).or_default().push(o);
     }
     let unique: Vec<&TruthObject> = by_label.values().filter(|v| v.len() == 1).map(|v| v[0]).collect();
-    let multi: Vec<(&str, &Vec<&TruthObject>)> = by_label.iter().filter(|(_, v)| v.len() > 1).map(|(k, v)| (*k, v)).collect();
+    let multi: Vec<(&str, &Vec<&TruthObject>)> =
+        by_label.iter().filter(|(_, v)| v.len() > 1).map(|(k, v)| (*k, v)).collect();
     let start = truth.start;
     let mut c: Vec<Candidate> = Vec::new();
 
     for o in &unique {
-        c.push(Candidate { phrase: format!("the {}", o.label), label: o.label.clone(), target: o.id, kind: QueryKind::Plain, margin: 1.0 });
+        c.push(Candidate {
+            phrase: format!("the {}", o.label),
+            label: o.label.clone(),
+            target: o.id,
+            kind: QueryKind::Plain,
+            margin: 1.0,
+        });
         if let Some((_, syn)) = SYNONYMS.iter().find(|(l, s)| *l == o.label && s != l) {
-            c.push(Candidate { phrase: format!("the {syn}"), label: o.label.clone(), target: o.id, kind: QueryKind::Synonym, margin: 1.0 });
+            c.push(Candidate {
+                phrase: format!("the {syn}"),
+                label: o.label.clone(),
+                target: o.id,
+                kind: QueryKind::Synonym,
+                margin: 1.0,
+            });
         }
     }
 
     for (label, objs) in &multi {
         // Ordinals: every instance in front (within ±80°), orders by bearing and by lateral
         // offset agree, neighbours at least 4° and 0.3 m apart.
-        let mut v: Vec<(f64, f64, u32)> = objs
-            .iter()
-            .map(|o| (bearing_rad(&start, o.center), viewer_xy(&start, o.center)[1], o.id))
-            .collect();
+        let mut v: Vec<(f64, f64, u32)> =
+            objs.iter().map(|o| (bearing_rad(&start, o.center), viewer_xy(&start, o.center)[1], o.id)).collect();
         let in_front = v.iter().all(|(b, _, _)| b.abs() < 80f64.to_radians());
         v.sort_by(|a, b| b.0.total_cmp(&a.0)); // leftmost (largest bearing) first
         let lateral_agrees = v.windows(2).all(|p| p[0].1 > p[1].1 + 0.3 && p[0].0 > p[1].0 + 4f64.to_radians());
         if in_front && lateral_agrees {
             let n = v.len();
             for i in 0..n.min(3) {
-                let phrase = if i == 0 { format!("the leftmost {label}") } else { format!("the {} {label} from the left", ordinal_word(i)) };
-                c.push(Candidate { phrase, label: label.to_string(), target: v[i].2, kind: QueryKind::Ordinal, margin: 1.0 - 0.1 * i as f64 });
+                let phrase = if i == 0 {
+                    format!("the leftmost {label}")
+                } else {
+                    format!("the {} {label} from the left", ordinal_word(i))
+                };
+                c.push(Candidate {
+                    phrase,
+                    label: label.to_string(),
+                    target: v[i].2,
+                    kind: QueryKind::Ordinal,
+                    margin: 1.0 - 0.1 * i as f64,
+                });
             }
             for i in 0..n.min(2) {
-                let phrase = if i == 0 { format!("the rightmost {label}") } else { format!("the {} {label} from the right", ordinal_word(i)) };
-                c.push(Candidate { phrase, label: label.to_string(), target: v[n - 1 - i].2, kind: QueryKind::Ordinal, margin: 0.9 - 0.1 * i as f64 });
+                let phrase = if i == 0 {
+                    format!("the rightmost {label}")
+                } else {
+                    format!("the {} {label} from the right", ordinal_word(i))
+                };
+                c.push(Candidate {
+                    phrase,
+                    label: label.to_string(),
+                    target: v[n - 1 - i].2,
+                    kind: QueryKind::Ordinal,
+                    margin: 0.9 - 0.1 * i as f64,
+                });
             }
         }
 
@@ -269,7 +300,13 @@ pub fn generate_queries(truth: &SceneTruth) -> QuerySet {
             }
             let on: Vec<u32> = objs.iter().filter(|o| anchors.iter().any(|a| is_on(o, a))).map(|o| o.id).collect();
             if let [only] = on.as_slice() {
-                c.push(Candidate { phrase: format!("the {label} on the {alabel}"), label: label.to_string(), target: *only, kind: QueryKind::On, margin: 1.0 });
+                c.push(Candidate {
+                    phrase: format!("the {label} on the {alabel}"),
+                    label: label.to_string(),
+                    target: *only,
+                    kind: QueryKind::On,
+                    margin: 1.0,
+                });
             }
         }
 
@@ -327,7 +364,12 @@ pub fn generate_queries(truth: &SceneTruth) -> QuerySet {
             id: String::new(),
             text: format!("{verb} {}", s.phrase),
             kind: s.kind,
-            steps: vec![QueryStep { phrase: s.phrase.clone(), label: s.label.clone(), target_ids: vec![s.target], kind: s.kind }],
+            steps: vec![QueryStep {
+                phrase: s.phrase.clone(),
+                label: s.label.clone(),
+                target_ids: vec![s.target],
+                kind: s.kind,
+            }],
         });
     }
 

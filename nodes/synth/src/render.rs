@@ -151,7 +151,11 @@ impl Renderer {
         // Pass 1: geometry and colour, one row at a time.
         let shade_row = |v: usize, color: &mut [u8], depth: &mut [f32], ids: &mut [u16]| {
             for u in 0..w {
-                let dc = Vector3::new((u as f64 - intrinsics.cx) / intrinsics.fx, (v as f64 - intrinsics.cy) / intrinsics.fy, 1.0);
+                let dc = Vector3::new(
+                    (u as f64 - intrinsics.cx) / intrinsics.fx,
+                    (v as f64 - intrinsics.cy) / intrinsics.fy,
+                    1.0,
+                );
                 let cos_z = 1.0 / dc.norm();
                 let dw = (rot * dc) * cos_z;
                 let dir = [dw.x, dw.y, dw.z];

@@ -3,7 +3,9 @@
 
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use o3dsim_kit::bag::BagWriter;
-use o3dsim_msgs::{CameraInfo, Header, Image, LabelTable, Quaternion, TFMessage, Transform, TransformStamped, Vector3 as RosVector3};
+use o3dsim_msgs::{
+    CameraInfo, Header, Image, LabelTable, Quaternion, TFMessage, Transform, TransformStamped, Vector3 as RosVector3,
+};
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
 
@@ -92,10 +94,12 @@ fn static_transforms(stamp_ns: i64) -> TFMessage {
         Vector3::new(-1.0, 0.0, 0.0),
         Vector3::new(0.0, -1.0, 0.0),
     ]));
-    let optical_from_base = Isometry3::from_parts(Translation3::new(0.032, 0.0, -0.004), UnitQuaternion::from_rotation_matrix(&r));
+    let optical_from_base =
+        Isometry3::from_parts(Translation3::new(0.032, 0.0, -0.004), UnitQuaternion::from_rotation_matrix(&r));
     let base_from_depth = Isometry3::from_parts(
         Translation3::new(0.0, 0.0, 0.0018),
-        UnitQuaternion::from_rotation_matrix(&r) * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -6f64.to_radians()),
+        UnitQuaternion::from_rotation_matrix(&r)
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -6f64.to_radians()),
     );
     TFMessage {
         transforms: vec![
@@ -133,7 +137,12 @@ pub fn render_frames(
 
 /// Generates scene `seed` into `dir` (created if missing): `scene.mcap`, `scene.json`,
 /// `queries.json`. `progress(done, total)` is called after each frame.
-pub fn generate_scene(seed: u64, cfg: &SynthConfig, dir: &Path, mut progress: impl FnMut(u32, u32)) -> Result<SceneOutput, SynthError> {
+pub fn generate_scene(
+    seed: u64,
+    cfg: &SynthConfig,
+    dir: &Path,
+    mut progress: impl FnMut(u32, u32),
+) -> Result<SceneOutput, SynthError> {
     cfg.validate()?;
     std::fs::create_dir_all(dir).map_err(SynthError::io(dir))?;
     let layout = generate_layout(seed);
@@ -162,8 +171,16 @@ pub fn generate_scene(seed: u64, cfg: &SynthConfig, dir: &Path, mut progress: im
         let base = bases.get(i as usize).copied().unwrap_or(bases[0]);
         let tf = TFMessage {
             transforms: vec![
-                TransformStamped { header: Header::new(ns, WORLD_FRAME), child_frame_id: CAMERA_FRAME.into(), transform: to_ros_transform(pose) },
-                TransformStamped { header: Header::new(ns, WORLD_FRAME), child_frame_id: "base_link".into(), transform: to_ros_transform(&world_from_base(&base)) },
+                TransformStamped {
+                    header: Header::new(ns, WORLD_FRAME),
+                    child_frame_id: CAMERA_FRAME.into(),
+                    transform: to_ros_transform(pose),
+                },
+                TransformStamped {
+                    header: Header::new(ns, WORLD_FRAME),
+                    child_frame_id: "base_link".into(),
+                    transform: to_ros_transform(&world_from_base(&base)),
+                },
             ],
         };
         bag.write(TOPIC_TF, stamp, &tf)?;
@@ -189,5 +206,15 @@ pub fn generate_scene(seed: u64, cfg: &SynthConfig, dir: &Path, mut progress: im
     let digest = hasher.finalize();
     let frames_sha256 = digest.iter().map(|b| format!("{b:02x}")).collect();
     tracing::info!(seed, frames = total, bag_bytes, path = %bag_path.display(), "synthetic scene written");
-    Ok(SceneOutput { dir: dir.to_owned(), bag_path, scene_path, queries_path, truth, queries, num_frames: total, bag_bytes, frames_sha256 })
+    Ok(SceneOutput {
+        dir: dir.to_owned(),
+        bag_path,
+        scene_path,
+        queries_path,
+        truth,
+        queries,
+        num_frames: total,
+        bag_bytes,
+        frames_sha256,
+    })
 }

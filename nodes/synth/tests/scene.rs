@@ -38,7 +38,8 @@ fn bag_has_the_kinect_topics_and_counts() {
     let out = tiny(dir.path(), 3);
     let info = BagReader::open(&out.bag_path).unwrap().info().unwrap();
     assert_eq!(info.profile, "ros2");
-    let topics: BTreeMap<&str, (&str, u64)> = info.topics.iter().map(|t| (t.name.as_str(), (t.type_name.as_str(), t.count))).collect();
+    let topics: BTreeMap<&str, (&str, u64)> =
+        info.topics.iter().map(|t| (t.name.as_str(), (t.type_name.as_str(), t.count))).collect();
     let n = SynthConfig::tiny().num_frames as u64;
     assert_eq!(topics["/rgb/image_raw"], ("sensor_msgs/msg/Image", n));
     assert_eq!(topics["/depth_to_rgb/image_raw"], ("sensor_msgs/msg/Image", n));
@@ -108,8 +109,20 @@ fn queries_are_correct_by_construction() {
         let out = synth::truth::SceneTruth::from_layout(&synth::layout::generate_layout(seed), 1.2, 1, [1, 1]);
         let qs = synth::generate_queries(&out);
         let kinds: std::collections::BTreeSet<QueryKind> = qs.queries.iter().map(|q| q.kind).collect();
-        for k in [QueryKind::Plain, QueryKind::Synonym, QueryKind::Ordinal, QueryKind::Between, QueryKind::On, QueryKind::Closest, QueryKind::MultiStep] {
-            assert!(kinds.contains(&k), "seed {seed}: no {k:?} query in {:#?}", qs.queries.iter().map(|q| &q.text).collect::<Vec<_>>());
+        for k in [
+            QueryKind::Plain,
+            QueryKind::Synonym,
+            QueryKind::Ordinal,
+            QueryKind::Between,
+            QueryKind::On,
+            QueryKind::Closest,
+            QueryKind::MultiStep,
+        ] {
+            assert!(
+                kinds.contains(&k),
+                "seed {seed}: no {k:?} query in {:#?}",
+                qs.queries.iter().map(|q| &q.text).collect::<Vec<_>>()
+            );
         }
         assert!(
             qs.queries.iter().any(|q| q.text.ends_with("the chair between the table and the sofa")
@@ -120,7 +133,11 @@ fn queries_are_correct_by_construction() {
         let cfg = SynthConfig::default();
         let intr = cfg.intrinsics();
         let s = out.start;
-        let cam = world_from_camera(&BasePose { x_m: s.position[0], y_m: s.position[1], yaw_rad: s.yaw_rad }, s.position[2], cfg.camera_pitch_down_rad);
+        let cam = world_from_camera(
+            &BasePose { x_m: s.position[0], y_m: s.position[1], yaw_rad: s.yaw_rad },
+            s.position[2],
+            cfg.camera_pitch_down_rad,
+        );
         let column = |p: [f64; 3]| {
             let c = cam.inverse() * nalgebra::Point3::new(p[0], p[1], p[2]);
             assert!(c.z > 0.0, "ordinal object behind the start camera");
@@ -129,7 +146,8 @@ fn queries_are_correct_by_construction() {
         let mut n_ordinal = 0;
         for q in qs.queries.iter().filter(|q| q.kind == QueryKind::Ordinal) {
             let step = &q.steps[0];
-            let mut cols: Vec<(f64, u32)> = out.truth_objects_of(&step.label).iter().map(|o| (column(o.center), o.id)).collect();
+            let mut cols: Vec<(f64, u32)> =
+                out.truth_objects_of(&step.label).iter().map(|o| (column(o.center), o.id)).collect();
             cols.sort_by(|a, b| a.0.total_cmp(&b.0));
             let words = ["leftmost", "second", "third"];
             let rank = if step.phrase.contains("leftmost") {
@@ -138,7 +156,11 @@ fn queries_are_correct_by_construction() {
                 cols.len() - 1
             } else {
                 let k = words.iter().position(|w| step.phrase.contains(w)).expect("ordinal word");
-                if step.phrase.ends_with("from the left") { k } else { cols.len() - 1 - k }
+                if step.phrase.ends_with("from the left") {
+                    k
+                } else {
+                    cols.len() - 1 - k
+                }
             };
             assert_eq!(cols[rank].1, step.target_ids[0], "seed {seed}: {}", q.text);
             n_ordinal += 1;

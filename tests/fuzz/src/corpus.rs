@@ -15,9 +15,7 @@ use o3dsim_msgs::map::{
     Aabb3, CreationInfo, DetectionSource, Embedding, FreeSpaceGrid, Map, MapHeader, MapInstance, ModelInfo, Obb3,
     SceneCloud, TrajectoryPose,
 };
-use o3dsim_msgs::srv::{
-    LoadMapRequest, LoadMapResponse, QueryRequest, QueryResponse, SaveMapRequest, SaveMapResponse,
-};
+use o3dsim_msgs::srv::{LoadMapRequest, LoadMapResponse, QueryRequest, QueryResponse, SaveMapRequest, SaveMapResponse};
 use o3dsim_msgs::{
     CameraInfo, CommandStatus, CompressedImage, Header, Image, LabelTable, NavigateToPoseFeedback,
     NavigateToPoseResult, NavigateToPoseResultHumble, Point, Pose, PoseStamped, Quaternion, RgbdFrame, RosMessage,
@@ -612,8 +610,7 @@ pub fn llm_program_seeds() -> Vec<Seed> {
             ));
         }
         if i % 4 == 1 {
-            seeds
-                .push(Seed::valid(format!("llm/example-{i}-fenced"), format!("```json\n{program}\n```").into_bytes()));
+            seeds.push(Seed::valid(format!("llm/example-{i}-fenced"), format!("```json\n{program}\n```").into_bytes()));
         }
     }
     let rejects = [

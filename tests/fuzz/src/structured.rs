@@ -10,8 +10,7 @@ use std::path::Path;
 
 use o3dsim_msgs::map::Map;
 use o3dsim_msgs::{
-    CameraInfo, CompressedImage, Header, Image, Quaternion, RosMessage, TFMessage, Transform, TransformStamped,
-    Vector3,
+    CameraInfo, CompressedImage, Header, Image, Quaternion, RosMessage, TFMessage, Transform, TransformStamped, Vector3,
 };
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;

@@ -7,9 +7,7 @@ use std::path::{Path, PathBuf};
 
 use o3dsim_kit::bag::BagReader;
 use o3dsim_msgs::map::{Map, FORMAT_MAJOR, MAGIC, PRELUDE_LEN};
-use o3dsim_msgs::srv::{
-    LoadMapRequest, LoadMapResponse, QueryRequest, QueryResponse, SaveMapRequest, SaveMapResponse,
-};
+use o3dsim_msgs::srv::{LoadMapRequest, LoadMapResponse, QueryRequest, QueryResponse, SaveMapRequest, SaveMapResponse};
 use o3dsim_msgs::{
     CameraInfo, CommandStatus, CompressedImage, Header, Image, LabelTable, NavigateToPoseFeedback,
     NavigateToPoseResult, NavigateToPoseResultHumble, PoseStamped, RgbdFrame, StringMsg, TFMessage,
@@ -434,8 +432,7 @@ fn zero_mcap_crcs(data: &mut Vec<u8>) {
     let mut at = mcap::MAGIC.len();
     while let Some(len) = le_u64(data, at + 1) {
         let body = at + 9;
-        let Some(end) = usize::try_from(len).ok().and_then(|l| body.checked_add(l)).filter(|&e| e <= data.len())
-        else {
+        let Some(end) = usize::try_from(len).ok().and_then(|l| body.checked_add(l)).filter(|&e| e <= data.len()) else {
             return;
         };
         let crc_at = match data[at] {
@@ -707,8 +704,16 @@ fn run_launch(data: &[u8], scratch: &Scratch) -> bool {
 }
 
 /// Node names the params target merges each input for (the nodes with a params file).
-const PARAM_NODES: &[&str] =
-    &["llm_bridge", "goal_planner", "map_builder", map_server::NODE_NAME, "clip_query", "rgbd_ingest", "perception", "synth"];
+const PARAM_NODES: &[&str] = &[
+    "llm_bridge",
+    "goal_planner",
+    "map_builder",
+    map_server::NODE_NAME,
+    "clip_query",
+    "rgbd_ingest",
+    "perception",
+    "synth",
+];
 
 fn run_params(data: &[u8], _: &Scratch) -> bool {
     let text = String::from_utf8_lossy(data);

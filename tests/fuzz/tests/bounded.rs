@@ -43,17 +43,8 @@ fn regressions() {
 
 #[test]
 fn every_target_is_tested_here() {
-    let tested = [
-        "mcap",
-        "map",
-        "cdr",
-        "image_compressed",
-        "image_raw",
-        "command",
-        "llm_program",
-        "launch_yaml",
-        "params_yaml",
-    ];
+    let tested =
+        ["mcap", "map", "cdr", "image_compressed", "image_raw", "command", "llm_program", "launch_yaml", "params_yaml"];
     assert_eq!(o3dsim_fuzz::target_names(), tested, "a target was added: add a test for it below");
 }
 

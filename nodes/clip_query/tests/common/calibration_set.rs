@@ -80,21 +80,24 @@ pub fn labels(set: &str) -> Vec<String> {
         }
         "coco" => {
             let path = root().join("../shared/models/centernet/labels.txt");
-            let text = std::fs::read_to_string(&path)
-                .unwrap_or_else(|e| panic!("COCO labels missing: {} ({e}); shared/ must sit beside the project root", path.display()));
+            let text = std::fs::read_to_string(&path).unwrap_or_else(|e| {
+                panic!("COCO labels missing: {} ({e}); shared/ must sit beside the project root", path.display())
+            });
             out.extend(text.lines().map(str::trim).filter(|l| !l.is_empty()).map(str::to_string));
         }
         "referit" => {
             let dir = root().join("../shared/data/referit3d/scenes");
-            let entries = std::fs::read_dir(&dir)
-                .unwrap_or_else(|e| panic!("ReferIt3D scenes missing: {} ({e}); shared/ must sit beside the project root", dir.display()));
+            let entries = std::fs::read_dir(&dir).unwrap_or_else(|e| {
+                panic!("ReferIt3D scenes missing: {} ({e}); shared/ must sit beside the project root", dir.display())
+            });
             for entry in entries {
                 let path = entry.expect("scene directory entry").path();
                 if path.extension().and_then(|e| e.to_str()) != Some("json") {
                     continue;
                 }
                 let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("read {}: {e}", path.display()));
-                let doc: serde_yaml::Value = serde_yaml::from_str(&text).unwrap_or_else(|e| panic!("parse {}: {e}", path.display()));
+                let doc: serde_yaml::Value =
+                    serde_yaml::from_str(&text).unwrap_or_else(|e| panic!("parse {}: {e}", path.display()));
                 let objects = doc.get("objects").unwrap_or(&doc);
                 for o in objects.as_sequence().map(Vec::as_slice).unwrap_or_default() {
                     if let Some(l) = o.get("label").and_then(|l| l.as_str()) {

@@ -71,7 +71,9 @@ pub enum Damage {
         computed: u32,
     },
     /// A record says it is longer than what is left of the file.
-    #[error("record length {length_bytes} bytes exceeds the {left_bytes} bytes left in the file (truncated or corrupt)")]
+    #[error(
+        "record length {length_bytes} bytes exceeds the {left_bytes} bytes left in the file (truncated or corrupt)"
+    )]
     RecordTooLong {
         /// Declared length.
         length_bytes: u64,

@@ -48,7 +48,10 @@ impl K4aIntrinsics {
         let [p1, p2] = self.p;
         let r2 = x * x + y * y;
         let radial = (1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1.0 + r2 * (k4 + r2 * (k5 + r2 * k6)));
-        (x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x), y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y)
+        (
+            x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
+            y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y,
+        )
     }
 
     /// Pixel → point on the z = 1 plane, inverting the distortion by fixed-point iteration.
@@ -62,7 +65,9 @@ impl K4aIntrinsics {
             y += yd - dy;
         }
         let (dx, dy) = self.distort(x, y);
-        let ok = (dx - xd).abs() < 1e-6 && (dy - yd).abs() < 1e-6 && (self.metric_radius <= 0.0 || (x * x + y * y).sqrt() <= self.metric_radius);
+        let ok = (dx - xd).abs() < 1e-6
+            && (dy - yd).abs() < 1e-6
+            && (self.metric_radius <= 0.0 || (x * x + y * y).sqrt() <= self.metric_radius);
         ok.then_some((x, y))
     }
 
@@ -145,26 +150,56 @@ struct RawRt {
     translation: Vec<f64>,
 }
 
-fn mode_intrinsics(path: &Path, cam: &RawCamera, width: u32, height: u32, is_depth: bool) -> Result<K4aIntrinsics, ImportError> {
+fn mode_intrinsics(
+    path: &Path,
+    cam: &RawCamera,
+    width: u32,
+    height: u32,
+    is_depth: bool,
+) -> Result<K4aIntrinsics, ImportError> {
     let p = &cam.intrinsics.model_parameters;
     if p.len() < 14 {
-        return Err(ImportError::invalid(path, format!("camera {} has {} model parameters, expected 14", cam.location, p.len())));
+        return Err(ImportError::invalid(
+            path,
+            format!("camera {} has {} model parameters, expected 14", cam.location, p.len()),
+        ));
     }
     let (sw, sh) = (cam.sensor_width as f64, cam.sensor_height as f64);
     // The SDK's modes: colour scales the full sensor width and crops rows (16:9); depth crops
     // the 1024x1024 sensor (NFOV) and bins 2x2 in the binned modes.
-    let scale = if is_depth { if width <= 512 && height <= 512 { 0.5 } else { 1.0 } } else { width as f64 / sw };
+    let scale = if is_depth {
+        if width <= 512 && height <= 512 {
+            0.5
+        } else {
+            1.0
+        }
+    } else {
+        width as f64 / sw
+    };
     let (ox, oy) = ((sw * scale - width as f64) / 2.0, (sh * scale - height as f64) / 2.0);
     let fx = p[2] * sw * scale;
     let fy = p[3] * sh * scale;
     let cx = p[0] * sw * scale - 0.5 - ox;
     let cy = p[1] * sh * scale - 0.5 - oy;
-    Ok(K4aIntrinsics { width, height, fx_fy_cx_cy: [fx, fy, cx, cy], k: [p[4], p[5], p[6], p[7], p[8], p[9]], p: [p[13], p[12]], metric_radius: cam.metric_radius })
+    Ok(K4aIntrinsics {
+        width,
+        height,
+        fx_fy_cx_cy: [fx, fy, cx, cy],
+        k: [p[4], p[5], p[6], p[7], p[8], p[9]],
+        p: [p[13], p[12]],
+        metric_radius: cam.metric_radius,
+    })
 }
 
 /// Parses the recorder's `calibration.json` for the recorded colour and depth sizes.
-pub fn parse_calibration(path: &Path, json: &[u8], color_size: (u32, u32), depth_size: (u32, u32)) -> Result<K4aCalibration, ImportError> {
-    let raw: RawCalibration = serde_json::from_slice(json).map_err(|e| ImportError::invalid(path, format!("calibration.json: {e}")))?;
+pub fn parse_calibration(
+    path: &Path,
+    json: &[u8],
+    color_size: (u32, u32),
+    depth_size: (u32, u32),
+) -> Result<K4aCalibration, ImportError> {
+    let raw: RawCalibration =
+        serde_json::from_slice(json).map_err(|e| ImportError::invalid(path, format!("calibration.json: {e}")))?;
     let find = |loc: &str| raw.calibration_information.cameras.iter().find(|c| c.location.ends_with(loc));
     let (Some(d), Some(c)) = (find("D0"), find("PV0")) else {
         return Err(ImportError::invalid(path, "calibration.json lacks the depth (D0) or colour (PV0) camera"));
@@ -225,14 +260,24 @@ pub fn depth_to_color(cal: &K4aCalibration, depth_mm: &[u16]) -> Vec<u16> {
 /// Imports an Azure Kinect recording with the driver's fixed TF tree. A recording has no poses:
 /// `opts.pose` places camera_base in `map` (without one, the bag serves perception but not
 /// map building). Frame stamps are the recording's (0 = its start) plus `opts.time_offset_ns`.
-pub fn import_mkv(path: &Path, out: &Path, opts: &ImportOptions, progress: Progress<'_>) -> Result<ImportSummary, ImportError> {
+pub fn import_mkv(
+    path: &Path,
+    out: &Path,
+    opts: &ImportOptions,
+    progress: Progress<'_>,
+) -> Result<ImportSummary, ImportError> {
     let mut poser = Poser::new(opts)?;
-    let meta = matroska::open(path).map_err(|e| ImportError::invalid(path, format!("not a readable Matroska file: {e}")))?;
+    let meta =
+        matroska::open(path).map_err(|e| ImportError::invalid(path, format!("not a readable Matroska file: {e}")))?;
     let Some(cal_json) = meta.attachments.iter().find(|a| a.name == "calibration.json") else {
-        return Err(ImportError::invalid(path, "recording has no calibration.json attachment (not recorded by the Azure Kinect recorder?)"));
+        return Err(ImportError::invalid(
+            path,
+            "recording has no calibration.json attachment (not recorded by the Azure Kinect recorder?)",
+        ));
     };
     let file = std::fs::File::open(path).map_err(|source| ImportError::Io { path: path.to_owned(), source })?;
-    let mut mkv = matroska_demuxer::MatroskaFile::open(std::io::BufReader::new(file)).map_err(|e| ImportError::invalid(path, format!("{e}")))?;
+    let mut mkv = matroska_demuxer::MatroskaFile::open(std::io::BufReader::new(file))
+        .map_err(|e| ImportError::invalid(path, format!("{e}")))?;
     // Track sizes that do not fit u32 become 0 and are refused below with the others.
     let px = |v: u64| u32::try_from(v).unwrap_or(0);
     let track = |name: &str| {
@@ -241,7 +286,9 @@ pub fn import_mkv(path: &Path, out: &Path, opts: &ImportOptions, progress: Progr
             (t.track_number().get(), size, t.codec_private().map(<[u8]>::to_vec))
         })
     };
-    let (Some((color_track, Some(color_size), color_private)), Some((depth_track, Some(depth_size), depth_private))) = (track("COLOR"), track("DEPTH")) else {
+    let (Some((color_track, Some(color_size), color_private)), Some((depth_track, Some(depth_size), depth_private))) =
+        (track("COLOR"), track("DEPTH"))
+    else {
         return Err(ImportError::invalid(path, "recording needs a COLOR and a DEPTH video track"));
     };
     // Registration allocates a colour-sized depth image per frame: bound the sizes first.
@@ -252,12 +299,20 @@ pub fn import_mkv(path: &Path, out: &Path, opts: &ImportOptions, progress: Progr
         }
     }
     // Check the codecs from the BITMAPINFOHEADER fourcc (bytes 16..20).
-    let fourcc = |p: &Option<Vec<u8>>| p.as_ref().and_then(|b| b.get(16..20)).map(|f| String::from_utf8_lossy(f).into_owned()).unwrap_or_default();
+    let fourcc = |p: &Option<Vec<u8>>| {
+        p.as_ref().and_then(|b| b.get(16..20)).map(|f| String::from_utf8_lossy(f).into_owned()).unwrap_or_default()
+    };
     if fourcc(&color_private) != "MJPG" {
-        return Err(ImportError::invalid(path, format!("unknown colour encoding {:?}: only MJPG recordings are supported", fourcc(&color_private))));
+        return Err(ImportError::invalid(
+            path,
+            format!("unknown colour encoding {:?}: only MJPG recordings are supported", fourcc(&color_private)),
+        ));
     }
     if fourcc(&depth_private) != "b16g" {
-        return Err(ImportError::invalid(path, format!("unknown depth encoding {:?}: expected b16g", fourcc(&depth_private))));
+        return Err(ImportError::invalid(
+            path,
+            format!("unknown depth encoding {:?}: expected b16g", fourcc(&depth_private)),
+        ));
     }
     let cal = parse_calibration(path, &cal_json.data, color_size, depth_size)?;
     let ts_scale = mkv.info().timestamp_scale().get();
@@ -278,7 +333,8 @@ pub fn import_mkv(path: &Path, out: &Path, opts: &ImportOptions, progress: Progr
     let mut frame = matroska_demuxer::Frame::default();
     let limit = opts.max_frames.unwrap_or(usize::MAX);
     loop {
-        let more = mkv.next_frame(&mut frame).map_err(|e| ImportError::invalid(path, format!("damaged cluster: {e}")))?;
+        let more =
+            mkv.next_frame(&mut frame).map_err(|e| ImportError::invalid(path, format!("damaged cluster: {e}")))?;
         if !more {
             break;
         }
@@ -295,7 +351,10 @@ pub fn import_mkv(path: &Path, out: &Path, opts: &ImportOptions, progress: Progr
                 let (_, raw) = pending_depth.take().unwrap_or_default();
                 let expected = depth_size.0 as usize * depth_size.1 as usize * 2;
                 if raw.len() != expected {
-                    return Err(ImportError::invalid(path, format!("depth block at {tc} ns has {} bytes, expected {expected}", raw.len())));
+                    return Err(ImportError::invalid(
+                        path,
+                        format!("depth block at {tc} ns has {} bytes, expected {expected}", raw.len()),
+                    ));
                 }
                 let index = captures;
                 captures += 1;

@@ -26,7 +26,12 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> ImportError + '_ {
 }
 
 /// Imports a Redwood or TUM folder, telling them apart by their files.
-pub fn import_folder(dir: &Path, out: &Path, opts: &ImportOptions, progress: Progress<'_>) -> Result<ImportSummary, ImportError> {
+pub fn import_folder(
+    dir: &Path,
+    out: &Path,
+    opts: &ImportOptions,
+    progress: Progress<'_>,
+) -> Result<ImportSummary, ImportError> {
     if dir.join("rgb.txt").is_file() && dir.join("depth.txt").is_file() {
         import_tum(dir, out, opts, progress)
     } else if dir.join("image").is_dir() && dir.join("depth").is_dir() {
@@ -64,7 +69,10 @@ fn read_redwood_blocks(path: &Path) -> Result<Vec<(usize, String, Isometry3<f64>
     let lines: Vec<(usize, &str)> =
         text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()).map(|(i, l)| (i + 1, l)).collect();
     if !lines.len().is_multiple_of(5) {
-        return Err(ImportError::invalid(path, format!("{} non-empty lines is not a multiple of 5 (a header line and 4 rows per pose)", lines.len())));
+        return Err(ImportError::invalid(
+            path,
+            format!("{} non-empty lines is not a multiple of 5 (a header line and 4 rows per pose)", lines.len()),
+        ));
     }
     let mut poses = Vec::with_capacity(lines.len() / 5);
     for (k, block) in lines.chunks(5).enumerate() {
@@ -91,19 +99,25 @@ fn sorted_files(dir: &Path, exts: &[&str]) -> Result<Vec<PathBuf>, ImportError> 
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(io_err(dir))?
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().and_then(|e| e.to_str()).is_some_and(|e| exts.iter().any(|x| e.eq_ignore_ascii_case(x))))
+        .filter(|p| {
+            p.extension().and_then(|e| e.to_str()).is_some_and(|e| exts.iter().any(|x| e.eq_ignore_ascii_case(x)))
+        })
         .collect();
     files.sort();
     Ok(files)
 }
 
 fn read_intrinsics_json(dir: &Path) -> Result<Option<(u32, u32, [f64; 4])>, ImportError> {
-    let Some(path) = sorted_files(dir, &["json"])?.into_iter().find(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("camera"))) else {
+    let Some(path) = sorted_files(dir, &["json"])?
+        .into_iter()
+        .find(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("camera")))
+    else {
         return Ok(None);
     };
     let text = std::fs::read_to_string(&path).map_err(io_err(&path))?;
     let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| ImportError::invalid(&path, e.to_string()))?;
-    let k: Vec<f64> = v["intrinsic_matrix"].as_array().map(|a| a.iter().filter_map(|x| x.as_f64()).collect()).unwrap_or_default();
+    let k: Vec<f64> =
+        v["intrinsic_matrix"].as_array().map(|a| a.iter().filter_map(|x| x.as_f64()).collect()).unwrap_or_default();
     let (w, h) = (v["width"].as_u64(), v["height"].as_u64());
     match (k.len(), w, h) {
         // Open3D's PinholeCameraIntrinsic JSON: column-major 3x3.
@@ -155,7 +169,12 @@ fn depth_payload(path: &Path, units_per_m: f64) -> Result<(m::Image, u32, u32), 
     let (_, decoded) = decode_image(path, &bytes, None)?;
     let luma = match decoded {
         image::DynamicImage::ImageLuma16(l) => l,
-        other => return Err(ImportError::invalid(path, format!("depth must be a 16-bit single-channel PNG, found {:?}", other.color()))),
+        other => {
+            return Err(ImportError::invalid(
+                path,
+                format!("depth must be a 16-bit single-channel PNG, found {:?}", other.color()),
+            ))
+        }
     };
     let (w, h) = luma.dimensions();
     let raw = luma.into_raw();
@@ -179,7 +198,13 @@ fn check_depth_scale(path: &Path, units_per_m: f64) -> Result<f64, ImportError> 
 
 fn check_sizes(path: &Path, color: (u32, u32), depth: (u32, u32)) -> Result<(), ImportError> {
     if color != depth {
-        return Err(ImportError::invalid(path, format!("depth is {}x{} but colour is {}x{}; registered depth must match the colour image", depth.0, depth.1, color.0, color.1)));
+        return Err(ImportError::invalid(
+            path,
+            format!(
+                "depth is {}x{} but colour is {}x{}; registered depth must match the colour image",
+                depth.0, depth.1, color.0, color.1
+            ),
+        ));
     }
     Ok(())
 }
@@ -200,7 +225,12 @@ fn write_folder_statics(writer: &mut FrameWriter, poser: &Poser) -> Result<(), I
 /// trajectory is anchored on its frame-0 pose (estimated poses relative to frame 0 become world
 /// poses). The y-up world becomes the z-up `map` frame. With a pose option
 /// ([`ImportOptions::pose`]) the folder's own `.log` files are not used.
-pub fn import_redwood(dir: &Path, out: &Path, opts: &ImportOptions, progress: Progress<'_>) -> Result<ImportSummary, ImportError> {
+pub fn import_redwood(
+    dir: &Path,
+    out: &Path,
+    opts: &ImportOptions,
+    progress: Progress<'_>,
+) -> Result<ImportSummary, ImportError> {
     let mut poser = Poser::new(opts)?;
     let colors = sorted_files(&dir.join("image"), &["jpg", "jpeg", "png"])?;
     let depths = sorted_files(&dir.join("depth"), &["png"])?;
@@ -212,7 +242,10 @@ pub fn import_redwood(dir: &Path, out: &Path, opts: &ImportOptions, progress: Pr
         let want = stem(c);
         if depths.get(i).map(|d| stem(d)) != Some(want.clone()) {
             let missing = dir.join("depth").join(format!("{want}.png"));
-            return Err(ImportError::invalid(&missing, format!("missing depth frame for colour frame {i} ({})", c.display())));
+            return Err(ImportError::invalid(
+                &missing,
+                format!("missing depth frame for colour frame {i} ({})", c.display()),
+            ));
         }
     }
     if depths.len() > colors.len() {
@@ -274,7 +307,10 @@ pub fn import_redwood(dir: &Path, out: &Path, opts: &ImportOptions, progress: Pr
         let (depth, dw, dh) = depth_payload(&depths[i], units_per_m)?;
         check_sizes(&depths[i], (cw, ch), (dw, dh))?;
         if w0 != 0 && (w0, h0) != (cw, ch) && opts.intrinsics.is_none() {
-            return Err(ImportError::invalid(&colors[i], format!("image is {cw}x{ch} but the camera JSON says {w0}x{h0}")));
+            return Err(ImportError::invalid(
+                &colors[i],
+                format!("image is {cw}x{ch} but the camera JSON says {w0}x{h0}"),
+            ));
         }
         let info = m::CameraInfo::pinhole(m::Header::default(), cw, ch, fx, fy, cx, cy);
         writer.write_frame_with_format(stamp, color, format, depth, &info, own_pose.as_ref())?;
@@ -356,9 +392,9 @@ pub(crate) fn tum_poses(path: &Path, gt: &[TumRow]) -> Result<Vec<Isometry3<f64>
             let what = format!("line {}", row.line);
             let parsed: Result<Vec<f64>, _> = row.cols.iter().map(|s| s.parse::<f64>()).collect();
             let v = parsed.map_err(|e| ImportError::invalid(path, format!("{what}: {e}")))?;
-            let v: [f64; 7] = v
-                .try_into()
-                .map_err(|_| ImportError::invalid(path, format!("{what}: expected `timestamp tx ty tz qx qy qz qw`")))?;
+            let v: [f64; 7] = v.try_into().map_err(|_| {
+                ImportError::invalid(path, format!("{what}: expected `timestamp tx ty tz qx qy qz qw`"))
+            })?;
             rigid_from_tum(path, &what, &v)
         })
         .collect()
@@ -368,7 +404,12 @@ pub(crate) fn tum_poses(path: &Path, gt: &[TumRow]) -> Result<Vec<Isometry3<f64>
 /// [`TUM_MAX_DIFFERENCE_S`]; colour frames with no partner are skipped. The mocap world is
 /// taken as the `map` frame. Every pose must be finite, rigid and within bounds, even unused.
 /// With a pose option ([`ImportOptions::pose`]) `groundtruth.txt` is not needed nor read.
-pub fn import_tum(dir: &Path, out: &Path, opts: &ImportOptions, progress: Progress<'_>) -> Result<ImportSummary, ImportError> {
+pub fn import_tum(
+    dir: &Path,
+    out: &Path,
+    opts: &ImportOptions,
+    progress: Progress<'_>,
+) -> Result<ImportSummary, ImportError> {
     let mut poser = Poser::new(opts)?;
     let mut rgb = read_tum_list(&dir.join("rgb.txt"))?;
     let mut depth = read_tum_list(&dir.join("depth.txt"))?;

@@ -292,7 +292,12 @@ impl Default for ImportOptions {
 pub type Progress<'a> = &'a mut dyn FnMut(usize, usize);
 
 /// Imports `source` (a folder or an `.mkv`) into the bag at `out`; the bag appears only on success.
-pub fn import(source: &Path, out: &Path, opts: &ImportOptions, progress: Progress<'_>) -> Result<ImportSummary, ImportError> {
+pub fn import(
+    source: &Path,
+    out: &Path,
+    opts: &ImportOptions,
+    progress: Progress<'_>,
+) -> Result<ImportSummary, ImportError> {
     if source.is_dir() {
         folder::import_folder(source, out, opts, progress)
     } else if source.extension().is_some_and(|e| e.eq_ignore_ascii_case("mkv")) {
@@ -332,12 +337,18 @@ pub(crate) fn isometry_checked(t: &m::Transform) -> Option<Isometry3<f64>> {
 pub fn isometry_from_matrix(mat: &Matrix4<f64>) -> Isometry3<f64> {
     let r: Matrix3<f64> = mat.fixed_view::<3, 3>(0, 0).into_owned();
     let rot = Rotation3::from_matrix_eps(&r, 1e-9, 100, Rotation3::identity());
-    Isometry3::from_parts(Translation3::from(Vector3::new(mat[(0, 3)], mat[(1, 3)], mat[(2, 3)])), UnitQuaternion::from_rotation_matrix(&rot))
+    Isometry3::from_parts(
+        Translation3::from(Vector3::new(mat[(0, 3)], mat[(1, 3)], mat[(2, 3)])),
+        UnitQuaternion::from_rotation_matrix(&rot),
+    )
 }
 
 /// `map_from_world` for a y-up world: +90° about x, so world +y becomes map +z (REP 103).
 pub fn map_from_y_up_world() -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2))
+    Isometry3::from_parts(
+        Translation3::identity(),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+    )
 }
 
 /// Writes one posed frame's messages with the driver's topics and frame ids.
@@ -354,7 +365,15 @@ impl FrameWriter {
     }
 
     /// Writes colour (`format` names a compressed payload's codec), depth, camera infos and the `map`→camera transform of one frame.
-    pub fn write_frame_with_format(&mut self, stamp_ns: i64, color: ColorPayload, format: &str, depth: m::Image, info: &m::CameraInfo, map_from_camera: Option<&Isometry3<f64>>) -> Result<(), ImportError> {
+    pub fn write_frame_with_format(
+        &mut self,
+        stamp_ns: i64,
+        color: ColorPayload,
+        format: &str,
+        depth: m::Image,
+        info: &m::CameraInfo,
+        map_from_camera: Option<&Isometry3<f64>>,
+    ) -> Result<(), ImportError> {
         let log = stamp_ns.max(0) as u64;
         let header = m::Header::new(stamp_ns, frames::RGB_CAMERA);
         match color {
@@ -433,5 +452,13 @@ pub fn depth_mm_image(width: u32, height: u32, depth_mm: &[u16]) -> m::Image {
     for d in depth_mm {
         data.extend_from_slice(&d.to_le_bytes());
     }
-    m::Image { header: m::Header::default(), height, width, encoding: "16UC1".into(), is_bigendian: 0, step: width * 2, data }
+    m::Image {
+        header: m::Header::default(),
+        height,
+        width,
+        encoding: "16UC1".into(),
+        is_bigendian: 0,
+        step: width * 2,
+        data,
+    }
 }

@@ -14,9 +14,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use o3dsim_msgs as m;
 
-use super::{
-    check_translation, folder, frames, topics, transform_msg, FrameWriter, ImportError, ImportOptions,
-};
+use super::{check_translation, folder, frames, topics, transform_msg, FrameWriter, ImportError, ImportOptions};
 use crate::bag::{BagReader, RecordedQos};
 
 /// Default largest |frame stamp − pose stamp| that still matches, s (TUM's `associate.py`).

@@ -176,9 +176,18 @@ fn bad_tum_poses_name_their_line() {
     for (name, pose) in cases {
         let src = dir.path().join(name);
         // Frame 1's pose (line 3 of groundtruth.txt, after the comment) is the bad one.
-        tum_folder(&src, 3, |i| (format!("{i}.png"), encoded(image::ImageFormat::Png, 8, 6)), |i, t| {
-            if i == 1 { format!("{t:.4} {pose}\n") } else { unit_pose(i, t) }
-        });
+        tum_folder(
+            &src,
+            3,
+            |i| (format!("{i}.png"), encoded(image::ImageFormat::Png, 8, 6)),
+            |i, t| {
+                if i == 1 {
+                    format!("{t:.4} {pose}\n")
+                } else {
+                    unit_pose(i, t)
+                }
+            },
+        );
         let out = dir.path().join(format!("{name}.mcap"));
         let e = import(&src, &out, &ImportOptions::default(), &mut |_, _| {}).unwrap_err().to_string();
         assert!(e.contains("groundtruth.txt") && e.contains("line 3"), "{name}: {e}");

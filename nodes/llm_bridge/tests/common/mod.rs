@@ -9,16 +9,8 @@ pub fn obj(id: u32, label: &str, center: [f64; 3], size: [f64; 3]) -> SceneObjec
         id,
         label: label.to_string(),
         center,
-        aabb_min: [
-            center[0] - size[0] / 2.0,
-            center[1] - size[1] / 2.0,
-            center[2] - size[2] / 2.0,
-        ],
-        aabb_max: [
-            center[0] + size[0] / 2.0,
-            center[1] + size[1] / 2.0,
-            center[2] + size[2] / 2.0,
-        ],
+        aabb_min: [center[0] - size[0] / 2.0, center[1] - size[1] / 2.0, center[2] - size[2] / 2.0],
+        aabb_max: [center[0] + size[0] / 2.0, center[1] + size[1] / 2.0, center[2] + size[2] / 2.0],
         front_point: None,
         yaw_rad: None,
     }
@@ -26,10 +18,7 @@ pub fn obj(id: u32, label: &str, center: [f64; 3], size: [f64; 3]) -> SceneObjec
 
 /// Viewer at the origin looking along +x (its left is +y).
 pub fn viewer() -> Viewer {
-    Viewer {
-        position: [0.0, 0.0, 1.2],
-        yaw_rad: 0.0,
-    }
+    Viewer { position: [0.0, 0.0, 1.2], yaw_rad: 0.0 }
 }
 
 /// Four chairs in a row across the view (#1 leftmost ... #4 rightmost), a sofa facing the

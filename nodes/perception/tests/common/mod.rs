@@ -28,7 +28,8 @@ pub fn read_ref(name: &str) -> serde_json::Value {
 /// Reads one reference output: (shape, values).
 pub fn read_output(reference: &serde_json::Value, key: &str) -> (Vec<usize>, Vec<f32>) {
     let o = &reference["outputs"][key];
-    let shape: Vec<usize> = o["shape"].as_array().expect("shape").iter().map(|v| v.as_u64().expect("dim") as usize).collect();
+    let shape: Vec<usize> =
+        o["shape"].as_array().expect("shape").iter().map(|v| v.as_u64().expect("dim") as usize).collect();
     let file = models_dir().join(o["file"].as_str().expect("file"));
     let bytes = std::fs::read(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
     let vals: Vec<f32> = bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
