@@ -12,7 +12,6 @@
 //! (default 200) commands per map.
 
 #[path = "../../map_server/tests/dds_common.rs"]
-#[allow(dead_code)]
 mod dds_common;
 
 use std::path::{Path, PathBuf};
@@ -151,7 +150,7 @@ fn main() {
             "stop between the bed and the tv",
             "go to the bed, then face the tv",
         ]);
-        cases.push(("demo room (bags/demo)".into(), demo, cmds, [3.70, 0.95, 1.5708]));
+        cases.push(("demo room (bags/demo)".into(), demo, cmds, [3.70, 0.95, std::f64::consts::FRAC_PI_2]));
     } else {
         println!("(no bags/demo/demo.o3dsim: run ./scripts/demo.sh first to bench the demo map)");
     }

@@ -108,7 +108,7 @@ fn a_late_object_is_unmatched_early_and_reached_once_mapped_without_restarts() {
     let maps_dir = dir.path().join("maps");
     std::fs::create_dir(&maps_dir).expect("maps dir");
     let p = |k: &str, v: &str| ["-p".to_string(), format!("{k}:={v}")];
-    let mut nodes = vec![
+    let mut nodes = [
         ChildGuard::spawn(
             &workspace_bin("map_server"),
             "map_server",

@@ -96,7 +96,7 @@ fn plans_list_every_step_and_run_nothing() {
     for (script, args, env, first, steps) in [
         ("demo.sh", vec!["--plan"], None, "demo: ", 8),
         ("demo.sh", vec![], Some(("O3DSIM_DRY_RUN", "1")), "demo: ", 8),
-        ("test.sh", vec![], Some(("O3DSIM_DRY_RUN", "1")), "test: ", 5),
+        ("test.sh", vec![], Some(("O3DSIM_DRY_RUN", "1")), "test: ", 6),
     ] {
         let mut c = sb.command(script);
         c.args(&args);

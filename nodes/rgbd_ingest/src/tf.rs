@@ -114,7 +114,7 @@ pub fn interpolate(a: &Isometry3<f64>, b: &Isometry3<f64>, t: f64) -> Isometry3<
     if qa.coords.dot(&qb.coords) < 0.0 {
         qb = UnitQuaternion::new_unchecked(-qb.into_inner());
     }
-    let rot = qa.try_slerp(&qb, t, 1e-9).unwrap_or_else(|| if t < 0.5 { qa } else { qb });
+    let rot = qa.try_slerp(&qb, t, 1e-9).unwrap_or(if t < 0.5 { qa } else { qb });
     Isometry3::from_parts(Translation3::from(trans), rot)
 }
 

@@ -202,7 +202,7 @@ impl Renderer {
 
         // Pass 2: the sensor model, with a noise stream per row.
         let noise_row = |v: usize, out: &mut [u16]| {
-            let mut rng = ChaCha8Rng::seed_from_u64(noise_seed ^ 0x5EED_0F_DE97);
+            let mut rng = ChaCha8Rng::seed_from_u64(noise_seed ^ 0x5E_ED0F_DE97);
             rng.set_stream(((frame_index as u64) << 32) | v as u64);
             for u in 0..w {
                 let (r_hole, r1, r2): (f64, f64, f64) = (rng.random(), rng.random(), rng.random());

@@ -279,7 +279,7 @@ pub fn hex_dump(data: &[u8], max: usize) -> String {
         s.push('\n');
     }
     if data.len() > max {
-        let _ = write!(s, "    ... {} more bytes\n", data.len() - max);
+        let _ = writeln!(s, "    ... {} more bytes", data.len() - max);
     }
     s
 }

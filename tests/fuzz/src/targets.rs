@@ -426,6 +426,7 @@ fn run_mcap(data: &[u8], _: &Scratch) -> bool {
 /// Sets every MCAP CRC a top-level walk finds (chunk `uncompressed_crc`, data end, footer
 /// summary CRC) to 0, "not computed" in the MCAP spec: what an attacker does to a bag after
 /// editing it, so that mutations reach the records rather than stop at a CRC mismatch.
+#[allow(clippy::ptr_arg)] // the fixup signature lets a fixup resize its input
 fn zero_mcap_crcs(data: &mut Vec<u8>) {
     use mcap::records::op;
     let le_u64 = |d: &[u8], at: usize| d.get(at..at + 8).and_then(|b| b.try_into().ok()).map(u64::from_le_bytes);
@@ -461,6 +462,7 @@ fn decode_by_type_name(type_name: &str, data: &[u8]) {
 // ---------------------------------------------------------------------------------------------
 // map.
 
+#[allow(clippy::ptr_arg)] // the fixup signature lets a fixup resize its input
 fn fix_map_prelude(data: &mut Vec<u8>) {
     if data.len() < PRELUDE_LEN {
         return;
@@ -674,7 +676,7 @@ fn run_launch(data: &[u8], scratch: &Scratch) -> bool {
     // The text as given (what `o3dsim launch` parses after reading), and one input in eight
     // through the file reader too (size cap, UTF-8 check).
     let parsed = LaunchFile::parse(&text, &path);
-    if data.len() % 8 == 0 {
+    if data.len().is_multiple_of(8) {
         if let Err(e) = std::fs::write(&path, data) {
             panic!("scratch file {}: {e}", path.display());
         }
