@@ -151,15 +151,19 @@ fn test_sh_shows_what_pip_installs_then_builds() {
     let out = c.env("FAKE_STATUS", "0").env("O3DSIM_NETNS_LO", "/bin/true").output().expect("run test.sh");
     let (stdout, stderr) = text(&out);
     assert!(out.status.success(), "{stdout}\n{stderr}");
-    assert!(stdout.lines().next().is_some_and(|l| l.starts_with("test: ") && l.contains("5 steps")), "{stdout}");
+    assert!(stdout.lines().next().is_some_and(|l| l.starts_with("test: ") && l.contains("6 steps")), "{stdout}");
     let calls = sb.calls();
     let pip = &calls[0];
     assert!(pip.starts_with("python3 -m pip install") && pip.ends_with("-r tests/requirements.txt"), "{calls:?}");
     assert!(!calls[0].split(' ').any(|a| a == "-q" || a == "--quiet"), "pip output hidden: {calls:?}");
     assert_eq!(calls[1], "cargo build --workspace --bins", "{calls:?}");
-    for k in 1..=5 {
-        assert!(stdout.contains(&format!("[test {k}/5] ")), "step {k} line missing:\n{stdout}");
+    for k in 1..=6 {
+        assert!(stdout.contains(&format!("[test {k}/6] ")), "step {k} line missing:\n{stdout}");
     }
+    // After the tests: formatting and lints, as CI runs them.
+    assert!(calls.iter().any(|c| c == "cargo fmt --all --check"), "{calls:?}");
+    assert!(calls.iter().any(|c| c == "cargo clippy --workspace --all-targets -- -D warnings"), "{calls:?}");
+    assert!(stdout.contains("formatting and lints: clean"), "{stdout}");
     // The closing summary: one time per step and the outcome.
     assert!(stdout.contains("== test: done in "), "{stdout}");
     assert!(stdout.contains("tests: all passed"), "{stdout}");
