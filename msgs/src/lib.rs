@@ -11,6 +11,7 @@ pub mod map;
 pub mod ros;
 pub mod snapshot;
 pub mod srv;
+pub mod viz;
 
 pub use cdr::{decode, encode, CdrError};
 pub use ros::*;

@@ -149,23 +149,8 @@ const TRAJECTORY: Rgb<u8> = Rgb([0, 150, 165]);
 const PANEL: Rgb<u8> = Rgb([255, 255, 255]);
 const INK: Rgb<u8> = Rgb([20, 20, 20]);
 
-/// The colour of instance `id`: the same golden-ratio hues as the map server's RViz markers.
-pub fn instance_rgb(id: u32) -> [u8; 3] {
-    let h = (f64::from(id) * 0.618_033_988_749_895).fract() * 6.0;
-    let (s, v) = (0.85, 0.95);
-    let c = v * s;
-    let x = c * (1.0 - ((h % 2.0) - 1.0).abs());
-    let (r, g, b) = match h as u32 {
-        0 => (c, x, 0.0),
-        1 => (x, c, 0.0),
-        2 => (0.0, c, x),
-        3 => (0.0, x, c),
-        4 => (x, 0.0, c),
-        _ => (c, 0.0, x),
-    };
-    let m = v - c;
-    [r, g, b].map(|t| ((t + m) * 255.0).round().clamp(0.0, 255.0) as u8)
-}
+/// The colour of instance `id`, the same as the map server's RViz markers.
+pub use o3dsim_msgs::viz::instance_rgb;
 
 /// A label's box in picture pixels: left, top, width, height.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -264,8 +249,9 @@ fn text_size(text: &str, scale: u32) -> (i32, i32) {
     (text.chars().count() as i32 * 8 * s, 8 * s)
 }
 
-/// Draws `text` with the 8x8 bitmap font, top-left at `(x, y)`.
-fn draw_text(img: &mut RgbImage, x: i32, y: i32, text: &str, color: Rgb<u8>, scale: u32) {
+/// Draws `text` with the 8x8 bitmap font (scaled by `scale`), top-left at `(x, y)`: the
+/// labels of every map picture.
+pub fn draw_text(img: &mut RgbImage, x: i32, y: i32, text: &str, color: Rgb<u8>, scale: u32) {
     use font8x8::UnicodeFonts;
     let s = scale.max(1) as i32;
     for (k, ch) in text.chars().enumerate() {

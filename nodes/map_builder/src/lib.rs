@@ -15,9 +15,7 @@
 pub mod fusion;
 pub mod geometry;
 pub mod params;
-pub mod render;
 pub mod synth;
-pub mod viz;
 
 pub use fusion::{build_map, try_build_map, FrameReport, Fusion, FusionError, FusionStats, Progress};
 pub use params::{FusionParams, NnBackend, ParamsError};

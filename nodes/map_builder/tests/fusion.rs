@@ -155,16 +155,19 @@ fn map_from_fusion_survives_a_file_round_trip_and_renders() {
     map.save_atomic(&path).unwrap();
     let back = Map::load(&path).unwrap();
     assert_eq!(back, map);
-    let img = map_builder::render::render_top_down(&back, &Default::default());
+    // The map picture every CLI command draws (goal_planner's renderer, on the map's own grid).
+    let grid = goal_planner::Grid::from_map(&back, &goal_planner::GridParams::default()).expect("grid");
+    let picture = goal_planner::MapPicture { map: Some(&back), plan: None, start: None, title: &[] };
+    let img = goal_planner::render_map(&grid, &picture, &goal_planner::PictureOptions::default());
     assert!(img.width() > 100 && img.height() > 100);
     // Set O3DSIM_TEST_OUT=dir to keep the PNG for a look.
     if let Some(out) = std::env::var_os("O3DSIM_TEST_OUT") {
         img.save(std::path::Path::new(&out).join("synthetic_top.png")).unwrap();
     }
-    let markers = map_builder::viz::instance_markers(&back, 0);
-    assert_eq!(markers.markers.len(), 1 + 3 * back.instances.len());
-    let cloud = map_builder::viz::scene_cloud(&back, 0);
+    let cloud = o3dsim_msgs::viz::scene_cloud(&back, o3dsim_msgs::Header::new(0, "map"));
     assert_eq!(cloud.width as usize, back.scene.points_m.len());
+    let instances = o3dsim_msgs::viz::instances_cloud(&back, o3dsim_msgs::Header::new(0, "map"), false);
+    assert_eq!(instances.width as usize, back.instances.iter().map(|i| i.points_m.len()).sum::<usize>());
 }
 
 /// The synthetic room (6 x 5 m inside walls at |x| = 3, |y| = 2.5, floor at z = 0) from 24

@@ -143,36 +143,12 @@ impl MapServerParams {
     }
 }
 
-/// A distinct, stable colour per instance id (golden-ratio hue steps, full saturation).
-pub fn instance_color(id: u32, alpha: f32) -> ColorRGBA {
-    let h = (f64::from(id) * 0.618_033_988_749_895).fract() * 6.0;
-    let (s, v) = (0.85, 0.95);
-    let c = v * s;
-    let x = c * (1.0 - ((h % 2.0) - 1.0).abs());
-    let (r, g, b) = match h as u32 {
-        0 => (c, x, 0.0),
-        1 => (x, c, 0.0),
-        2 => (0.0, c, x),
-        3 => (0.0, x, c),
-        4 => (x, 0.0, c),
-        _ => (c, 0.0, x),
-    };
-    let m = v - c;
-    ColorRGBA { r: (r + m) as f32, g: (g + m) as f32, b: (b + m) as f32, a: alpha }
-}
+/// A distinct, stable colour per instance id: the one palette of the PNG renderer too
+/// ([`o3dsim_msgs::viz::instance_rgba`]).
+pub use o3dsim_msgs::viz::instance_rgba as instance_color;
 
 /// The scene cloud as an XYZRGB `PointCloud2` (non-finite points dropped, so `is_dense` holds).
-pub fn scene_cloud_msg(map: &Map, header: Header) -> PointCloud2 {
-    let s = &map.scene;
-    let (pts, cols): (Vec<[f32; 3]>, Vec<[u8; 3]>) = s
-        .points_m
-        .iter()
-        .enumerate()
-        .filter(|(_, p)| p.iter().all(|v| v.is_finite()))
-        .map(|(i, p)| (*p, s.colors_rgb8.get(i).copied().unwrap_or([200, 200, 200])))
-        .unzip();
-    PointCloud2::xyz_rgb(header, &pts, &cols)
-}
+pub use o3dsim_msgs::viz::scene_cloud as scene_cloud_msg;
 
 /// The eight corners of an instance's box: the OBB when it has an extent, else the AABB, m.
 fn box_corners(inst: &MapInstance) -> Option<[[f64; 3]; 8]> {

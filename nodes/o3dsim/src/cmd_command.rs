@@ -156,14 +156,7 @@ fn draw(map_path: &std::path::Path, goals: &[PoseStamped], png: &std::path::Path
     let red = image::Rgb([220u8, 20, 30]);
     for i in &map.instances {
         let (x, y) = to_px(f64::from(i.centroid_m[0]), f64::from(i.centroid_m[1]));
-        map_builder::render::draw_label(
-            &mut img,
-            x as i32 + 6,
-            y as i32 - 4,
-            &format!("{} #{}", i.label, i.id),
-            image::Rgb([40, 40, 40]),
-            1,
-        );
+        label(&mut img, x as i32 + 6, y as i32 - 4, &format!("{} #{}", i.label, i.id), image::Rgb([40, 40, 40]), 1);
     }
     for (k, g) in goals.iter().enumerate() {
         let (x, y) = to_px(g.pose.position.x, g.pose.position.y);
@@ -172,14 +165,7 @@ fn draw(map_path: &std::path::Path, goals: &[PoseStamped], png: &std::path::Path
         imageproc::drawing::draw_filled_circle_mut(&mut img, (x as i32, y as i32), radius as i32, red);
         let tip = (x + 3.0 * radius * yaw.cos() as f32, y - 3.0 * radius * yaw.sin() as f32);
         imageproc::drawing::draw_line_segment_mut(&mut img, (x, y), tip, red);
-        map_builder::render::draw_label(
-            &mut img,
-            x as i32 + radius as i32 + 2,
-            y as i32 + 2,
-            &format!("{}", k + 1),
-            red,
-            2,
-        );
+        label(&mut img, x as i32 + radius as i32 + 2, y as i32 + 2, &format!("{}", k + 1), red, 2);
     }
     crate::out::save_image(&img, png)?;
     Ok(())
@@ -236,4 +222,13 @@ pub fn run(args: CommandArgs) -> anyhow::Result<()> {
         bail!("{} command(s) got no final status: {:?}", unanswered.len(), unanswered);
     }
     Ok(())
+}
+
+/// A label on a white box (the map picture's font: [`goal_planner::draw_text`]).
+fn label(img: &mut image::RgbImage, x: i32, y: i32, text: &str, color: image::Rgb<u8>, scale: u32) {
+    let s = scale.max(1) as i32;
+    let w = (text.chars().count() as i32 * 8 * s + 4).max(1) as u32;
+    let rect = imageproc::rect::Rect::at(x - 2, y - 2).of_size(w, (8 * s + 4) as u32);
+    imageproc::drawing::draw_filled_rect_mut(img, rect, image::Rgb([255, 255, 255]));
+    goal_planner::draw_text(img, x, y, text, color, scale);
 }

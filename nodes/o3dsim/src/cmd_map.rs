@@ -219,9 +219,12 @@ fn export(path: &Path, output: &Path) -> anyhow::Result<()> {
     let stamp_ns = map.header.created.created_unix_s.saturating_mul(1_000_000_000).max(0);
     let log_ns = stamp_ns as u64;
     let mut bag = BagWriter::create(output).with_context(|| format!("cannot create {}", output.display()))?;
-    bag.write("/o3dsim/scene_cloud", log_ns, &map_builder::viz::scene_cloud(&map, stamp_ns))?;
-    bag.write("/o3dsim/instance_cloud", log_ns, &map_builder::viz::instances_cloud(&map, stamp_ns, false))?;
-    bag.write("/o3dsim/instance_markers", log_ns, &map_builder::viz::instance_markers(&map, stamp_ns))?;
+    // The same clouds and markers map_server publishes.
+    let header = o3dsim_msgs::Header::new(stamp_ns, map.header.frame_id.clone());
+    let markers = map_server::instance_markers(&map.instances, &header, &map_server::MarkerParams::default(), None);
+    bag.write("/o3dsim/scene_cloud", log_ns, &o3dsim_msgs::viz::scene_cloud(&map, header.clone()))?;
+    bag.write("/o3dsim/instance_cloud", log_ns, &o3dsim_msgs::viz::instances_cloud(&map, header.clone(), false))?;
+    bag.write("/o3dsim/instance_markers", log_ns, &markers)?;
     bag.write("/o3dsim/instances", log_ns, &map.to_ros_instances(stamp_ns))?;
     bag.finish()?;
     println!(
