@@ -44,4 +44,6 @@ map_builder:
     free_space_min_height_m: 0.05  # rays count as free space from this height above the floor, m
     free_space_max_height_m: 0.5   # ... up to this: a pass at h only shows nothing taller than h stands there, m
     free_space_max_extent_m: 200.0 # largest side of the free-space grid, m (a frame beyond it is skipped)
+    keyframe_min_translation_m: 0.0  # fuse a frame only when the camera moved this far since the last fused one, m (0 = every frame)
+    keyframe_min_rotation_deg: 0.0   # ... or turned this much, degrees (0 = off)
     nn_backend: voxel_hash       # nnratio neighbours: voxel_hash or kd_tree (kiddo); brute_force only to benchmark the paper's way

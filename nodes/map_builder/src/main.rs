@@ -87,11 +87,17 @@ struct Builder {
     pending: VecDeque<PosedFrame>,
     label_wait_frames: usize,
     fused: u64,
+    /// Frames whose camera barely moved since the last fused one are not perceived or fused.
+    keyframes: map_builder::KeyframeSelector,
 }
 
 impl Builder {
     /// Fuses one frame (perception failures fuse it without detections, as the offline build).
     fn fuse(&mut self, f: &PosedFrame) {
+        if !self.keyframes.keep(&f.world_from_camera) {
+            tracing::debug!(stamp_ns = f.stamp_ns, skipped = self.keyframes.skipped(), "not a keyframe");
+            return;
+        }
         let (w, h) = (f.intrinsics.width, f.intrinsics.height);
         let dets = match (&f.instance_ids, self.ground_truth) {
             (Some(ids), true) => self.perceiver.perceive_ground_truth(ids, w, h, &self.labels),
@@ -186,8 +192,10 @@ fn main() -> anyhow::Result<()> {
         pparams.detector = DetectorKind::GroundTruth;
     }
     let perceiver = Perceiver::from_params(pparams).context("loading perception models")?;
+    let keyframes = map_builder::KeyframeSelector::from_params(&fusion_params);
     let mut builder = Builder {
         perceiver,
+        keyframes,
         fusion: Fusion::new(fusion_params)?,
         ground_truth: np.ground_truth,
         labels: HashMap::new(),

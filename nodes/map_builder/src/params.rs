@@ -111,6 +111,11 @@ pub struct FusionParams {
     /// Largest side of the free-space grid, m: a frame that would stretch it further (a bad
     /// pose) is not carved.
     pub free_space_max_extent_m: f32,
+    /// Keyframes: a frame is fused only when the camera moved at least this far since the last
+    /// fused frame (or turned by `keyframe_min_rotation_deg`), m (0 = off: every frame).
+    pub keyframe_min_translation_m: f32,
+    /// Keyframes: ... or turned at least this much, degrees (0 = off).
+    pub keyframe_min_rotation_deg: f32,
 }
 
 impl Default for FusionParams {
@@ -146,6 +151,8 @@ impl Default for FusionParams {
             free_space_min_height_m: 0.05,
             free_space_max_height_m: 0.5,
             free_space_max_extent_m: 200.0,
+            keyframe_min_translation_m: 0.0,
+            keyframe_min_rotation_deg: 0.0,
         }
     }
 }
@@ -272,6 +279,14 @@ impl FusionParams {
         }
         if !(self.free_space_min_height_m.is_finite() && self.free_space_max_height_m > self.free_space_min_height_m) {
             return bad("free_space_max_height_m", "need free_space_min_height_m < free_space_max_height_m");
+        }
+        for (name, v) in [
+            ("keyframe_min_translation_m", self.keyframe_min_translation_m),
+            ("keyframe_min_rotation_deg", self.keyframe_min_rotation_deg),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(name, "must be >= 0 (0 = off)");
+            }
         }
         if !(self.free_space_max_extent_m.is_finite() && self.free_space_max_extent_m >= self.free_space_resolution_m) {
             return bad("free_space_max_extent_m", "must be finite and at least free_space_resolution_m");

@@ -81,6 +81,7 @@ pub fn run_build(a: BuildArgs) -> anyhow::Result<()> {
             "map": a.output.display().to_string(),
             "bytes": size,
             "frames": stats.frames,
+            "frames_skipped_not_keyframes": times.frames_skipped,
             "detections": stats.detections,
             "instances": map.instances.iter().map(|i| serde_json::json!({
                 "id": i.id, "label": i.label, "points": i.points_m.len(), "detections": i.num_detections,
@@ -124,6 +125,9 @@ pub fn run_build(a: BuildArgs) -> anyhow::Result<()> {
     let total: f64 = budget.iter().map(|(_, v)| v).sum();
     let rows: Vec<String> = budget.iter().filter(|(_, v)| *v >= 0.05).map(|(k, v)| format!("{k} {v:.1}")).collect();
     println!("frame budget {total:.1} ms/frame: {}", rows.join(", "));
+    if times.frames_skipped > 0 {
+        println!("{} frames skipped: the camera moved less than the keyframe thresholds", times.frames_skipped);
+    }
     Ok(())
 }
 

@@ -66,6 +66,9 @@ pub fn perceiver(path: &Path, ground_truth: bool) -> anyhow::Result<Perceiver> {
 pub struct StageTimes {
     /// Frames perceived and fused.
     pub frames: usize,
+    /// Frames read but not fused: the camera had not moved enough since the last fused one
+    /// (`keyframe_min_translation_m` / `keyframe_min_rotation_deg`).
+    pub frames_skipped: usize,
     /// Reading the bag, decoding colour and depth, pairing and posing frames, ms.
     pub read_decode_ms: f64,
     /// Perception per role (detector mode; in ground-truth mode only `total_ms` and `text_ms`).
@@ -140,7 +143,15 @@ pub fn build_map_from_bag(
     let sync = SyncConfig::default();
     let mut frame_iter = rgbd_ingest::frames_from_bag(&bag, &sync);
     let read_ms = std::cell::Cell::new(0.0);
-    let frames = Timed { inner: frame_iter.by_ref().take(cfg.max_frames.unwrap_or(usize::MAX)), ms: &read_ms };
+    let mut keyframes = map_builder::KeyframeSelector::from_params(&params);
+    let keyframe_filter = |r: &Result<o3dsim_msgs::frame::PosedFrame, _>| match r {
+        Ok(f) => keyframes.keep(&f.world_from_camera),
+        Err(_) => true,
+    };
+    let frames = Timed {
+        inner: frame_iter.by_ref().filter(keyframe_filter).take(cfg.max_frames.unwrap_or(usize::MAX)),
+        ms: &read_ms,
+    };
     let mut roles = perception::RoleTimings::default();
     let perceive = |f: &o3dsim_msgs::frame::PosedFrame| {
         let (w, h) = (f.intrinsics.width, f.intrinsics.height);
@@ -206,6 +217,7 @@ pub fn build_map_from_bag(
     }
     let times = StageTimes {
         frames: stats.frames,
+        frames_skipped: keyframes.skipped(),
         read_decode_ms: read_ms.get(),
         perception: roles,
         fusion_ms: stats.total_ms(),
