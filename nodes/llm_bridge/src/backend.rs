@@ -3,6 +3,7 @@
 use crate::llm::{LlmClient, LlmError};
 use crate::parser::{ParseError, RuleParser};
 use crate::program::Program;
+use crate::scene::SceneObject;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -21,6 +22,13 @@ pub enum CommandError {
 pub trait CommandParser {
     /// Parse `text`; the program returned has passed [`crate::program::validate`].
     fn parse_command(&self, text: &str) -> Result<Program, CommandError>;
+
+    /// [`Self::parse_command`] for a command about `objects` (the map it will run on): a chat
+    /// model gets their labels and places as context; the rule parser needs none.
+    fn parse_command_in(&self, text: &str, objects: &[SceneObject]) -> Result<Program, CommandError> {
+        let _ = objects;
+        self.parse_command(text)
+    }
 }
 
 impl CommandParser for RuleParser {
@@ -32,6 +40,9 @@ impl CommandParser for RuleParser {
 impl CommandParser for LlmClient {
     fn parse_command(&self, text: &str) -> Result<Program, CommandError> {
         Ok(self.parse(text)?)
+    }
+    fn parse_command_in(&self, text: &str, objects: &[SceneObject]) -> Result<Program, CommandError> {
+        Ok(self.parse_in(text, Some(objects))?)
     }
 }
 
@@ -66,6 +77,15 @@ impl Backend {
 
 impl CommandParser for Backend {
     fn parse_command(&self, text: &str) -> Result<Program, CommandError> {
+        self.parse_with(text, None)
+    }
+    fn parse_command_in(&self, text: &str, objects: &[SceneObject]) -> Result<Program, CommandError> {
+        self.parse_with(text, Some(objects))
+    }
+}
+
+impl Backend {
+    fn parse_with(&self, text: &str, objects: Option<&[SceneObject]>) -> Result<Program, CommandError> {
         let llm = || {
             self.llm.as_ref().ok_or_else(|| {
                 CommandError::Llm(LlmError::Transport("backend needs an LLM client but none is configured".into()))
@@ -73,14 +93,14 @@ impl CommandParser for Backend {
         };
         match self.kind {
             BackendKind::Rules => self.rules.parse_command(text),
-            BackendKind::Llm => llm()?.parse_command(text),
+            BackendKind::Llm => Ok(llm()?.parse_in(text, objects)?),
             BackendKind::RulesThenLlm => match self.rules.parse(text) {
                 Ok(program) => Ok(program),
                 Err(
                     e @ (ParseError::Unrecognized { .. } | ParseError::DanglingPronoun { .. } | ParseError::NotEnglish),
                 ) => {
                     tracing::info!(error = %e, "rule parser gave up; asking the LLM");
-                    llm()?.parse_command(text)
+                    Ok(llm()?.parse_in(text, objects)?)
                 }
                 Err(e) => Err(e.into()),
             },

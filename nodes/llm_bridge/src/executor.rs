@@ -506,7 +506,7 @@ pub fn run_command(
 ) -> Result<ExecReport, ExecError> {
     let shown: String = text.chars().take(1000).collect();
     on_event(&StatusEvent::Received { text: shown });
-    let program = match parser.parse_command(text) {
+    let program = match parser.parse_command_in(text, objects) {
         Ok(p) => p,
         Err(e) => {
             on_event(&StatusEvent::Failed { step: None, reason: e.to_string() });

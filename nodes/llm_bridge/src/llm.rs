@@ -3,6 +3,7 @@
 
 use crate::parser::{check_input, ParseError};
 use crate::program::{program_from_value, Program, ProgramError, ProgramLimits};
+use crate::scene::SceneObject;
 use serde::{Deserialize, Serialize};
 use std::net::{IpAddr, Ipv6Addr};
 use std::time::Duration;
@@ -302,6 +303,13 @@ impl LlmClient {
 
     /// Send the command, retrying as configured, and return the validated program.
     pub fn parse(&self, text: &str) -> Result<Program, LlmError> {
+        self.parse_in(text, None)
+    }
+
+    /// [`Self::parse`] for a command about `objects`: the model also gets the map's objects
+    /// (id, label, centre and size; [`scene_context`]) so it names things the map holds.
+    pub fn parse_in(&self, text: &str, objects: Option<&[SceneObject]>) -> Result<Program, LlmError> {
+        let scene = objects.map(scene_context);
         let text = check_input(text, self.config.max_input_chars).or_else(|e| match e {
             // A chat model may well understand other languages; let it try.
             ParseError::NotEnglish => Ok(text.trim()),
@@ -325,7 +333,7 @@ impl LlmClient {
                     self.config.retry_backoff_ms.saturating_mul(u64::from(attempt - 1)),
                 ));
             }
-            match self.attempt(text, key.as_deref()) {
+            match self.attempt(text, scene.as_deref(), key.as_deref()) {
                 Ok(program) => return Ok(program),
                 Err(e) if e.retryable() => {
                     tracing::warn!(attempt, attempts, error = %e, "LLM attempt failed");
@@ -340,15 +348,17 @@ impl LlmClient {
         })
     }
 
-    fn attempt(&self, text: &str, key: Option<&str>) -> Result<Program, LlmError> {
+    fn attempt(&self, text: &str, scene: Option<&str>, key: Option<&str>) -> Result<Program, LlmError> {
         let url = format!("{}/chat/completions", self.config.base_url.trim_end_matches('/'));
+        let mut messages = vec![serde_json::json!({"role": "system", "content": system_prompt()})];
+        if let Some(scene) = scene {
+            messages.push(serde_json::json!({"role": "system", "content": scene}));
+        }
+        messages.push(serde_json::json!({"role": "user", "content": text}));
         let mut body = serde_json::json!({
             "model": self.config.model,
             "temperature": self.config.temperature,
-            "messages": [
-                {"role": "system", "content": system_prompt()},
-                {"role": "user", "content": text},
-            ],
+            "messages": messages,
         });
         if self.config.json_mode {
             body["response_format"] = serde_json::json!({"type": "json_object"});
@@ -382,6 +392,32 @@ impl LlmClient {
             other => LlmError::Transport(other.to_string()),
         }
     }
+}
+
+/// Most objects listed to the model (a map of a whole flat fits; the rest are counted).
+pub const MAX_CONTEXT_OBJECTS: usize = 150;
+
+/// The map's objects as the model sees them: one line each, `#id label at (x, y, z) m, size
+/// w x d x h m` in the map frame (x forward, y left, z up), and how many more were left out.
+/// Descriptions in the program should use these labels; spatial words are resolved on these
+/// positions by the executor, never by the model.
+pub fn scene_context(objects: &[SceneObject]) -> String {
+    let mut out = String::from(
+        "Objects in the robot's map (id, label, centre and box size in metres, map frame: x forward, y left, z \
+         up). Describe targets with these labels; do not invent objects. If the command names something not \
+         listed, still write the program with the user's words: the robot will answer that nothing matches.\n",
+    );
+    for o in objects.iter().take(MAX_CONTEXT_OBJECTS) {
+        let s = o.size_m();
+        out.push_str(&format!(
+            "#{} {} at ({:.2}, {:.2}, {:.2}), size {:.2} x {:.2} x {:.2}\n",
+            o.id, o.label, o.center[0], o.center[1], o.center[2], s[0], s[1], s[2]
+        ));
+    }
+    if objects.len() > MAX_CONTEXT_OBJECTS {
+        out.push_str(&format!("... and {} more objects\n", objects.len() - MAX_CONTEXT_OBJECTS));
+    }
+    out
 }
 
 /// `choices[0].message.content` of a chat-completions body.

@@ -369,3 +369,49 @@ fn redirects_are_not_followed() {
     assert_eq!(seen.lock().expect("lock").len(), 1);
     assert!(target_seen.lock().expect("lock").is_empty(), "the redirect was followed");
 }
+
+#[test]
+fn the_model_gets_the_maps_objects_as_context() {
+    use llm_bridge::{Backend, BackendKind, CommandParser};
+    let (url, seen) =
+        serve(vec![Reply::Content(r#"{"program":[{"op":"go_to","target":{"description":"armchair"}}]}"#.into())]);
+    let objects = vec![
+        llm_bridge::SceneObject {
+            id: 3,
+            label: "armchair".into(),
+            center: [1.0, 2.0, 0.45],
+            aabb_min: [0.6, 1.6, 0.0],
+            aabb_max: [1.4, 2.4, 0.9],
+            front_point: None,
+            yaw_rad: None,
+        },
+        llm_bridge::SceneObject {
+            id: 8,
+            label: "tv".into(),
+            center: [4.0, 0.5, 1.0],
+            aabb_min: [3.95, 0.0, 0.7],
+            aabb_max: [4.05, 1.0, 1.3],
+            front_point: None,
+            yaw_rad: None,
+        },
+    ];
+    // rules_then_llm: the rule parser does not know "the comfy seat by the window thing".
+    let backend =
+        Backend { kind: BackendKind::RulesThenLlm, rules: RuleParser::default(), llm: Some(client(&url, 5.0, 0)) };
+    let p = backend.parse_command_in("take me over to that comfy seat thing", &objects).expect("program from the LLM");
+    assert_eq!(p.len(), 1);
+    let bodies = seen.lock().expect("lock");
+    let body: serde_json::Value = serde_json::from_str(&bodies[0]).expect("request JSON");
+    let messages = body["messages"].as_array().expect("messages");
+    assert_eq!(messages.len(), 3, "system prompt, map context, command: {body}");
+    let context = messages[1]["content"].as_str().unwrap_or("");
+    assert!(context.contains("#3 armchair at (1.00, 2.00, 0.45), size 0.80 x 0.80 x 0.90"), "{context}");
+    assert!(context.contains("#8 tv at (4.00, 0.50, 1.00)"), "{context}");
+    assert_eq!(messages[2]["content"], "take me over to that comfy seat thing");
+    // Without a map: no context message.
+    drop(bodies);
+    client(&url, 5.0, 0).parse("take me over to that comfy seat thing").expect("program");
+    let bodies = seen.lock().expect("lock");
+    let body: serde_json::Value = serde_json::from_str(&bodies[1]).expect("request JSON");
+    assert_eq!(body["messages"].as_array().map(Vec::len), Some(2), "{body}");
+}
