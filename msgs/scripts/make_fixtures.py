@@ -24,6 +24,11 @@ goal, result, feedback = (HERE / "ros/nav2_msgs/NavigateToPose_jazzy.action").re
 ts.register(get_types_from_msg(goal, "nav2_msgs/action/NavigateToPose_Goal"))
 ts.register(get_types_from_msg(result, "nav2_msgs/action/NavigateToPose_Result"))
 ts.register(get_types_from_msg(feedback, "nav2_msgs/action/NavigateToPose_Feedback"))
+# vision_msgs 4.x (Jazzy) is not in rosbags' store: its fields, from msgs/ros/vision_msgs/msg.
+vision = {}
+for path in sorted((HERE / "ros/vision_msgs/msg").glob("*.msg")):
+    vision.update(get_types_from_msg(path.read_text(), f"vision_msgs/msg/{path.stem}"))
+ts.register(vision)
 
 TYPES = [
     "builtin_interfaces/msg/Time", "builtin_interfaces/msg/Duration", "std_msgs/msg/Header",
@@ -31,13 +36,14 @@ TYPES = [
     "geometry_msgs/msg/Vector3", "geometry_msgs/msg/Quaternion", "geometry_msgs/msg/Pose",
     "geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/Transform",
     "geometry_msgs/msg/TransformStamped", "geometry_msgs/msg/Twist",
+    "geometry_msgs/msg/PoseWithCovariance",
     "sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage", "sensor_msgs/msg/CameraInfo",
     "sensor_msgs/msg/PointCloud2", "sensor_msgs/msg/PointField", "tf2_msgs/msg/TFMessage",
     "nav_msgs/msg/OccupancyGrid", "nav_msgs/msg/MapMetaData", "nav_msgs/msg/Odometry",
     "visualization_msgs/msg/Marker", "visualization_msgs/msg/MarkerArray",
     "nav2_msgs/action/NavigateToPose_Goal", "nav2_msgs/action/NavigateToPose_Result",
     "nav2_msgs/action/NavigateToPose_Feedback",
-] + sorted(own)
+] + sorted(own) + sorted(vision)
 
 for name in TYPES:
     text, _ = ts.generate_msgdef(name, ros_version=2)
@@ -88,6 +94,15 @@ INSTANCE = T["o3dsim_msgs/msg/Instance"](
     id=7, label="chair", label_confidence=0.75, centroid=point(1.0, 2.0, 0.5),
     aabb_min=point(0.5, 1.5, 0.0), aabb_max=point(1.5, 2.5, 1.0), obb_pose=P0,
     obb_size=vec3(1.0, 1.0, 1.0), num_points=1234, num_detections=17)
+
+def detection(det_id, label, score, centre, size):
+    hyp = T["vision_msgs/msg/ObjectHypothesisWithPose"](
+        hypothesis=T["vision_msgs/msg/ObjectHypothesis"](class_id=label, score=score),
+        pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=centre, covariance=np.zeros(36, dtype=np.float64)))
+    return T["vision_msgs/msg/Detection3D"](
+        header=header("map"), results=[hyp],
+        bbox=T["vision_msgs/msg/BoundingBox3D"](center=centre, size=size), id=det_id)
+
 
 SAMPLES = {
     "std_msgs/msg/String": T["std_msgs/msg/String"](data="go to the sofa, then to the fridge"),
@@ -144,6 +159,9 @@ SAMPLES = {
         step=1, num_steps=1, instance_id=-1, instance_label="", goal=PS, message="done"),
     "o3dsim_msgs/msg/LabelTable": T["o3dsim_msgs/msg/LabelTable"](
         header=header("map"), ids=np.array([1, 2], dtype=np.uint32), labels=["chair", "table"]),
+    "vision_msgs/msg/Detection3DArray": T["vision_msgs/msg/Detection3DArray"](header=header("map"), detections=[
+        detection("7", "chair", 0.75, P0, vec3(0.5, 0.625, 1.0)),
+        detection("12", "coffee table", 1.0, pose(point(-3.0, 0.5, 0.25), quat(0, 0, 0, 1)), vec3(1.25, 0.75, 0.5))]),
 }
 
 

@@ -211,6 +211,8 @@ pub struct PoseWithCovariance {
     pub covariance: [f64; 36],
 }
 
+ros_message!(PoseWithCovariance, "geometry_msgs/msg/PoseWithCovariance", "geometry_msgs__msg__PoseWithCovariance");
+
 impl Default for PoseWithCovariance {
     fn default() -> Self {
         Self { pose: Pose::default(), covariance: [0.0; 36] }
@@ -807,3 +809,63 @@ pub struct MapSnapshot {
     pub data: Vec<u8>,
 }
 ros_message!(MapSnapshot, "o3dsim_msgs/msg/MapSnapshot", "o3dsim_msgs__msg__MapSnapshot");
+
+/// vision_msgs/ObjectHypothesis (vision_msgs 4.x): a class and its score.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ObjectHypothesis {
+    /// Class name or id (o3dsim: the instance label).
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
+    pub class_id: String,
+    /// Confidence, 0..1.
+    pub score: f64,
+}
+ros_message!(ObjectHypothesis, "vision_msgs/msg/ObjectHypothesis", "vision_msgs__msg__ObjectHypothesis");
+
+/// vision_msgs/ObjectHypothesisWithPose: a hypothesis and where the object is.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ObjectHypothesisWithPose {
+    /// Class and score.
+    pub hypothesis: ObjectHypothesis,
+    /// Object pose in the header's frame.
+    pub pose: PoseWithCovariance,
+}
+ros_message!(
+    ObjectHypothesisWithPose,
+    "vision_msgs/msg/ObjectHypothesisWithPose",
+    "vision_msgs__msg__ObjectHypothesisWithPose"
+);
+
+/// vision_msgs/BoundingBox3D: an oriented box.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct BoundingBox3D {
+    /// Box centre and orientation.
+    pub center: Pose,
+    /// Full side lengths along the box's own axes, m.
+    pub size: Vector3,
+}
+ros_message!(BoundingBox3D, "vision_msgs/msg/BoundingBox3D", "vision_msgs__msg__BoundingBox3D");
+
+/// vision_msgs/Detection3D (vision_msgs 4.x: no `source_cloud`): one detected object.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Detection3D {
+    /// Stamp and frame.
+    pub header: Header,
+    /// Class hypotheses.
+    pub results: Vec<ObjectHypothesisWithPose>,
+    /// Box around the object.
+    pub bbox: BoundingBox3D,
+    /// Id stable across messages (o3dsim: the instance id).
+    #[serde(deserialize_with = "crate::cdr::ros_string")]
+    pub id: String,
+}
+ros_message!(Detection3D, "vision_msgs/msg/Detection3D", "vision_msgs__msg__Detection3D");
+
+/// vision_msgs/Detection3DArray: the detections of one stamp.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Detection3DArray {
+    /// Stamp and frame (`map`).
+    pub header: Header,
+    /// The detections.
+    pub detections: Vec<Detection3D>,
+}
+ros_message!(Detection3DArray, "vision_msgs/msg/Detection3DArray", "vision_msgs__msg__Detection3DArray");

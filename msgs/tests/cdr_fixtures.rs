@@ -54,10 +54,26 @@ fn own_messages_match_rosbags() {
 }
 
 #[test]
+fn vision_messages_match_rosbags() {
+    check::<Detection3DArray>();
+}
+
+#[test]
 fn definitions_name_nested_types() {
     assert!(Image::DEFINITION.contains("MSG: std_msgs/Header"));
     assert!(Image::DEFINITION.contains("MSG: builtin_interfaces/Time"));
     assert!(MarkerArray::DEFINITION.contains("MSG: visualization_msgs/Marker"));
+    for nested in [
+        "MSG: vision_msgs/Detection3D\n",
+        "MSG: vision_msgs/ObjectHypothesisWithPose",
+        "MSG: vision_msgs/ObjectHypothesis\n",
+        "MSG: vision_msgs/BoundingBox3D",
+        "MSG: geometry_msgs/PoseWithCovariance",
+        "MSG: geometry_msgs/Vector3",
+    ] {
+        assert!(Detection3DArray::DEFINITION.contains(nested), "{nested}");
+    }
+    assert!(!Detection3D::DEFINITION.contains("source_cloud"), "vision_msgs 4.x has no source_cloud");
 }
 
 #[test]

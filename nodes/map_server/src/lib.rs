@@ -2,8 +2,8 @@
 //!
 //! From a [`Map`]: the scene cloud as `sensor_msgs/PointCloud2` (xyz + packed rgb, frame `map`),
 //! a `visualization_msgs/MarkerArray` (a DELETEALL first, then per instance a box in a distinct
-//! colour and a "chair #3" text label), the `o3dsim_msgs/InstanceArray`, and the
-//! `nav_msgs/OccupancyGrid` built by goal_planner. [`MapState`] keeps serving the previous map
+//! colour and a "chair #3" text label), the `o3dsim_msgs/InstanceArray`, the instances as a
+//! `vision_msgs/Detection3DArray`, and the `nav_msgs/OccupancyGrid` built by goal_planner. [`MapState`] keeps serving the previous map
 //! when a reload finds a corrupt file. No ROS I/O here; the node publishes what this builds.
 
 #![warn(missing_docs)]
@@ -16,7 +16,9 @@ use o3dsim_msgs::map::{Map, MapFileError, MapInstance};
 use o3dsim_msgs::snapshot::{map_of, snapshot_of_bytes};
 use o3dsim_msgs::MapSnapshot;
 use o3dsim_msgs::{
-    ColorRGBA, Header, InstanceArray, Marker, MarkerArray, OccupancyGrid, Point, PointCloud2, Pose, Quaternion, Vector3,
+    BoundingBox3D, ColorRGBA, Detection3D, Detection3DArray, Header, InstanceArray, Marker, MarkerArray,
+    ObjectHypothesis, ObjectHypothesisWithPose, OccupancyGrid, Point, PointCloud2, Pose, PoseWithCovariance,
+    Quaternion, Vector3,
 };
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -30,6 +32,9 @@ pub const NODE_NAME: &str = "o3dsim_map_server";
 /// Where the occupancy grid is published by default. Not `/map`, which SLAM or Nav2's map server
 /// own on a robot; `-r /o3dsim/map:=/map` puts it there when nothing else publishes one.
 pub const GRID_TOPIC: &str = "/o3dsim/map";
+
+/// Where the instances are published as `vision_msgs/msg/Detection3DArray` (latched).
+pub const DETECTIONS_TOPIC: &str = "/o3dsim/detections";
 
 /// The reload service, relative to the node (`/o3dsim_map_server/load_map` by default).
 pub const LOAD_MAP_SERVICE: &str = "~/load_map";
@@ -256,6 +261,54 @@ pub fn instance_array(map: &Map, header: Header) -> InstanceArray {
     InstanceArray { header, instances: map.instances.iter().map(MapInstance::to_ros).collect() }
 }
 
+/// The gravity-aligned box of an instance as a pose (centre, yaw about +z) and full side lengths,
+/// m: the OBB when it has an extent, else the AABB (yaw 0). None when any of it is not finite.
+fn instance_box(inst: &MapInstance) -> Option<BoundingBox3D> {
+    let o = &inst.obb;
+    let (center_m, size_m, yaw_rad) = if o.half_extents_m.iter().any(|h| *h > 0.0) {
+        (o.center_m, o.size_m(), o.yaw_rad)
+    } else {
+        (inst.aabb.center_m(), inst.aabb.size_m(), 0.0)
+    };
+    let finite = center_m.iter().chain(size_m.iter()).all(|v| v.is_finite()) && yaw_rad.is_finite();
+    finite.then(|| BoundingBox3D {
+        center: Pose {
+            position: Point { x: f64::from(center_m[0]), y: f64::from(center_m[1]), z: f64::from(center_m[2]) },
+            orientation: Quaternion::from_yaw(f64::from(yaw_rad)),
+        },
+        size: Vector3 { x: f64::from(size_m[0]), y: f64::from(size_m[1]), z: f64::from(size_m[2]) },
+    })
+}
+
+/// The instances as a `vision_msgs/Detection3DArray`: one detection per instance (id = instance
+/// id, one hypothesis with class_id = label, score = label confidence, pose = box centre) with its
+/// gravity-aligned box; every header is `header`. Instances with non-finite geometry are skipped
+/// (logged).
+pub fn instance_detections(instances: &[MapInstance], header: &Header) -> Detection3DArray {
+    let mut skipped = 0usize;
+    let detections = instances
+        .iter()
+        .filter_map(|inst| {
+            let Some(bbox) = instance_box(inst) else {
+                skipped += 1;
+                return None;
+            };
+            let hypothesis = ObjectHypothesisWithPose {
+                hypothesis: ObjectHypothesis {
+                    class_id: inst.label.clone(),
+                    score: f64::from(inst.label_confidence()),
+                },
+                pose: PoseWithCovariance { pose: bbox.center, ..PoseWithCovariance::default() },
+            };
+            Some(Detection3D { header: header.clone(), results: vec![hypothesis], bbox, id: inst.id.to_string() })
+        })
+        .collect();
+    if skipped > 0 {
+        warn!(skipped, "instances with non-finite boxes left out of the detections");
+    }
+    Detection3DArray { header: header.clone(), detections }
+}
+
 /// Builds the occupancy grid from the map's scene cloud, observed free space and trajectory
 /// (see goal_planner's [`Grid::from_map`]), the grid the goal planner plans on.
 pub fn build_grid(map: &Map, params: &GridParams) -> Result<Grid, PlanError> {
@@ -271,6 +324,8 @@ pub struct MapMessages {
     pub markers: MarkerArray,
     /// Instance summaries.
     pub instances: InstanceArray,
+    /// The instances as 3D detections (`/o3dsim/detections`, latched).
+    pub detections: Detection3DArray,
     /// Occupancy grid, when the scene cloud allowed building one.
     pub grid: Option<OccupancyGrid>,
     /// The whole map with its version and sha256, for the nodes that follow the served map
@@ -322,6 +377,7 @@ impl ServedMap {
             cloud: scene_cloud_msg(&map, header.clone()),
             markers: instance_markers(&map.instances, &header, &params.markers, None),
             instances: instance_array(&map, header.clone()),
+            detections: instance_detections(&map.instances, &header),
             grid: grid.as_ref().map(|g| g.to_occupancy_grid(header.clone(), layer)),
             snapshot,
         };
@@ -504,6 +560,39 @@ mod tests {
     }
 
     #[test]
+    fn detections_carry_id_label_score_and_box_and_skip_nan() {
+        let mut m = toy_map();
+        m.instances[1].label_histogram.insert("desk".into(), 1);
+        let mut bad = inst(9, "lamp", [2.0, 2.0, 0.4]);
+        bad.obb.center_m[1] = f32::NAN;
+        m.instances.push(bad);
+        let h = Header::new(7, "map");
+        let d = instance_detections(&m.instances, &h);
+        assert_eq!(d.header, h);
+        assert_eq!(d.detections.len(), 2, "the NaN instance is skipped");
+        let chair = &d.detections[0];
+        assert_eq!((chair.id.as_str(), chair.header.frame_id.as_str()), ("3", "map"));
+        assert_eq!(chair.results.len(), 1);
+        assert_eq!(chair.results[0].hypothesis.class_id, "chair");
+        assert!((chair.results[0].hypothesis.score - 1.0).abs() < 1e-9);
+        let b = &chair.bbox;
+        assert_eq!((b.center.position.x, b.center.position.y), (1.0, 1.0));
+        assert!((b.center.position.z - 0.4).abs() < 1e-6);
+        assert_eq!(b.center.orientation, Quaternion::from_yaw(f64::from(0.3f32)));
+        assert!((b.size.x - 0.4).abs() < 1e-6 && (b.size.y - 0.6).abs() < 1e-6 && (b.size.z - 0.8).abs() < 1e-6);
+        assert_eq!(chair.results[0].pose.pose, b.center, "the hypothesis pose is the box centre");
+        let table = &d.detections[1];
+        assert_eq!((table.id.as_str(), table.results[0].hypothesis.class_id.as_str()), ("5", "table"));
+        assert!((table.results[0].hypothesis.score - 0.75).abs() < 1e-6, "3 of 4 votes");
+        // No OBB extent: the AABB, unrotated.
+        let mut flat = inst(4, "rug", [0.0, 0.0, 0.0]);
+        flat.obb.half_extents_m = [0.0; 3];
+        let d = instance_detections(&[flat], &h);
+        assert_eq!(d.detections[0].bbox.center.orientation, Quaternion::default());
+        assert!((d.detections[0].bbox.size.x - 0.4).abs() < 1e-6);
+    }
+
+    #[test]
     fn served_messages() {
         let s = ServedMap::build("x.o3dsim".into(), toy_map(), Vec::new(), 1, &MapServerParams::default(), 9);
         assert_eq!(s.messages.cloud.width, 1600, "NaN point dropped");
@@ -511,6 +600,8 @@ mod tests {
         assert_eq!(s.messages.cloud.point_step, 16);
         assert_eq!(s.messages.instances.instances.len(), 2);
         assert_eq!(s.messages.instances.instances[0].label, "chair");
+        assert_eq!(s.messages.detections.detections.len(), 2);
+        assert_eq!(s.messages.detections.header.frame_id, "map");
         let g = s.messages.grid.as_ref().unwrap();
         assert_eq!(g.data.len(), (g.info.width * g.info.height) as usize);
         assert!(g.data.contains(&0) && g.data.contains(&-1));

@@ -7,6 +7,7 @@
 //! | pub     | `/o3dsim/scene_cloud`       | `sensor_msgs/msg/PointCloud2`     |
 //! | pub     | `/o3dsim/instance_markers`  | `visualization_msgs/msg/MarkerArray` (DELETEALL first) |
 //! | pub     | `/o3dsim/instances`         | `o3dsim_msgs/msg/InstanceArray`   |
+//! | pub     | `/o3dsim/detections`        | `vision_msgs/msg/Detection3DArray` (one per instance) |
 //! | pub     | `/o3dsim/map`               | `nav_msgs/msg/OccupancyGrid` (`-r /o3dsim/map:=/map` to put it on `/map`) |
 //! | service | `~/load_map` = `/o3dsim_map_server/load_map` | `o3dsim_msgs/srv/LoadMap` (empty path = reload) |
 //!
@@ -27,11 +28,11 @@ use o3dsim_kit::node::{NodeCtx, Publisher};
 use o3dsim_kit::qos;
 use o3dsim_msgs::files::MapsDir;
 use o3dsim_msgs::srv::{LoadMapRequest, LoadMapResponse};
-use o3dsim_msgs::{InstanceArray, MapSnapshot, MarkerArray, OccupancyGrid, PointCloud2};
+use o3dsim_msgs::{Detection3DArray, InstanceArray, MapSnapshot, MarkerArray, OccupancyGrid, PointCloud2};
 use ros2_client::{Name, ServiceTypeName};
 use tracing::{error, info, warn};
 
-/// The four latched publishers of a served map.
+/// The latched publishers of a served map.
 struct MapPublishers {
     /// Scene cloud.
     cloud: Publisher<PointCloud2>,
@@ -39,6 +40,8 @@ struct MapPublishers {
     markers: Publisher<MarkerArray>,
     /// Instance summaries.
     instances: Publisher<InstanceArray>,
+    /// The instances as 3D detections.
+    detections: Publisher<Detection3DArray>,
     /// Occupancy grid.
     grid: Publisher<OccupancyGrid>,
     /// The whole map, versioned, for the nodes that follow the served map.
@@ -57,6 +60,7 @@ impl MapPublishers {
         report("scene_cloud", self.cloud.publish(m.cloud.clone()).map_err(|e| format!("{e:?}")));
         report("instance_markers", self.markers.publish(m.markers.clone()).map_err(|e| format!("{e:?}")));
         report("instances", self.instances.publish(m.instances.clone()).map_err(|e| format!("{e:?}")));
+        report("detections", self.detections.publish(m.detections.clone()).map_err(|e| format!("{e:?}")));
         report("map_snapshot", self.snapshot.publish(m.snapshot.clone()).map_err(|e| format!("{e:?}")));
         match &m.grid {
             Some(g) => report("map", self.grid.publish(g.clone()).map_err(|e| format!("{e:?}"))),
@@ -87,6 +91,7 @@ fn main() -> anyhow::Result<()> {
         cloud: ctx.publisher("/o3dsim/scene_cloud", qos::latched())?,
         markers: ctx.publisher("/o3dsim/instance_markers", qos::latched())?,
         instances: ctx.publisher("/o3dsim/instances", qos::latched())?,
+        detections: ctx.publisher(map_server::DETECTIONS_TOPIC, qos::latched())?,
         grid: ctx.publisher(map_server::GRID_TOPIC, qos::latched())?,
         snapshot: ctx.publisher(o3dsim_kit::map_follow::SNAPSHOT_TOPIC, qos::latched())?,
     };

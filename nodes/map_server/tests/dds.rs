@@ -1,4 +1,5 @@
-//! The map_server node across processes: late-joining subscribers get every latched topic, and a
+//! The map_server node across processes: late-joining subscribers get every latched topic (the
+//! instances also as `vision_msgs/Detection3DArray` on `/o3dsim/detections`), and a
 //! corrupt map reload is refused while the previous map keeps being served. The names are the
 //! defaults (no `__node:=`): node `o3dsim_map_server`, grid on `/o3dsim/map`, so none of them
 //! clashes with Nav2's `map_server` or a SLAM node's `/map`.
@@ -11,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use dds_common::*;
 use o3dsim_msgs::srv::{LoadMapRequest, LoadMapResponse};
-use o3dsim_msgs::{InstanceArray, Marker, MarkerArray, OccupancyGrid, PointCloud2};
+use o3dsim_msgs::{Detection3DArray, InstanceArray, Marker, MarkerArray, OccupancyGrid, PointCloud2};
 use ros2_client::{Name, ServiceMapping, ServiceTypeName};
 
 fn spawn_server(domain: u16, map: &std::path::Path, extra: &[&str]) -> ChildGuard {
@@ -70,6 +71,7 @@ fn late_subscriber_gets_latched_topics() {
     let markers = t.sub::<MarkerArray>("/o3dsim/instance_markers", latched());
     let cloud = t.sub::<PointCloud2>("/o3dsim/scene_cloud", latched());
     let grid = t.sub::<OccupancyGrid>("/o3dsim/map", latched());
+    let detections = t.sub::<Detection3DArray>("/o3dsim/detections", latched());
     let to = Duration::from_secs(10);
     let i = wait_for(&inst, to, |_| true).expect("latched /o3dsim/instances");
     assert_eq!(i.instances.len(), 4);
@@ -83,6 +85,15 @@ fn late_subscriber_gets_latched_topics() {
     let g = wait_for(&grid, to, |_| true).expect("latched /o3dsim/map");
     assert_eq!(g.data.len(), (g.info.width * g.info.height) as usize);
     assert!(g.data.contains(&0) && g.data.contains(&100));
+    let d = wait_for(&detections, to, |_| true).expect("latched /o3dsim/detections");
+    assert_eq!(d.header.frame_id, "map");
+    let ids: Vec<&str> = d.detections.iter().map(|x| x.id.as_str()).collect();
+    assert_eq!(ids, ["1", "2", "3", "4"], "one detection per instance");
+    let labels: Vec<&str> = d.detections.iter().map(|x| x.results[0].hypothesis.class_id.as_str()).collect();
+    assert_eq!(labels, ["chair", "chair", "sofa", "table"]);
+    let sofa = &d.detections[2];
+    assert_eq!((sofa.results.len(), sofa.results[0].hypothesis.score), (1, 1.0));
+    assert!((sofa.bbox.center.position.x - 4.5).abs() < 1e-6 && (sofa.bbox.size.x - 1.6).abs() < 1e-6);
     assert!(server.terminate(), "map_server did not exit on SIGTERM");
 }
 

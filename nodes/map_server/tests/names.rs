@@ -16,6 +16,7 @@ fn repo_root() -> PathBuf {
 fn default_names_are_not_nav2_or_slam_names() {
     assert_eq!(map_server::NODE_NAME, "o3dsim_map_server");
     assert_eq!(map_server::GRID_TOPIC, "/o3dsim/map");
+    assert_eq!(map_server::DETECTIONS_TOPIC, "/o3dsim/detections");
     assert_eq!(resolve_name(map_server::LOAD_MAP_SERVICE, "/", map_server::NODE_NAME), "/o3dsim_map_server/load_map");
     for taken in ["/map", "/map_server/load_map", "/map_server/map"] {
         assert_ne!(resolve_name(map_server::GRID_TOPIC, "/", map_server::NODE_NAME), taken);

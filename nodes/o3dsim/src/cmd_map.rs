@@ -225,10 +225,11 @@ fn export(path: &Path, output: &Path) -> anyhow::Result<()> {
     bag.write("/o3dsim/scene_cloud", log_ns, &o3dsim_msgs::viz::scene_cloud(&map, header.clone()))?;
     bag.write("/o3dsim/instance_cloud", log_ns, &o3dsim_msgs::viz::instances_cloud(&map, header.clone(), false))?;
     bag.write("/o3dsim/instance_markers", log_ns, &markers)?;
+    bag.write(map_server::DETECTIONS_TOPIC, log_ns, &map_server::instance_detections(&map.instances, &header))?;
     bag.write("/o3dsim/instances", log_ns, &map.to_ros_instances(stamp_ns))?;
     bag.finish()?;
     println!(
-        "wrote {}: /o3dsim/scene_cloud, /o3dsim/instance_cloud, /o3dsim/instance_markers, /o3dsim/instances (frame {})",
+        "wrote {}: /o3dsim/scene_cloud, /o3dsim/instance_cloud, /o3dsim/instance_markers, /o3dsim/detections, /o3dsim/instances (frame {})",
         output.display(),
         map.header.frame_id
     );
