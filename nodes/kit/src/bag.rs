@@ -13,7 +13,9 @@ use std::path::{Path, PathBuf};
 use o3dsim_msgs::files::{AtomicFile, FileError};
 use o3dsim_msgs::RosMessage;
 
+mod folder;
 mod scan;
+pub use folder::{bag_files, MergeByTime, METADATA_FILE};
 pub use scan::{Damage, ReadLimits};
 
 /// Why a bag could not be read or written.
@@ -71,6 +73,34 @@ pub enum BagError {
         found: String,
         /// Type asked for.
         expected: &'static str,
+    },
+    /// A bag folder could not be read as one: `metadata.yaml` malformed or listing no files, or
+    /// a folder with neither `metadata.yaml` nor `.mcap` files.
+    #[error("{path}: {message}")]
+    Folder {
+        /// The folder or its `metadata.yaml`.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// `metadata.yaml` names a storage other than `mcap` (e.g. `sqlite3`).
+    #[error(
+        "{path}: storage_identifier is {storage:?}; only mcap bags can be read (convert with `ros2 bag convert` \
+         or record with `-s mcap`)"
+    )]
+    Storage {
+        /// The `metadata.yaml`.
+        path: PathBuf,
+        /// Its storage identifier.
+        storage: String,
+    },
+    /// A file listed in `metadata.yaml` (`relative_file_paths`) does not exist.
+    #[error("{metadata}: lists {file}, which does not exist")]
+    MissingFile {
+        /// The `metadata.yaml`.
+        metadata: PathBuf,
+        /// The missing file.
+        file: PathBuf,
     },
     /// The output was refused (not a regular file, one of the inputs) or its temporary file failed.
     #[error(transparent)]
@@ -159,7 +189,7 @@ pub struct BagInfo {
     pub end_ns: u64,
     /// Messages in all.
     pub message_count: u64,
-    /// Size of the file, bytes.
+    /// Size of the file (of all files of a folder), bytes.
     pub size_bytes: u64,
     /// MCAP profile (`ros2`).
     pub profile: String,
@@ -173,17 +203,23 @@ enum BagBytes {
     Owned(Vec<u8>),
 }
 
-/// A rosbag2 MCAP file, memory-mapped (or in memory), read within [`ReadLimits`].
-pub struct BagReader {
-    path: PathBuf,
-    bytes: BagBytes,
-    limits: ReadLimits,
+impl BagBytes {
+    fn bytes(&self) -> &[u8] {
+        match self {
+            BagBytes::Mapped(map) => map,
+            BagBytes::Owned(bytes) => bytes,
+        }
+    }
 }
 
-impl BagReader {
-    /// Opens and maps a bag; checks the magic so that a non-MCAP file fails here.
-    pub fn open(path: impl AsRef<Path>) -> Result<Self, BagError> {
-        let path = path.as_ref().to_owned();
+/// One MCAP file of a bag.
+struct BagFile {
+    path: PathBuf,
+    bytes: BagBytes,
+}
+
+impl BagFile {
+    fn open(path: PathBuf) -> Result<Self, BagError> {
         let file = File::open(&path).map_err(|source| BagError::Io { path: path.clone(), source })?;
         // SAFETY: the mapping is read-only; a file truncated under us while mapped is the one
         // case mmap cannot guard, as for every mmap-based MCAP reader.
@@ -191,19 +227,39 @@ impl BagReader {
         Self::checked(path, BagBytes::Mapped(map))
     }
 
+    fn checked(path: PathBuf, bytes: BagBytes) -> Result<Self, BagError> {
+        let data = bytes.bytes();
+        if data.len() < mcap::MAGIC.len() || &data[..mcap::MAGIC.len()] != mcap::MAGIC {
+            return Err(BagError::Mcap { path, source: mcap::McapError::BadMagic });
+        }
+        Ok(Self { path, bytes })
+    }
+}
+
+/// A rosbag2 bag: one MCAP file, or a rosbag2 folder of them (see [`bag_files`]), memory-mapped
+/// (or in memory), read within [`ReadLimits`]; a folder's files read as one bag.
+pub struct BagReader {
+    path: PathBuf,
+    files: Vec<BagFile>,
+    limits: ReadLimits,
+}
+
+impl BagReader {
+    /// Opens and maps a bag: an `.mcap` file, or a rosbag2 folder (`metadata.yaml` naming its
+    /// `.mcap` files, or just `.mcap` files, read in name order). Checks each file's magic so that
+    /// a non-MCAP file fails here.
+    pub fn open(path: impl AsRef<Path>) -> Result<Self, BagError> {
+        let path = path.as_ref().to_owned();
+        let files = bag_files(&path)?.into_iter().map(BagFile::open).collect::<Result<Vec<_>, _>>()?;
+        Ok(Self { path, files, limits: ReadLimits::default() })
+    }
+
     /// A reader over a bag already in memory, for fuzzing and tests: reads exactly as
     /// [`open`](Self::open) would read a file holding `bytes`; `path` only names it in errors.
     pub fn from_bytes(path: impl Into<PathBuf>, bytes: Vec<u8>) -> Result<Self, BagError> {
-        Self::checked(path.into(), BagBytes::Owned(bytes))
-    }
-
-    fn checked(path: PathBuf, bytes: BagBytes) -> Result<Self, BagError> {
-        let reader = Self { path, bytes, limits: ReadLimits::default() };
-        let data = reader.bytes();
-        if data.len() < mcap::MAGIC.len() || &data[..mcap::MAGIC.len()] != mcap::MAGIC {
-            return Err(BagError::Mcap { path: reader.path, source: mcap::McapError::BadMagic });
-        }
-        Ok(reader)
+        let path = path.into();
+        let file = BagFile::checked(path.clone(), BagBytes::Owned(bytes))?;
+        Ok(Self { path, files: vec![file], limits: ReadLimits::default() })
     }
 
     /// The same reader with other limits (the defaults suit every valid bag).
@@ -217,25 +273,32 @@ impl BagReader {
         self.limits
     }
 
-    /// Path of the bag.
+    /// Path of the bag (the file, or the folder).
     pub fn path(&self) -> &Path {
         &self.path
     }
 
-    fn bytes(&self) -> &[u8] {
-        match &self.bytes {
-            BagBytes::Mapped(map) => map,
-            BagBytes::Owned(bytes) => bytes,
-        }
+    /// The MCAP files read, in order (one for a single-file bag).
+    pub fn files(&self) -> impl Iterator<Item = &Path> + '_ {
+        self.files.iter().map(|f| f.path.as_path())
     }
 
-    /// Every message in file order, CDR-encoded. A truncated or corrupt file yields an error
+    /// Every message in file order (the files of a folder merged by log time: a split bag's
+    /// files follow each other, overlapping ones interleave), CDR-encoded. A truncated or corrupt file yields an error
     /// item where it breaks (after every intact message before it): record lengths are checked
     /// against the file, chunk sizes against [`ReadLimits`], CRCs where the writer stored them;
     /// no message of a chunk that fails its CRC is yielded, and a data section CRC mismatch
     /// with no damaged record to point at is reported before any message.
+    /// Errors name the file they are in. Each file streams (a folder's files hold at most one
+    /// chunk each in memory at a time).
     pub fn messages(&self) -> impl Iterator<Item = Result<RawMessage, BagError>> + '_ {
-        scan::Scan::new(self.bytes(), self.path.clone(), self.limits)
+        let limits = self.limits;
+        let streams: Vec<_> = self
+            .files
+            .iter()
+            .map(|f| std::iter::once(()).flat_map(move |()| scan::Scan::new(f.bytes.bytes(), f.path.clone(), limits)))
+            .collect();
+        MergeByTime::new(streams, |m: &RawMessage| m.log_time_ns)
     }
 
     /// The messages of one topic, decoded as `T`.
@@ -279,11 +342,11 @@ impl BagReader {
             let span_s = (t.last_ns - t.first_ns) as f64 * 1e-9;
             t.rate_hz = if t.count > 1 && span_s > 0.0 { (t.count - 1) as f64 / span_s } else { 0.0 };
         }
-        let profile = scan::header_profile(self.bytes()).unwrap_or_default();
+        let profile = self.files.first().and_then(|f| scan::header_profile(f.bytes.bytes())).unwrap_or_default();
         if count == 0 {
             start = 0;
         }
-        let size_bytes = self.bytes().len() as u64;
+        let size_bytes = self.files.iter().map(|f| f.bytes.bytes().len() as u64).sum();
         Ok(BagInfo { topics, start_ns: start, end_ns: end, message_count: count, size_bytes, profile })
     }
 }

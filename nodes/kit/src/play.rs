@@ -1,4 +1,4 @@
-//! `o3dsim bag play`: republishes a rosbag2 MCAP file on DDS, raw CDR pass-through with the
+//! `o3dsim bag play`: republishes a rosbag2 MCAP file (or bag folder) on DDS, raw CDR pass-through with the
 //! recorded types, stamps (untouched payloads) and QoS (`offered_qos_profiles`; `/tf_static`
 //! is always latched), at the recorded pace scaled by a rate, optionally looping and publishing
 //! `rosgraph_msgs/Clock` on `/clock`.
@@ -81,6 +81,9 @@ pub enum PlayError {
         /// What went wrong.
         message: String,
     },
+    /// The bag folder could not be resolved to its files (see [`crate::bag::bag_files`]).
+    #[error(transparent)]
+    Folder(#[from] crate::bag::BagError),
     /// DDS refused an endpoint.
     #[error(transparent)]
     Node(#[from] NodeError),
@@ -101,23 +104,49 @@ fn bag_err(path: &Path, e: impl std::fmt::Display) -> PlayError {
     PlayError::Bag { path: path.to_owned(), message: e.to_string() }
 }
 
-/// Plays `path` on the node's participant until done (or `shutdown`); see [`PlayOptions`].
+/// The messages of every file, merged by log time; errors name their file.
+fn merged_messages<'a>(
+    maps: &'a [(PathBuf, memmap2::Mmap)],
+) -> impl Iterator<Item = Result<mcap::Message<'a>, PlayError>> + 'a {
+    type Stream<'a> = Box<dyn Iterator<Item = Result<mcap::Message<'a>, PlayError>> + 'a>;
+    let streams: Vec<_> = maps
+        .iter()
+        .map(|(p, map)| {
+            std::iter::once(()).flat_map(move |()| -> Stream<'a> {
+                match mcap::MessageStream::new(map) {
+                    Ok(s) => Box::new(s.map(move |m| m.map_err(|e| bag_err(p, e)))),
+                    Err(e) => Box::new(std::iter::once(Err(bag_err(p, e)))),
+                }
+            })
+        })
+        .collect();
+    crate::bag::MergeByTime::new(streams, |m: &mcap::Message<'a>| m.log_time)
+}
+
+/// Plays `path` (an `.mcap` file or a rosbag2 folder, see [`crate::bag::bag_files`]) on the
+/// node's participant until done (or `shutdown`); see [`PlayOptions`].
 pub fn play(ctx: &mut NodeCtx, path: &Path, opts: &PlayOptions, shutdown: &Shutdown) -> Result<PlayStats, PlayError> {
-    let file = std::fs::File::open(path).map_err(|e| bag_err(path, e))?;
-    // SAFETY: read-only mapping of a bag that is not modified while played.
-    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| bag_err(path, e))?;
+    let mut maps = Vec::new();
+    for file_path in crate::bag::bag_files(path)? {
+        let file = std::fs::File::open(&file_path).map_err(|e| bag_err(&file_path, e))?;
+        // SAFETY: read-only mapping of a bag that is not modified while played.
+        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| bag_err(&file_path, e))?;
+        maps.push((file_path, map));
+    }
     let clock_pub = if opts.clock { Some(ctx.publisher::<Clock>("/clock", crate::qos::reliable())?) } else { None };
-    let mut writers: HashMap<u16, Option<RawWriter>> = HashMap::new();
+    // Keyed by topic: channel ids differ between the files of a folder.
+    let mut writers: HashMap<String, Option<RawWriter>> = HashMap::new();
     let wanted = |topic: &str| opts.topics.is_empty() || opts.topics.iter().any(|t| t == topic);
-    // Create every writer up front (from the summary) so discovery runs before playback.
-    if let Ok(Some(summary)) = mcap::Summary::read(&map) {
-        for (id, ch) in &summary.channels {
-            if !wanted(&ch.topic) {
+    // Create every writer up front (from the summaries) so discovery runs before playback.
+    for (_, map) in &maps {
+        let Ok(Some(summary)) = mcap::Summary::read(map) else { continue };
+        for ch in summary.channels.values() {
+            if !wanted(&ch.topic) || writers.contains_key(&ch.topic) {
                 continue;
             }
             let ty = ch.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
             let w = RawWriter::new(ctx.context(), &ch.topic, &ty, &channel_qos(&ch.topic, &ch.metadata))?;
-            writers.insert(*id, Some(w));
+            writers.insert(ch.topic.clone(), Some(w));
         }
     }
     let wait_end = Instant::now() + opts.wait_for_subscribers;
@@ -131,7 +160,7 @@ pub fn play(ctx: &mut NodeCtx, path: &Path, opts: &PlayOptions, shutdown: &Shutd
     let mut stats = PlayStats::default();
     let clock_period = Duration::from_secs_f64(1.0 / opts.clock_hz.max(0.1));
     'passes: loop {
-        let stream = mcap::MessageStream::new(&map).map_err(|e| bag_err(path, e))?;
+        let stream = merged_messages(&maps);
         let wall0 = Instant::now();
         let mut bag0: Option<u64> = None;
         let mut next_clock = Instant::now();
@@ -139,7 +168,7 @@ pub fn play(ctx: &mut NodeCtx, path: &Path, opts: &PlayOptions, shutdown: &Shutd
             if shutdown.requested() {
                 break 'passes;
             }
-            let m = m.map_err(|e| bag_err(path, e))?;
+            let m = m?;
             let t0 = *bag0.get_or_insert(m.log_time);
             if opts.rate > 0.0 {
                 let due = wall0 + Duration::from_secs_f64(m.log_time.saturating_sub(t0) as f64 * 1e-9 / opts.rate);
@@ -167,7 +196,7 @@ pub fn play(ctx: &mut NodeCtx, path: &Path, opts: &PlayOptions, shutdown: &Shutd
                 stats.skipped += 1;
                 continue;
             }
-            let writer = match writers.get(&m.channel.id) {
+            let writer = match writers.get(&m.channel.topic) {
                 Some(w) => w,
                 None => {
                     let ty = m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
@@ -183,7 +212,7 @@ pub fn play(ctx: &mut NodeCtx, path: &Path, opts: &PlayOptions, shutdown: &Shutd
                             None
                         }
                     };
-                    writers.entry(m.channel.id).or_insert(w)
+                    writers.entry(m.channel.topic.clone()).or_insert(w)
                 }
             };
             let Some(writer) = writer else {

@@ -177,7 +177,9 @@ fn run_info(bag: &std::path::Path, json: bool) -> anyhow::Result<()> {
         return Ok(());
     }
     let span_s = info.end_ns.saturating_sub(info.start_ns) as f64 * 1e-9;
-    println!("Files:             {}", bag.display());
+    // A folder lists each of its files, as `ros2 bag info` does.
+    let files: Vec<String> = reader.files().map(|p| p.display().to_string()).collect();
+    println!("Files:             {}", files.join("\n                   "));
     println!("Bag size:          {:.1} MiB", info.size_bytes as f64 / (1024.0 * 1024.0));
     println!("Storage id:        mcap (profile {})", info.profile);
     println!("Duration:          {span_s:.3} s");
