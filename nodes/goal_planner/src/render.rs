@@ -32,12 +32,7 @@ pub fn render_top_down(grid: &Grid, plan: Option<&GoalPlan>, marks: &[RenderMark
     for row in 0..h {
         for col in 0..w {
             let i = grid.index([col, row]);
-            let c = match grid.cells()[i] {
-                CellState::Unknown => UNKNOWN,
-                CellState::Occupied => OCCUPIED,
-                CellState::Free if grid.traversable_at(i) => FREE,
-                CellState::Free => INFLATED,
-            };
+            let c = cell_colour(grid, i);
             fill_cell(&mut img, grid, [col, row], s, c);
         }
     }
@@ -148,6 +143,17 @@ impl Default for PictureOptions {
 const TRAJECTORY: Rgb<u8> = Rgb([0, 150, 165]);
 const PANEL: Rgb<u8> = Rgb([255, 255, 255]);
 const INK: Rgb<u8> = Rgb([20, 20, 20]);
+
+/// The picture colour of grid cell `i`: unknown, occupied, free, or inflated (free but within
+/// the robot radius of an obstacle).
+fn cell_colour(grid: &Grid, i: usize) -> Rgb<u8> {
+    match grid.cells()[i] {
+        CellState::Unknown => UNKNOWN,
+        CellState::Occupied => OCCUPIED,
+        CellState::Free if grid.traversable_at(i) => FREE,
+        CellState::Free => INFLATED,
+    }
+}
 
 /// The colour of instance `id`, the same as the map server's RViz markers.
 pub use o3dsim_msgs::viz::instance_rgb;
@@ -377,12 +383,7 @@ pub fn render_map(grid: &Grid, picture: &MapPicture<'_>, opts: &PictureOptions) 
     for row in 0..h {
         for col in 0..w {
             let i = grid.index([col, row]);
-            let c = match grid.cells()[i] {
-                CellState::Unknown => UNKNOWN,
-                CellState::Occupied => OCCUPIED,
-                CellState::Free if grid.traversable_at(i) => FREE,
-                CellState::Free => INFLATED,
-            };
+            let c = cell_colour(grid, i);
             fill_rect(&mut img, ox + (col * s) as i32, oy + ((h - 1 - row) * s) as i32, s as i32, s as i32, c);
         }
     }

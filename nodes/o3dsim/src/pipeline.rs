@@ -160,12 +160,8 @@ pub fn build_map_from_bag(
             (Some(ids), true) => perceiver.perceive_ground_truth(ids, w, h, &labels),
             (None, true) => Ok(Vec::new()),
             (_, false) => perceiver.perceive_timed(&f.color_rgb8, w, h, Some(&f.depth_m)).map(|(d, t)| {
-                roles.tagger_ms += t.tagger_ms;
-                roles.detector_ms += t.detector_ms;
-                roles.segmenter_ms += t.segmenter_ms;
-                roles.clip_image_ms += t.clip_image_ms;
-                roles.dinov2_ms += t.dinov2_ms;
-                roles.text_ms += t.text_ms;
+                // The frame's total is measured below, around ground truth too.
+                roles += perception::RoleTimings { total_ms: 0.0, ..t };
                 d
             }),
         };

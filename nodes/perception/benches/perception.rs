@@ -62,13 +62,7 @@ fn main() {
         match perceiver.perceive_timed(rgb.as_raw(), rgb.width(), rgb.height(), depth.as_deref()) {
             Ok((dets, t)) => {
                 dets_total += dets.len();
-                sum.tagger_ms += t.tagger_ms;
-                sum.detector_ms += t.detector_ms;
-                sum.segmenter_ms += t.segmenter_ms;
-                sum.clip_image_ms += t.clip_image_ms;
-                sum.dinov2_ms += t.dinov2_ms;
-                sum.text_ms += t.text_ms;
-                sum.total_ms += t.total_ms;
+                sum += t;
             }
             Err(e) => {
                 eprintln!("perceive: {e}");

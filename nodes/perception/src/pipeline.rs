@@ -37,6 +37,19 @@ pub struct RoleTimings {
     pub total_ms: f64,
 }
 
+/// Sums per-role times frame by frame (the bench's and the map build's totals).
+impl std::ops::AddAssign for RoleTimings {
+    fn add_assign(&mut self, t: RoleTimings) {
+        self.tagger_ms += t.tagger_ms;
+        self.detector_ms += t.detector_ms;
+        self.segmenter_ms += t.segmenter_ms;
+        self.clip_image_ms += t.clip_image_ms;
+        self.dinov2_ms += t.dinov2_ms;
+        self.text_ms += t.text_ms;
+        self.total_ms += t.total_ms;
+    }
+}
+
 fn ms_since(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1000.0
 }
