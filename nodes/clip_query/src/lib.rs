@@ -15,6 +15,8 @@
 
 #![warn(missing_docs)]
 
+#[cfg(feature = "models")]
+pub mod models;
 pub mod places;
 
 use std::fmt;
@@ -44,22 +46,6 @@ impl EmbeddingSpace {
             Self::Clip => "clip",
             Self::Text => "text",
             Self::Lexical => "lexical",
-        }
-    }
-    /// The space to use: `clip` when the map holds CLIP image embeddings and a CLIP text tower is
-    /// available, else `text` when the map holds label embeddings and a text encoder is available.
-    pub fn choose(
-        map_has_clip: bool,
-        have_clip_text_tower: bool,
-        map_has_text: bool,
-        have_text_encoder: bool,
-    ) -> Option<Self> {
-        if map_has_clip && have_clip_text_tower {
-            Some(Self::Clip)
-        } else if map_has_text && have_text_encoder {
-            Some(Self::Text)
-        } else {
-            None
         }
     }
 }
@@ -117,11 +103,11 @@ pub trait TextEmbedder {
 }
 
 /// A perception text encoder (MiniLM, the CLIP text tower) as a [`TextEmbedder`] (feature
-/// `node`, which brings the perception crate).
-#[cfg(feature = "node")]
+/// `models`, which brings the perception crate).
+#[cfg(feature = "models")]
 pub struct Encoder(pub Box<dyn perception::text::TextEncoder>);
 
-#[cfg(feature = "node")]
+#[cfg(feature = "models")]
 impl TextEmbedder for Encoder {
     fn embed_texts(&self, texts: &[&str]) -> Result<Vec<Vec<f32>>, QueryError> {
         self.0.embed(texts).map_err(|e| QueryError::Encoder(e.to_string()))
@@ -715,10 +701,7 @@ mod tests {
     }
 
     #[test]
-    fn space_choice() {
-        assert_eq!(EmbeddingSpace::choose(true, true, true, true), Some(EmbeddingSpace::Clip));
-        assert_eq!(EmbeddingSpace::choose(true, false, true, true), Some(EmbeddingSpace::Text));
-        assert_eq!(EmbeddingSpace::choose(false, true, false, false), None);
+    fn space_names_parse() {
         assert_eq!("clip".parse::<EmbeddingSpace>().unwrap(), EmbeddingSpace::Clip);
     }
 }

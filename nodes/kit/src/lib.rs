@@ -13,4 +13,6 @@ pub mod params;
 pub mod play;
 pub mod qos;
 pub mod raw;
+pub mod serve;
 pub mod testing;
+pub mod tf;

@@ -12,16 +12,9 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 use thiserror::Error;
 
-/// A goal pose in the map frame.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Pose2d {
-    /// x, metres.
-    pub x_m: f64,
-    /// y, metres.
-    pub y_m: f64,
-    /// Heading about z.
-    pub yaw_rad: f64,
-}
+/// A goal pose in the map frame: the goal planner's pose type (one 2D pose type for the
+/// planner, the executor and the node).
+pub type Pose2d = goal_planner::Pose2D;
 
 /// What a goal planner gets: the primitive, its resolved objects (one, or two for
 /// `go_between`), and where the robot is.

@@ -20,6 +20,7 @@ pub mod query_matcher;
 pub mod referit;
 pub mod resolve;
 pub mod scene;
+pub mod service;
 
 pub use backend::{Backend, BackendKind, CommandError, CommandParser};
 pub use executor::{
@@ -40,3 +41,6 @@ pub use resolve::{
     AmbiguityPolicy, InstanceResolver, ResolveError, Resolved, Resolver, ResolverConfig, SideConvention,
 };
 pub use scene::{load_scene, Scene, SceneError, SceneObject, Viewer};
+#[cfg(feature = "models")]
+pub use service::resolver_for;
+pub use service::{CommandEngine, CommandRunner, GoalSource, StampClock, StatusBuilder};

@@ -15,11 +15,13 @@
 pub mod fusion;
 pub mod geometry;
 pub mod keyframe;
+pub mod online;
 pub mod params;
 pub mod synth;
 
 pub use fusion::{build_map, try_build_map, FrameReport, Fusion, FusionError, FusionStats, Progress};
 pub use keyframe::KeyframeSelector;
+pub use online::{OnlineBuilder, OnlineParams};
 pub use params::{FusionParams, NnBackend, ParamsError};
 /// The perception types the fusion consumes, re-exported so callers need no extra dependency.
 pub use perception::types::{Detection, Mask};

@@ -10,7 +10,8 @@ pub mod bag;
 pub mod decode;
 pub mod node;
 pub mod sync;
-pub mod tf;
+/// The TF buffer and robot pose (they live in the kit, shared with the goal-sending nodes).
+pub use o3dsim_kit::tf;
 
 pub use bag::{collect_frames, frames_from_bag, BagFrames};
 pub use sync::{IngestTopics, SyncConfig, SyncInput, SyncStats, Synchronizer, WarningKind};

@@ -256,35 +256,3 @@ pub fn run(
     tracing::info!(frames_out = s.frames_out, color_in = s.color_in, depth_in = s.depth_in, warnings = %warnings.join(","), "rgbd_ingest stopped");
     Ok(s)
 }
-
-/// `/tf` and `/tf_static` subscriptions (tf2's QoS: reliable, and transient-local for the
-/// static ones) that feed a [`crate::tf::RobotPose`]; shared by the goal-sending nodes.
-pub struct TfListener {
-    /// `/tf`.
-    dynamic: o3dsim_kit::node::Subscription<TFMessage>,
-    /// `/tf_static`.
-    fixed: o3dsim_kit::node::Subscription<TFMessage>,
-}
-
-impl TfListener {
-    /// Subscribes both topics on `ctx`.
-    pub fn new(ctx: &mut NodeCtx) -> Result<TfListener, NodeError> {
-        Ok(TfListener {
-            dynamic: ctx.subscription::<TFMessage>("/tf", qos::reliable_depth(100))?,
-            fixed: ctx.subscription::<TFMessage>(
-                "/tf_static",
-                qos::latched().history(ros2_client::qos::History::KeepLast { depth: 100 }),
-            )?,
-        })
-    }
-
-    /// Moves every transform received so far into `pose` (static ones first).
-    pub fn drain_into(&self, pose: &mut crate::tf::RobotPose) {
-        while let Ok(Some((m, _))) = self.fixed.take() {
-            pose.insert(&m, true);
-        }
-        while let Ok(Some((m, _))) = self.dynamic.take() {
-            pose.insert(&m, false);
-        }
-    }
-}

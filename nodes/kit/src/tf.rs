@@ -1,5 +1,6 @@
 //! A small TF buffer: static and time-stamped `parent_from_child` transforms, chained between
-//! any two connected frames, with slerp/lerp interpolation between dynamic samples.
+//! any two connected frames, with slerp/lerp interpolation between dynamic samples; the robot
+//! pose of the goal-sending nodes, and the `/tf` + `/tf_static` listener that feeds it.
 
 use std::collections::HashMap;
 
@@ -413,6 +414,38 @@ impl RobotPose {
         let t = iso.translation.vector;
         let (_, _, yaw) = iso.rotation.euler_angles();
         Ok([t.x, t.y, yaw])
+    }
+}
+
+/// `/tf` and `/tf_static` subscriptions (tf2's QoS: reliable, and transient-local for the
+/// static ones) that feed a [`RobotPose`]; shared by the goal-sending nodes.
+pub struct TfListener {
+    /// `/tf`.
+    dynamic: crate::node::Subscription<TFMessage>,
+    /// `/tf_static`.
+    fixed: crate::node::Subscription<TFMessage>,
+}
+
+impl TfListener {
+    /// Subscribes both topics on `ctx`.
+    pub fn new(ctx: &mut crate::node::NodeCtx) -> Result<TfListener, crate::node::NodeError> {
+        Ok(TfListener {
+            dynamic: ctx.subscription::<TFMessage>("/tf", crate::qos::reliable_depth(100))?,
+            fixed: ctx.subscription::<TFMessage>(
+                "/tf_static",
+                crate::qos::latched().history(ros2_client::qos::History::KeepLast { depth: 100 }),
+            )?,
+        })
+    }
+
+    /// Moves every transform received so far into `pose` (static ones first).
+    pub fn drain_into(&self, pose: &mut RobotPose) {
+        while let Ok(Some((m, _))) = self.fixed.take() {
+            pose.insert(&m, true);
+        }
+        while let Ok(Some((m, _))) = self.dynamic.take() {
+            pose.insert(&m, false);
+        }
     }
 }
 

@@ -1,0 +1,84 @@
+//! The goal_planner node's requests on `/o3dsim/goal_request`: a phrase ("the sofa") ranked by
+//! the caller's text query, or JSON `{"instance_id": 3, "kind": "go_near"}`; and the plan of
+//! a named instance.
+
+use o3dsim_msgs::map::Map;
+
+use crate::{GoalPlan, GoalPlanner, Pose2D, Target, TargetKind, TargetObject};
+
+/// What a goal request asks for.
+#[derive(Debug, Clone, PartialEq)]
+pub enum GoalRequest {
+    /// An instance by id, with the primitive (`go_to` when the JSON has no `kind`).
+    Instance {
+        /// The instance.
+        id: u32,
+        /// The primitive.
+        kind: TargetKind,
+    },
+    /// Words naming an object, for the text query to rank.
+    Phrase(String),
+}
+
+/// The JSON form of a request.
+#[derive(Debug, serde::Deserialize)]
+struct JsonRequest {
+    /// The instance.
+    instance_id: u32,
+    /// The primitive (`go_to` when absent).
+    #[serde(default)]
+    kind: Option<String>,
+}
+
+impl GoalRequest {
+    /// Reads a request: JSON when it starts with `{`, else a phrase.
+    pub fn parse(text: &str) -> Result<GoalRequest, String> {
+        let text = text.trim();
+        if !text.starts_with('{') {
+            return Ok(GoalRequest::Phrase(text.to_string()));
+        }
+        let r: JsonRequest = serde_json::from_str(text).map_err(|e| format!("bad JSON goal request: {e}"))?;
+        let kind = match r.kind.as_deref() {
+            None => TargetKind::GoTo,
+            Some(k) => k.parse::<TargetKind>().map_err(|e| e.to_string())?,
+        };
+        Ok(GoalRequest::Instance { id: r.instance_id, kind })
+    }
+}
+
+/// Plans primitive `kind` at instance `id` of `map` from `start` (one-object primitives only:
+/// `go_between` needs two instances, which the llm_bridge's commands name).
+pub fn plan_instance(
+    planner: &GoalPlanner,
+    map: &Map,
+    id: u32,
+    kind: TargetKind,
+    start: Pose2D,
+) -> Result<GoalPlan, String> {
+    let inst = map.instance(id).ok_or_else(|| format!("the map has no instance #{id}"))?;
+    if kind == TargetKind::GoBetween {
+        return Err("go_between needs two instances; use the llm_bridge node".into());
+    }
+    let target = Target::new(kind, &[TargetObject::from_instance(inst)]).map_err(|e| e.to_string())?;
+    planner.plan(Some(start), &target).map_err(|e| format!("{} #{}: {e}", inst.label, inst.id))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn requests_are_phrases_or_json_with_a_kind() {
+        assert_eq!(GoalRequest::parse("  the sofa "), Ok(GoalRequest::Phrase("the sofa".into())));
+        assert_eq!(
+            GoalRequest::parse(r#"{"instance_id": 3, "kind": "go_near"}"#),
+            Ok(GoalRequest::Instance { id: 3, kind: TargetKind::GoNear })
+        );
+        assert_eq!(
+            GoalRequest::parse(r#"{"instance_id": 4}"#),
+            Ok(GoalRequest::Instance { id: 4, kind: TargetKind::GoTo })
+        );
+        assert!(GoalRequest::parse(r#"{"instance_id": "x"}"#).unwrap_err().contains("bad JSON"));
+        assert!(GoalRequest::parse(r#"{"instance_id": 1, "kind": "fly"}"#).is_err());
+    }
+}

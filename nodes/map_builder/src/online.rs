@@ -1,0 +1,217 @@
+//! The online map builder without ROS: perception + fusion of posed frames as they arrive, the
+//! ground-truth mode's wait for the label table, keyframe selection, and saves of "what the
+//! final map would be now" confined to the maps folder. The `map_builder` node feeds it from
+//! iceoryx2 and its topics and services.
+
+use std::collections::{HashMap, VecDeque};
+use std::path::{Path, PathBuf};
+
+use o3dsim_msgs::files::MapsDir;
+use o3dsim_msgs::frame::PosedFrame;
+use o3dsim_msgs::map::{Map, MapFileError};
+use o3dsim_msgs::srv::SaveMapResponse;
+use perception::Perceiver;
+
+use crate::{Fusion, FusionError, FusionParams, FusionStats, KeyframeSelector};
+
+/// The online node's own parameters (`params/map_builder.yaml`; the fusion's are
+/// [`FusionParams`], in the same block).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct OnlineParams {
+    /// Where the map is written (final save, periodic saves, empty save requests).
+    pub map_path: PathBuf,
+    /// The only folder save requests may name files in ("" = the folder of `map_path`).
+    pub maps_dir: String,
+    /// Perception parameters (`perception: ros__parameters:`).
+    pub perception_params_file: PathBuf,
+    /// A separate fusion parameter file; empty = the node's own parameters.
+    pub fusion_params_file: String,
+    /// Detections from the frames' instance ids and `/semantic/labels` instead of the networks.
+    pub ground_truth: bool,
+    /// Save every this many fused frames (0 = never).
+    pub save_every_frames: u64,
+    /// Hand the map to map_server (`/o3dsim/map_update`) every this many fused frames (0 = only
+    /// on save requests and at the end).
+    pub publish_every_frames: u64,
+    /// Ground-truth mode: frames held (oldest dropped beyond this) until the label table arrives.
+    pub label_wait_frames: usize,
+}
+
+impl Default for OnlineParams {
+    fn default() -> Self {
+        OnlineParams {
+            map_path: PathBuf::from("map.o3dsim"),
+            maps_dir: String::new(),
+            perception_params_file: PathBuf::from("params/perception.yaml"),
+            fusion_params_file: String::new(),
+            ground_truth: false,
+            save_every_frames: 100,
+            publish_every_frames: 10,
+            label_wait_frames: 300,
+        }
+    }
+}
+
+/// Perception + fusion of frames as they come (see the module doc).
+pub struct OnlineBuilder {
+    /// The detector and embedders (or ground truth).
+    perceiver: Perceiver,
+    /// The map being built.
+    fusion: Fusion,
+    /// Detections from the frames' instance ids and the label table.
+    ground_truth: bool,
+    /// Ground-truth instance id → label.
+    labels: HashMap<u32, String>,
+    /// Ground-truth frames waiting for the label table.
+    pending: VecDeque<PosedFrame>,
+    /// Most frames held while waiting (oldest dropped beyond).
+    label_wait_frames: usize,
+    /// Frames fused so far.
+    fused: u64,
+    /// Frames whose camera barely moved since the last fused one are skipped.
+    keyframes: KeyframeSelector,
+}
+
+impl OnlineBuilder {
+    /// A builder with `perceiver` and the fusion of `params`; in `ground_truth` mode frames are
+    /// held (at most `label_wait_frames`) until [`OnlineBuilder::add_labels`] gives labels.
+    pub fn new(
+        perceiver: Perceiver,
+        params: FusionParams,
+        ground_truth: bool,
+        label_wait_frames: usize,
+    ) -> Result<OnlineBuilder, FusionError> {
+        let keyframes = KeyframeSelector::from_params(&params);
+        Ok(OnlineBuilder {
+            perceiver,
+            fusion: Fusion::new(params)?,
+            ground_truth,
+            labels: HashMap::new(),
+            pending: VecDeque::new(),
+            label_wait_frames,
+            fused: 0,
+            keyframes,
+        })
+    }
+
+    /// Frames fused so far.
+    pub fn fused(&self) -> u64 {
+        self.fused
+    }
+
+    /// Frames held for the label table.
+    pub fn pending(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// Adds ground-truth labels (a `/semantic/labels` table) and fuses the frames held for them.
+    pub fn add_labels(&mut self, ids: Vec<u32>, labels: Vec<String>) {
+        tracing::info!(labels = ids.len(), "label table received");
+        self.labels.extend(ids.into_iter().zip(labels));
+        if !self.labels.is_empty() {
+            self.flush_pending();
+        }
+    }
+
+    /// Fuses one frame (a perception failure fuses it without detections, as the offline build).
+    fn fuse(&mut self, f: &PosedFrame) {
+        if !self.keyframes.keep(&f.world_from_camera) {
+            tracing::debug!(stamp_ns = f.stamp_ns, skipped = self.keyframes.skipped(), "not a keyframe");
+            return;
+        }
+        let (w, h) = (f.intrinsics.width, f.intrinsics.height);
+        let dets = match (&f.instance_ids, self.ground_truth) {
+            (Some(ids), true) => self.perceiver.perceive_ground_truth(ids, w, h, &self.labels),
+            (None, true) => Ok(Vec::new()),
+            (_, false) => self.perceiver.perceive(&f.color_rgb8, w, h, Some(&f.depth_m)),
+        };
+        let dets = dets.unwrap_or_else(|e| {
+            tracing::warn!(stamp_ns = f.stamp_ns, "perception failed: {e}");
+            Vec::new()
+        });
+        match self.fusion.add_frame(f, &dets) {
+            Ok(r) => tracing::debug!(
+                frame = r.frame_index,
+                detections = r.detections,
+                instances = r.instances,
+                ms = r.fusion_ms,
+                "fused"
+            ),
+            Err(e) => tracing::warn!("frame not fused: {e}"),
+        }
+        self.fused += 1;
+    }
+
+    /// Takes a received frame: fused now, or held while ground truth waits for its labels.
+    /// Returns whether the count of fused frames moved.
+    pub fn take(&mut self, f: PosedFrame) -> bool {
+        let before = self.fused;
+        if self.ground_truth && self.labels.is_empty() {
+            if self.pending.len() >= self.label_wait_frames.max(1) {
+                tracing::warn!(
+                    stamp_ns = self.pending.front().map(|p| p.stamp_ns),
+                    "no /semantic/labels yet: oldest held frame dropped"
+                );
+                self.pending.pop_front();
+            }
+            self.pending.push_back(f);
+            return false;
+        }
+        self.flush_pending();
+        self.fuse(&f);
+        self.fused > before
+    }
+
+    /// Whether a frame just fused makes a multiple of `every` (0: never).
+    pub fn due(&self, every: u64) -> bool {
+        every > 0 && self.fused > 0 && self.fused.is_multiple_of(every)
+    }
+
+    /// Fuses the held frames (once labels are known, or at shutdown).
+    pub fn flush_pending(&mut self) {
+        if self.pending.is_empty() {
+            return;
+        }
+        if self.labels.is_empty() {
+            tracing::warn!(frames = self.pending.len(), "fusing frames without a ground-truth label table");
+        }
+        while let Some(f) = self.pending.pop_front() {
+            self.fuse(&f);
+        }
+    }
+
+    /// What the final map would be if the run stopped now (refined on a copy).
+    pub fn snapshot(&self) -> Map {
+        self.fusion.finished_snapshot()
+    }
+
+    /// Writes [`OnlineBuilder::snapshot`] to the file a save request names (empty = `default`;
+    /// anything else must lie inside `maps`); the reply names the file as requested and never
+    /// the folder layout or temporary names. The previous file stays on any failure.
+    pub fn save(&self, maps: &MapsDir, requested: &str, default: &Path) -> SaveMapResponse {
+        let requested = requested.trim();
+        let shown = if requested.is_empty() { maps.display_name(default) } else { requested.to_string() };
+        let path = if requested.is_empty() { Ok(default.to_path_buf()) } else { maps.resolve(requested) };
+        let map = self.snapshot();
+        match path.map_err(MapFileError::from).and_then(|p| map.save_atomic(&p)) {
+            Ok(()) => {
+                tracing::info!(path = %shown, instances = map.instances.len(), frames = self.fused, "map saved");
+                SaveMapResponse {
+                    success: true,
+                    message: format!("saved '{shown}' ({} instances, {} frames)", map.instances.len(), self.fused),
+                }
+            }
+            Err(e) => {
+                tracing::error!("saving the map refused or failed (previous file kept): {e}");
+                SaveMapResponse { success: false, message: e.reply_reason(&shown) }
+            }
+        }
+    }
+
+    /// Fuses what is still held and runs the final refinement.
+    pub fn finish(mut self) -> (Map, FusionStats) {
+        self.flush_pending();
+        self.fusion.finish()
+    }
+}
