@@ -2,14 +2,14 @@
 llm_bridge:
   ros__parameters:
     map_path: ""                    # [path] .o3dsim map whose instances commands refer to (loaded at start)
-    goal_source: grid               # grid = goal_planner's occupancy grid + BFS (goal_planner.yaml defaults); geometric = obstacle-blind
+    goal_source: grid               # grid = goal_planner's occupancy grid, region labels + A* (goal_planner.yaml defaults); geometric = obstacle-blind
     nav2_mode: action               # action = NavigateToPose and wait for its result; topic = /goal_pose only; both
     nav2_distro: jazzy              # jazzy | humble: NavigateToPose result layout
     nav2_action: navigate_to_pose   # action name (relative names resolve in the node's namespace)
     nav2_server_timeout_s: 5.0      # [s] no goal response in this long = no Nav2 server, the step fails
     service_mapping: auto           # auto (from RMW_IMPLEMENTATION: rmw_cyclonedds_cpp -> cyclone, fastrtps/unset -> enhanced) | enhanced | cyclone | basic: request/reply wire mapping
     map_frame: map                  # [frame] frame of the goals (REP 105)
-    robot_frame: base_link          # [frame] robot pose = TF map -> robot_frame, for egocentric words and the BFS start
+    robot_frame: base_link          # [frame] robot pose = TF map -> robot_frame, for egocentric words and the planner's start
     start_pose: [0.0, 0.0, 0.0]     # [m, m, rad] robot pose when TF has none (or use_tf_start is false)
     use_tf_start: true              # [bool] take the robot pose from TF (no TF = command fails, nothing sent)
     query_space: auto               # auto = labels, then clip_query's MiniLM text query vs the map's text embeddings; labels = labels only

@@ -39,7 +39,7 @@ pub enum GoalError {
     BadTarget(String),
 }
 
-/// Turns a target into a goal pose; the real one (occupancy grid + BFS) is in `goal_planner`.
+/// Turns a target into a goal pose; the real one (occupancy grid, region labels + A*) is in `goal_planner`.
 pub trait GoalPlanner {
     /// The pose to drive to for `target`.
     fn goal_for(&self, target: &Target) -> Result<Pose2d, GoalError>;

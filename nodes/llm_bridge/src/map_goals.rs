@@ -47,7 +47,7 @@ fn target_kind(p: PrimitiveKind) -> TargetKind {
 }
 
 /// Goals from goal_planner on the map's occupancy grid: the reachable free cell nearest the
-/// target, found by BFS from the viewer. Without a grid (`planner: None`) it falls back to the
+/// target in the viewer's region (region labels, path by A*). Without a grid (`planner: None`) it falls back to the
 /// obstacle-blind geometric planner.
 pub struct GridGoals<'a> {
     /// The occupancy-grid planner, if the map gave a grid.

@@ -7,7 +7,8 @@ use std::path::Path;
 use std::process::Command;
 
 /// Node libraries that still need the kit without a feature, with the reason (ARCHITECTURE.md).
-const KIT_EXCEPTIONS: &[(&str, &str)] = &[("rgbd_ingest", "its TF listener and ingest node code live in the library")];
+const KIT_EXCEPTIONS: &[(&str, &str)] =
+    &[("rgbd_ingest", "its ingest node code lives in the library (the TF listener moved to the kit)")];
 /// Crates that are ROS glue or binaries, allowed to depend on it.
 const GLUE: &[&str] = &["o3dsim_kit", "ros2-client", "rustdds", "iceoryx2"];
 
