@@ -4,6 +4,11 @@
 # clash): its service is /o3dsim_map_server/load_map and the grid is on /o3dsim/map (remap with
 # `-r /o3dsim/map:=/map`, or `remappings: {/o3dsim/map: /map}` in a launch file, to feed /map
 # when no SLAM or Nav2 map server publishes there).
+# Every key is a declared ROS 2 parameter (`ros2 param list /o3dsim_map_server`, nested keys with
+# dots: grid.resolution_m). `ros2 param set` may change frame_id, publish_inflated_grid,
+# markers.* and grid.* while the node runs (the served map is served again, as the next version,
+# built with them); the others are read at start and a set is refused with the reason.
+# use_sim_time: true stamps with /clock (e.g. `o3dsim bag play --clock`); 0 until the first one.
 o3dsim_map_server:
   ros__parameters:
     service_mapping: auto          # [auto|enhanced|cyclone|basic] request/reply wire mapping of ~/load_map (auto: from RMW_IMPLEMENTATION, rmw_cyclonedds_cpp -> cyclone, else enhanced)

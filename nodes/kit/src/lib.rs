@@ -2,6 +2,7 @@
 //! modules) the ROS 2 node context, parameters, QoS presets and the iceoryx2 frame channel.
 
 pub mod bag;
+pub mod clock;
 pub mod frames;
 pub mod import;
 pub mod launch;

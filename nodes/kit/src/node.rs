@@ -16,15 +16,21 @@
 //! # Ok(()) }
 //! ```
 
+use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 use o3dsim_msgs::RosMessage;
+use ros2_client::parameters::ParameterValue;
 use ros2_client::qos::QosProfile;
 use ros2_client::{Context, MessageTypeName, Name, NodeName, NodeOptions};
 
-use crate::params::{normalize_namespace, remap_name, ParamError, Params, RosArgs};
+use crate::clock::{Clock, CLOCK_TOPIC};
+use crate::params::{
+    declared_values, normalize_namespace, parameter_value, remap_name, yaml_value, ParamError, Params, RosArgs,
+    RuntimeRules,
+};
 
 /// Re-export: a typed ROS 2 publisher (`publish(msg)`).
 pub type Publisher<T> = ros2_client::Publisher<T>;
@@ -337,12 +343,213 @@ pub fn message_type_name<T: RosMessage>() -> Result<MessageTypeName, NodeError> 
     }
 }
 
+/// The built-in parameter every ROS 2 node has.
+pub const USE_SIM_TIME: &str = "use_sim_time";
+
+/// One parameter change made from outside (`ros2 param set`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamChange {
+    /// Flat name (`grid.resolution_m`).
+    pub name: String,
+    /// The new value, as YAML.
+    pub value: serde_yaml::Value,
+}
+
+/// Parameters as remote sets left them, shared with the validator and set action.
+#[derive(Debug, Default)]
+struct LiveParams {
+    params: Params,
+    changes: Vec<ParamChange>,
+}
+
+/// A node's own check of a whole parameter set (`Err(reason)` refuses a set).
+type ParamCheck = dyn Fn(&Params) -> Result<(), String> + Send + Sync;
+
+fn decode_typed<P: serde::de::DeserializeOwned>(params: &Params) -> Result<P, ParamError> {
+    serde_yaml::from_value(params.nested()).map_err(|e| ParamError::Type {
+        name: "(all)".into(),
+        value: "the node's parameters".into(),
+        expected: std::any::type_name::<P>(),
+        why: e.to_string(),
+    })
+}
+
+/// A node about to start: its parsed arguments and parameters, and what it will declare.
+/// `NodeCtx::builder_from_env(NAME)`, then [`NodeBuilder::typed`] / [`NodeBuilder::declare`] /
+/// [`NodeBuilder::runtime`], then [`NodeBuilder::start`].
+pub struct NodeBuilder {
+    args: RosArgs,
+    name: String,
+    namespace: String,
+    params: Params,
+    declared: BTreeMap<String, serde_yaml::Value>,
+    runtime: Vec<String>,
+    checks: Vec<Box<ParamCheck>>,
+}
+
+impl NodeBuilder {
+    /// A builder for a node named `default_name` (unless `__node:=` renames it); reads the
+    /// params files. Every given parameter is declared.
+    pub fn new(default_name: &str, args: RosArgs) -> Result<NodeBuilder, NodeError> {
+        let name = args.node_name.clone().unwrap_or_else(|| default_name.to_string());
+        let namespace = normalize_namespace(args.namespace.as_deref().unwrap_or("/"));
+        let params = Params::load(&args, &namespace, &name)?;
+        let declared = params.iter().map(|(k, v)| (k.to_string(), v.clone())).collect();
+        Ok(NodeBuilder { args, name, namespace, params, declared, runtime: Vec::new(), checks: Vec::new() })
+    }
+
+    /// The parameters given (params files, `-p`).
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// Reads the typed parameters struct `P` and declares each of its fields with its effective
+    /// value (defaults included); a runtime set must leave `P` decodable.
+    pub fn typed<P>(&mut self) -> Result<P, NodeError>
+    where
+        P: serde::Serialize + serde::de::DeserializeOwned + 'static,
+    {
+        let p: P = decode_typed(&self.params)?;
+        self.declared = declared_values(&p, &self.params)?;
+        self.checks.push(Box::new(|params: &Params| {
+            serde_yaml::from_value::<P>(params.nested()).map(|_| ()).map_err(|e| e.to_string())
+        }));
+        Ok(p)
+    }
+
+    /// Reads one parameter (its given value, else `default`) and declares it with that value.
+    pub fn declare<T>(&mut self, name: &str, default: T) -> Result<T, NodeError>
+    where
+        T: serde::Serialize + serde::de::DeserializeOwned,
+    {
+        let v = self.params.get(name, default)?;
+        let yaml = serde_yaml::to_value(&v)
+            .map_err(|e| ParamError::Struct { ty: std::any::type_name::<T>(), why: e.to_string() })?;
+        self.declared.insert(name.to_string(), yaml);
+        Ok(v)
+    }
+
+    /// Allows `ros2 param set` of these names (or `prefix.*` patterns) while the node runs.
+    pub fn runtime<S: AsRef<str>>(&mut self, patterns: &[S]) -> &mut Self {
+        self.runtime.extend(patterns.iter().map(|p| p.as_ref().to_string()));
+        self
+    }
+
+    /// Adds a check of the whole parameter set that every runtime set must pass (ranges,
+    /// relations between parameters); `Err(reason)` refuses the set with that reason.
+    pub fn check(&mut self, check: impl Fn(&Params) -> Result<(), String> + Send + Sync + 'static) -> &mut Self {
+        self.checks.push(Box::new(check));
+        self
+    }
+
+    /// The parameters this node will declare, flat name → value.
+    pub fn declared(&self) -> &BTreeMap<String, serde_yaml::Value> {
+        &self.declared
+    }
+
+    /// Opens the DDS participant and starts the node with its parameters declared.
+    pub fn start(self) -> Result<NodeCtx, NodeError> {
+        let NodeBuilder { args, name, namespace, params, declared, runtime, checks } = self;
+        let mut rules = RuntimeRules::new(&runtime);
+        rules.mark_inexact(USE_SIM_TIME); // ros2-client checks it itself; never reaches the validator
+        let mut options = NodeOptions::new().enable_rosout(true);
+        for (k, v) in &declared {
+            let (pv, exact) = parameter_value(v);
+            if !exact {
+                rules.mark_inexact(k);
+            }
+            options = options.declare_parameter(k, pv);
+        }
+        for p in rules.unmatched(declared.keys().map(String::as_str)) {
+            tracing::warn!(pattern = p, "runtime parameter pattern matches no declared parameter");
+        }
+        let use_sim_time = matches!(declared.get(USE_SIM_TIME), Some(serde_yaml::Value::Bool(true)));
+        let live = Arc::new(Mutex::new(LiveParams { params: params.clone(), changes: Vec::new() }));
+        // ros2-client validates and "sets" every declared value when the node is created: until
+        // it exists, everything passes and nothing is recorded as a change.
+        let armed = Arc::new(AtomicBool::new(false));
+        let validator = {
+            let (live, armed) = (live.clone(), armed.clone());
+            move |name: &str, value: &ParameterValue| -> Result<(), String> {
+                if !armed.load(Ordering::SeqCst) {
+                    return Ok(());
+                }
+                let current = live.lock().map_err(|_| "parameter state poisoned".to_string())?.params.clone();
+                let check_all = |p: &Params| checks.iter().try_for_each(|c| c(p));
+                let r = rules.check_set(&current, name, value, &check_all).map(|_| ());
+                if let Err(why) = &r {
+                    tracing::warn!(param = name, "parameter set refused: {why}");
+                }
+                r
+            }
+        };
+        let set_action = {
+            let (live, armed) = (live.clone(), armed.clone());
+            move |name: &str, value: &ParameterValue| -> Result<(), String> {
+                if !armed.load(Ordering::SeqCst) {
+                    return Ok(());
+                }
+                let mut live = live.lock().map_err(|_| "parameter state poisoned".to_string())?;
+                let value = yaml_value(value);
+                live.params.set(name, value.clone());
+                live.changes.push(ParamChange { name: name.to_string(), value });
+                Ok(())
+            }
+        };
+        let options = options.parameter_validator(Box::new(validator)).parameter_set_action(Box::new(set_action));
+
+        let domain_id = domain_id_from_env()?;
+        let discovery = decide_discovery(&DiscoveryEnv::from_env());
+        for w in &discovery.warnings {
+            tracing::warn!("{w}");
+        }
+        let context =
+            Context::from_domain_participant(build_participant(domain_id, &discovery)?).map_err(dds("context"))?;
+        let node_name = NodeName::new(&namespace, &name)
+            .map_err(|e| NodeError::Name { name: format!("{namespace}/{name}"), why: format!("{e:?}") })?;
+        let mut node = context.new_node(node_name, options).map_err(dds("node"))?;
+        armed.store(true, Ordering::SeqCst);
+        let spinner = SpinnerThread::start(&mut node);
+        let clock = clock_of(&mut node, use_sim_time)?;
+        tracing::info!(node = %format!("{}/{}", namespace.trim_end_matches('/'), name), domain_id, discovery = ?discovery.range, parameters = declared.len(), use_sim_time, "node started");
+        let shutdown = Shutdown::install();
+        Ok(NodeCtx {
+            name,
+            namespace,
+            args,
+            params,
+            live,
+            clock,
+            node,
+            _spinner: spinner,
+            context,
+            shutdown,
+            domain_id,
+        })
+    }
+}
+
+/// The node's clock: a best-effort, keep-last-1 reader of `/clock` (rclcpp's `ClockQoS`; it
+/// matches reliable and best-effort publishers).
+fn clock_of(node: &mut ros2_client::Node, use_sim_time: bool) -> Result<Clock, NodeError> {
+    let qos = QosProfile::subscription_default().history(ros2_client::qos::History::KeepLast { depth: 1 });
+    let name =
+        Name::parse(CLOCK_TOPIC).map_err(|e| NodeError::Name { name: CLOCK_TOPIC.into(), why: format!("{e:?}") })?;
+    let topic = node.create_topic(&name, message_type_name::<crate::play::Clock>()?, &qos).map_err(dds("topic"))?;
+    let sub = node.create_subscription::<crate::play::Clock>(&topic, Some(qos)).map_err(dds("subscription"))?;
+    Ok(Clock::with_subscription(sub, use_sim_time))
+}
+
 /// A running ROS 2 node: parameters, remapping, endpoints, shutdown.
 pub struct NodeCtx {
     name: String,
     namespace: String,
     args: RosArgs,
     params: Params,
+    /// Parameters as remote sets left them, and the changes not yet taken.
+    live: Arc<Mutex<LiveParams>>,
+    /// ROS time (its `/clock` reader drops before the node and participant).
+    clock: Clock,
     // Fields drop top to bottom, and this order is what makes a clean stop quiet: the node
     // first (its own Drop tells the spinner to stop, once), then the spinner thread is waited
     // for (it drops its parameter services and discovery readers while the DDS participant is
@@ -425,25 +632,38 @@ impl NodeCtx {
     }
 
     /// Starts a node named `default_name` (unless `__node:=` renames it) with parsed ROS
-    /// arguments. Opens a DDS participant on `ROS_DOMAIN_ID`.
+    /// arguments. Opens a DDS participant on `ROS_DOMAIN_ID`. Every parameter it was given
+    /// (params files, `-p`) is declared, read-only; [`NodeBuilder`] declares a node's full typed
+    /// parameters and which may change at run time.
     pub fn new(default_name: &str, args: RosArgs) -> Result<NodeCtx, NodeError> {
-        let name = args.node_name.clone().unwrap_or_else(|| default_name.to_string());
-        let namespace = normalize_namespace(args.namespace.as_deref().unwrap_or("/"));
-        let params = Params::load(&args, &namespace, &name)?;
-        let domain_id = domain_id_from_env()?;
-        let discovery = decide_discovery(&DiscoveryEnv::from_env());
-        for w in &discovery.warnings {
-            tracing::warn!("{w}");
+        NodeBuilder::new(default_name, args)?.start()
+    }
+
+    /// The parsed arguments of the process, for a [`NodeBuilder`]; `--help`/`-h` (outside
+    /// `--ros-args`) prints the usage and exits. Returns the builder and the other arguments
+    /// (program name first).
+    pub fn builder_from_env(default_name: &str) -> Result<(NodeBuilder, Vec<String>), NodeError> {
+        let (args, rest) = RosArgs::parse(std::env::args())?;
+        if rest.iter().skip(1).any(|a| a == "--help" || a == "-h") {
+            println!("{}", usage(default_name));
+            std::process::exit(0);
         }
-        let context =
-            Context::from_domain_participant(build_participant(domain_id, &discovery)?).map_err(dds("context"))?;
-        let node_name = NodeName::new(&namespace, &name)
-            .map_err(|e| NodeError::Name { name: format!("{namespace}/{name}"), why: format!("{e:?}") })?;
-        let mut node = context.new_node(node_name, NodeOptions::new().enable_rosout(true)).map_err(dds("node"))?;
-        let spinner = SpinnerThread::start(&mut node);
-        tracing::info!(node = %format!("{}/{}", namespace.trim_end_matches('/'), name), domain_id, discovery = ?discovery.range, "node started");
-        let shutdown = Shutdown::install();
-        Ok(NodeCtx { name, namespace, args, params, node, _spinner: spinner, context, shutdown, domain_id })
+        Ok((NodeBuilder::new(default_name, args)?, rest))
+    }
+
+    /// Starts a node whose parameters are the typed struct `P` (defaults, then params files and
+    /// `-p`, read from [`Params::nested`]), every field declared as a ROS 2 parameter
+    /// (`grid.resolution_m`), those matching `runtime` (names or `prefix.*`) settable with
+    /// `ros2 param set` (see [`NodeCtx::take_param_changes`]), the others refused with a reason.
+    /// Returns the node, the parameters and the non-ROS arguments.
+    pub fn from_env_typed<P>(default_name: &str, runtime: &[&str]) -> Result<(NodeCtx, P, Vec<String>), NodeError>
+    where
+        P: serde::Serialize + serde::de::DeserializeOwned + 'static,
+    {
+        let (mut b, rest) = Self::builder_from_env(default_name)?;
+        let params = b.typed::<P>()?;
+        b.runtime(runtime);
+        Ok((b.start()?, params, rest))
     }
 
     /// Node name (after `__node:=`).
@@ -469,6 +689,53 @@ impl NodeCtx {
     /// All parameters.
     pub fn params(&self) -> &Params {
         &self.params
+    }
+
+    /// The parameter changes made with `ros2 param set` (or any `~/set_parameters` client) since
+    /// the last call, oldest first; [`NodeCtx::params`] and [`NodeCtx::typed_params`] show them
+    /// from now on. Only runtime-settable parameters ever change (see [`NodeBuilder::runtime`]).
+    /// A `use_sim_time` change switches [`NodeCtx::now_ns`] too.
+    pub fn take_param_changes(&mut self) -> Vec<ParamChange> {
+        self.refresh_use_sim_time();
+        let changes = match self.live.lock() {
+            Ok(mut live) => {
+                let changes = std::mem::take(&mut live.changes);
+                if !changes.is_empty() {
+                    self.params = live.params.clone();
+                }
+                changes
+            }
+            Err(_) => Vec::new(),
+        };
+        for c in &changes {
+            tracing::info!(param = %c.name, value = %serde_json::to_string(&c.value).unwrap_or_default(), "parameter changed");
+        }
+        changes
+    }
+
+    /// The typed parameters struct `P` of the current parameters (after runtime changes taken
+    /// with [`NodeCtx::take_param_changes`]).
+    pub fn typed_params<P: serde::de::DeserializeOwned>(&self) -> Result<P, NodeError> {
+        decode_typed(&self.params).map_err(NodeError::Param)
+    }
+
+    /// Now, ns since the epoch, in ROS time: the newest `/clock` while the `use_sim_time`
+    /// parameter is true (0 before the first, with a warning), else the wall clock. For header
+    /// stamps, TF lookups and timeouts.
+    pub fn now_ns(&self) -> i64 {
+        self.refresh_use_sim_time();
+        self.clock.now_ns()
+    }
+
+    /// The node's clock, to read ROS time on another thread (a clone; it follows `use_sim_time`
+    /// changes whenever [`NodeCtx::now_ns`] or [`NodeCtx::take_param_changes`] runs).
+    pub fn clock(&self) -> Clock {
+        self.clock.clone()
+    }
+
+    fn refresh_use_sim_time(&self) {
+        let on = matches!(self.node.get_parameter(USE_SIM_TIME), Some(ParameterValue::Boolean(true)));
+        self.clock.set_use_sim_time(on);
     }
 
     /// A typed parameter or `default`; logs the value used.

@@ -4,9 +4,10 @@
 //! Precedence, lowest first: the default given to [`Params::get`], params files in order
 //! (`/**` entries before the node's own entry in each file), `-p` on the command line.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
+use ros2_client::parameters::ParameterValue;
 use serde_yaml::Value;
 
 /// Why arguments or parameters are invalid.
@@ -46,6 +47,14 @@ pub enum ParamError {
         /// The Rust type asked for.
         expected: &'static str,
         /// Decoder message.
+        why: String,
+    },
+    /// A node's parameters struct does not serialise to a mapping of parameters.
+    #[error("parameters struct {ty}: {why}")]
+    Struct {
+        /// The Rust type.
+        ty: &'static str,
+        /// What went wrong.
         why: String,
     },
 }
@@ -346,6 +355,161 @@ impl Params {
     }
 }
 
+/// The ROS 2 parameter value of a YAML value, and whether it is exact (converts back to the same
+/// YAML). Booleans, integers, doubles, strings and flat arrays of one of them are exact (an array
+/// of integers and doubles is a double array; an empty array or `null` is `NotSet`, so that any
+/// type may be set later); anything else (nested arrays, mappings in arrays, integers beyond
+/// i64) is declared as its YAML text in a string and is not exact.
+pub fn parameter_value(v: &Value) -> (ParameterValue, bool) {
+    let text = || ParameterValue::String(serde_yaml::to_string(v).unwrap_or_default().trim().to_string());
+    match v {
+        Value::Null => (ParameterValue::NotSet, true),
+        Value::Bool(b) => (ParameterValue::Boolean(*b), true),
+        Value::Number(n) => match (n.as_i64(), n.is_f64(), n.as_f64()) {
+            (Some(i), _, _) => (ParameterValue::Integer(i), true),
+            (None, true, Some(f)) => (ParameterValue::Double(f), true),
+            _ => (text(), false),
+        },
+        Value::String(s) => (ParameterValue::String(s.clone()), true),
+        Value::Sequence(items) if items.is_empty() => (ParameterValue::NotSet, true),
+        Value::Sequence(items) => {
+            if let Some(b) = items.iter().map(Value::as_bool).collect::<Option<Vec<bool>>>() {
+                (ParameterValue::BooleanArray(b), true)
+            } else if let Some(i) = items.iter().map(Value::as_i64).collect::<Option<Vec<i64>>>() {
+                (ParameterValue::IntegerArray(i), true)
+            } else if let Some(f) =
+                items.iter().map(|x| x.as_i64().map(|i| i as f64).or(x.as_f64())).collect::<Option<Vec<f64>>>()
+            {
+                (ParameterValue::DoubleArray(f), true)
+            } else if let Some(s) = items.iter().map(|x| x.as_str().map(String::from)).collect::<Option<Vec<_>>>() {
+                (ParameterValue::StringArray(s), true)
+            } else {
+                (text(), false)
+            }
+        }
+        Value::Mapping(_) | Value::Tagged(_) => (text(), false),
+    }
+}
+
+/// The YAML value of a ROS 2 parameter value (`NotSet` is `null`).
+pub fn yaml_value(p: &ParameterValue) -> Value {
+    fn seq<T: Into<Value> + Clone>(v: &[T]) -> Value {
+        Value::Sequence(v.iter().cloned().map(Into::into).collect())
+    }
+    match p {
+        ParameterValue::NotSet => Value::Null,
+        ParameterValue::Boolean(b) => Value::Bool(*b),
+        ParameterValue::Integer(i) => Value::from(*i),
+        ParameterValue::Double(f) => Value::from(*f),
+        ParameterValue::String(s) => Value::String(s.clone()),
+        ParameterValue::ByteArray(b) => seq(b),
+        ParameterValue::BooleanArray(b) => seq(b),
+        ParameterValue::IntegerArray(i) => seq(i),
+        ParameterValue::DoubleArray(f) => seq(f),
+        ParameterValue::StringArray(s) => seq(s),
+    }
+}
+
+/// The flat `a.b.c` parameters of a nested YAML mapping (a node's params struct serialised).
+pub fn flatten_yaml(v: &Value) -> BTreeMap<String, Value> {
+    let mut out = BTreeMap::new();
+    flatten("", v, &mut out);
+    out
+}
+
+/// The effective value of every parameter a node declares: the fields of its typed parameters
+/// struct `effective` (after defaults, params files and `-p`), flattened with dots, plus every
+/// parameter in `given` that the struct has no field for (they are declared too, so that
+/// `ros2 param list` shows everything the node was given). The struct wins where both have a key.
+pub fn declared_values<T: serde::Serialize>(
+    effective: &T,
+    given: &Params,
+) -> Result<BTreeMap<String, Value>, ParamError> {
+    let ty = std::any::type_name::<T>();
+    let v = serde_yaml::to_value(effective).map_err(|e| ParamError::Struct { ty, why: e.to_string() })?;
+    if !v.is_mapping() {
+        return Err(ParamError::Struct { ty, why: "does not serialise to a mapping".into() });
+    }
+    let mut out = flatten_yaml(&v);
+    for (k, v) in given.iter() {
+        // A given key under one of the struct's leaves (or above one) is the struct's business.
+        let shadowed = out.keys().any(|s| k.starts_with(&format!("{s}.")) || s.starts_with(&format!("{k}.")));
+        if !shadowed {
+            out.entry(k.to_string()).or_insert_with(|| v.clone());
+        }
+    }
+    Ok(out)
+}
+
+/// Which parameters may change while a node runs, and how a change is checked. Patterns are
+/// parameter names or `prefix.*` (every name under `prefix.`).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RuntimeRules {
+    patterns: Vec<String>,
+    /// Declared names whose value is not exactly representable (declared as YAML text): never
+    /// settable.
+    inexact: BTreeSet<String>,
+}
+
+impl RuntimeRules {
+    /// Rules allowing the names or `prefix.*` patterns in `patterns`.
+    pub fn new<S: AsRef<str>>(patterns: &[S]) -> RuntimeRules {
+        RuntimeRules { patterns: patterns.iter().map(|p| p.as_ref().to_string()).collect(), inexact: BTreeSet::new() }
+    }
+
+    /// Marks `name` as declared by its YAML text (not settable).
+    pub fn mark_inexact(&mut self, name: &str) {
+        self.inexact.insert(name.to_string());
+    }
+
+    /// Whether `name` may change at run time.
+    pub fn allows(&self, name: &str) -> bool {
+        !self.inexact.contains(name)
+            && self.patterns.iter().any(|p| match p.strip_suffix(".*") {
+                Some(prefix) => name.strip_prefix(prefix).is_some_and(|rest| rest.starts_with('.')),
+                None => p == name,
+            })
+    }
+
+    /// The patterns that match none of `declared` (a node listing a name it does not have).
+    pub fn unmatched<'a>(&'a self, declared: impl IntoIterator<Item = &'a str> + Clone) -> Vec<&'a str> {
+        self.patterns
+            .iter()
+            .filter(|p| !declared.clone().into_iter().any(|d| RuntimeRules::new(&[p.as_str()]).allows(d)))
+            .map(String::as_str)
+            .collect()
+    }
+
+    /// Decides a remote set of `name` to `value` against the current parameters: `Ok` with the
+    /// parameters as they would be after it, or `Err(reason)` (the reason `ros2 param set`
+    /// prints). `check` is the node's own test of a whole parameter set (its typed struct must
+    /// still decode, ranges hold).
+    pub fn check_set(
+        &self,
+        current: &Params,
+        name: &str,
+        value: &ParameterValue,
+        check: &dyn Fn(&Params) -> Result<(), String>,
+    ) -> Result<Params, String> {
+        if self.inexact.contains(name) {
+            return Err(format!("parameter '{name}' has a structured value and cannot be set at run time"));
+        }
+        if !self.allows(name) {
+            return Err(format!(
+                "parameter '{name}' is read-only while the node runs (it is used at start only); \
+                 restart the node with -p {name}:=VALUE to change it"
+            ));
+        }
+        if matches!(value, ParameterValue::NotSet) {
+            return Err(format!("parameter '{name}' cannot be unset"));
+        }
+        let mut next = current.clone();
+        next.set(name, yaml_value(value));
+        check(&next).map_err(|why| format!("parameter '{name}' refused: {why}"))?;
+        Ok(next)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -419,5 +583,103 @@ mod tests {
         assert!(p3.merge_yaml("n:\n  rate: 1\n", "/", "n").is_err());
         std::fs::write(&f, "[not: valid").unwrap();
         assert!(Params::load(&a, "/", "n").is_err());
+    }
+
+    #[test]
+    fn yaml_values_become_typed_ros_parameters_and_back() {
+        use ParameterValue as P;
+        let v = |s: &str| serde_yaml::from_str::<Value>(s).unwrap();
+        assert_eq!(parameter_value(&v("true")), (P::Boolean(true), true));
+        assert_eq!(parameter_value(&v("3")), (P::Integer(3), true));
+        assert_eq!(parameter_value(&v("0.05")), (P::Double(0.05), true));
+        assert_eq!(parameter_value(&v("map")), (P::String("map".into()), true));
+        assert_eq!(parameter_value(&v("''")), (P::String(String::new()), true));
+        assert_eq!(parameter_value(&v("~")), (P::NotSet, true));
+        assert_eq!(parameter_value(&v("[]")), (P::NotSet, true));
+        assert_eq!(parameter_value(&v("[true, false]")), (P::BooleanArray(vec![true, false]), true));
+        assert_eq!(parameter_value(&v("[1, 2]")), (P::IntegerArray(vec![1, 2]), true));
+        assert_eq!(parameter_value(&v("[1, 2.5]")), (P::DoubleArray(vec![1.0, 2.5]), true));
+        assert_eq!(parameter_value(&v("[a, b]")), (P::StringArray(vec!["a".into(), "b".into()]), true));
+        // Not representable: declared as YAML text, marked inexact.
+        assert!(!parameter_value(&v("[[1, 2], [3]]")).1);
+        assert!(!parameter_value(&v("18446744073709551615")).1);
+        assert!(matches!(parameter_value(&v("[a, 1]")), (P::String(_), false)));
+        for s in ["true", "3", "0.05", "map", "[true]", "[1, 2]", "[1.5, 2.5]", "[a, b]"] {
+            assert_eq!(yaml_value(&parameter_value(&v(s)).0), v(s), "{s}");
+        }
+        assert_eq!(yaml_value(&P::NotSet), Value::Null);
+    }
+
+    #[derive(Debug, serde::Serialize, serde::Deserialize, PartialEq)]
+    #[serde(default)]
+    struct Inner {
+        resolution_m: f64,
+        cells: u32,
+    }
+    #[derive(Debug, serde::Serialize, serde::Deserialize, PartialEq)]
+    #[serde(default)]
+    struct Outer {
+        frame_id: String,
+        grid: Inner,
+        service_mapping: Option<String>,
+    }
+    impl Default for Inner {
+        fn default() -> Self {
+            Inner { resolution_m: 0.05, cells: 10 }
+        }
+    }
+    impl Default for Outer {
+        fn default() -> Self {
+            Outer { frame_id: "map".into(), grid: Inner::default(), service_mapping: None }
+        }
+    }
+
+    #[test]
+    fn a_typed_struct_is_declared_flat_with_its_defaults_and_the_other_given_parameters() {
+        let mut given = Params::default();
+        given.merge_yaml("n:\n  ros__parameters:\n    grid: {resolution_m: 1}\n    extra: 7\n", "/", "n").unwrap();
+        let effective: Outer = serde_yaml::from_value(given.nested()).unwrap();
+        let d = declared_values(&effective, &given).unwrap();
+        let keys: Vec<&str> = d.keys().map(String::as_str).collect();
+        assert_eq!(keys, vec!["extra", "frame_id", "grid.cells", "grid.resolution_m", "service_mapping"]);
+        // The struct's type wins: the integer 1 in the file is a double parameter.
+        assert_eq!(parameter_value(&d["grid.resolution_m"]).0, ParameterValue::Double(1.0));
+        assert_eq!(parameter_value(&d["grid.cells"]).0, ParameterValue::Integer(10));
+        assert_eq!(parameter_value(&d["extra"]).0, ParameterValue::Integer(7));
+        assert_eq!(parameter_value(&d["service_mapping"]).0, ParameterValue::NotSet);
+        assert!(declared_values(&3u32, &given).is_err(), "not a mapping");
+    }
+
+    #[test]
+    fn runtime_rules_accept_safe_typed_sets_and_refuse_the_rest_with_a_reason() {
+        let rules = RuntimeRules::new(&["frame_id", "grid.*"]);
+        assert!(rules.allows("frame_id") && rules.allows("grid.resolution_m") && rules.allows("grid.cells"));
+        assert!(!rules.allows("grid") && !rules.allows("gridx.a") && !rules.allows("map_path"));
+        assert_eq!(rules.unmatched(["frame_id", "grid.cells"]), Vec::<&str>::new());
+        assert_eq!(RuntimeRules::new(&["nope", "grid.*"]).unmatched(["grid.cells"]), vec!["nope"]);
+        let mut current = Params::default();
+        current.set("frame_id", Value::from("map"));
+        current.set("grid.cells", Value::from(10));
+        current.set("map_path", Value::from("a.o3dsim"));
+        let check = |p: &Params| serde_yaml::from_value::<Outer>(p.nested()).map(|_| ()).map_err(|e| e.to_string());
+        // Safe and well typed: accepted, the next parameters carry it.
+        let next = rules.check_set(&current, "frame_id", &ParameterValue::String("world".into()), &check).unwrap();
+        assert_eq!(next.get("frame_id", String::new()).unwrap(), "world");
+        let next = rules.check_set(&current, "grid.cells", &ParameterValue::Integer(20), &check).unwrap();
+        assert_eq!(next.get("grid.cells", 0u32).unwrap(), 20);
+        // Read-only at run time: refused, the reason says so and how to change it.
+        let e = rules.check_set(&current, "map_path", &ParameterValue::String("b".into()), &check).unwrap_err();
+        assert!(e.contains("read-only") && e.contains("-p map_path:="), "{e}");
+        // Safe name, value the struct cannot take (u32 from a negative): refused with the decoder's reason.
+        let e = rules.check_set(&current, "grid.cells", &ParameterValue::Integer(-1), &check).unwrap_err();
+        assert!(e.contains("grid.cells") && e.contains("refused"), "{e}");
+        // Unsetting is refused; inexact values are never settable.
+        assert!(rules.check_set(&current, "frame_id", &ParameterValue::NotSet, &check).is_err());
+        let mut r2 = rules.clone();
+        r2.mark_inexact("grid.cells");
+        assert!(r2
+            .check_set(&current, "grid.cells", &ParameterValue::Integer(3), &check)
+            .unwrap_err()
+            .contains("structured"));
     }
 }

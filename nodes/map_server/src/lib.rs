@@ -39,6 +39,12 @@ pub const DETECTIONS_TOPIC: &str = "/o3dsim/detections";
 /// The reload service, relative to the node (`/o3dsim_map_server/load_map` by default).
 pub const LOAD_MAP_SERVICE: &str = "~/load_map";
 
+/// The parameters `ros2 param set` may change while the node runs (names or `prefix.*`): how the
+/// served map is turned into messages. A change serves the current map again, rebuilt with them
+/// ([`MapState::set_params`]). The others (`map_path`, `maps_dir`, `max_map_bytes`,
+/// `service_mapping`) are read at start only and a set is refused.
+pub const RUNTIME_PARAMS: &[&str] = &["frame_id", "publish_inflated_grid", "markers.*", "grid.*"];
+
 /// Why a map could not be (re)loaded; the previously served map stays in place.
 #[derive(Debug, Error)]
 pub enum MapServerError {
@@ -491,6 +497,26 @@ impl MapState {
         }
     }
 
+    /// Replaces the parameters (a runtime change of [`RUNTIME_PARAMS`]) and serves the current
+    /// map again as the next version, its grid and messages rebuilt with them and stamped
+    /// `stamp_ns`; `None` when no map is served yet (the next one uses them).
+    pub fn set_params(&mut self, params: MapServerParams, stamp_ns: i64) -> Option<Arc<ServedMap>> {
+        self.params = params;
+        let current = self.current.clone()?;
+        self.version += 1;
+        let served = Arc::new(ServedMap::build(
+            current.path.clone(),
+            current.map.clone(),
+            current.messages.snapshot.data.clone(),
+            self.version,
+            &self.params,
+            stamp_ns,
+        ));
+        info!(version = self.version, "map served again with changed parameters");
+        self.current = Some(served.clone());
+        Some(served)
+    }
+
     /// Reloads the path of the map being served.
     pub fn reload(&mut self, stamp_ns: i64) -> Result<Arc<ServedMap>, MapServerError> {
         let path = self.path.clone().ok_or(MapServerError::NoMapLoaded)?;
@@ -634,6 +660,29 @@ mod tests {
         m.save_atomic(&path).unwrap();
         state.reload(4).unwrap();
         assert_eq!(state.current().unwrap().map.instances.len(), 1);
+    }
+
+    #[test]
+    fn changed_parameters_serve_the_current_map_again_built_with_them() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("room.o3dsim");
+        toy_map().save_atomic(&path).unwrap();
+        let mut state = MapState::new(MapServerParams::default());
+        let p = MapServerParams { frame_id: "world".into(), ..MapServerParams::default() };
+        assert!(state.set_params(p.clone(), 1).is_none(), "nothing served yet");
+        assert_eq!(state.params().frame_id, "world");
+        let first = state.load(&path, 2).unwrap();
+        let mut p2 = p;
+        p2.frame_id = "odom".into();
+        p2.grid.resolution_m = 0.1;
+        let again = state.set_params(p2, 3).unwrap();
+        assert_eq!(again.version, first.version + 1);
+        assert_eq!(again.messages.instances.header.frame_id, "odom");
+        assert_eq!(again.messages.instances.header.stamp, o3dsim_msgs::Time { sec: 0, nanosec: 3 });
+        let res = |s: &ServedMap| s.messages.grid.as_ref().map(|g| g.info.resolution);
+        assert_eq!((res(&first), res(&again)), (Some(0.05), Some(0.1)));
+        assert_eq!(again.messages.snapshot.data, first.messages.snapshot.data, "the same map");
+        assert_eq!(state.reload(4).unwrap().messages.instances.header.frame_id, "odom", "reload keeps them");
     }
 
     #[test]

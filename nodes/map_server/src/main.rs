@@ -83,9 +83,8 @@ impl MapPublishers {
 
 fn main() -> anyhow::Result<()> {
     o3dsim_kit::logging::init("info");
-    let (mut ctx, _rest) = NodeCtx::from_env(map_server::NODE_NAME)?;
-    let params: MapServerParams =
-        serde_yaml::from_value(ctx.params().nested()).context("map_server parameters (params/map_server.yaml)")?;
+    let (mut ctx, params, _rest) =
+        NodeCtx::from_env_typed::<MapServerParams>(map_server::NODE_NAME, map_server::RUNTIME_PARAMS)?;
     let mapping = ctx.service_mapping()?;
     let pubs = MapPublishers {
         cloud: ctx.publisher("/o3dsim/scene_cloud", qos::latched())?,
@@ -120,7 +119,7 @@ fn main() -> anyhow::Result<()> {
     if map_path.is_empty() {
         warn!("map_path is empty: nothing served until {service_name} is called with a path");
     } else {
-        match state.load(Path::new(&map_path), o3dsim_kit::frames::wall_ns()) {
+        match state.load(Path::new(&map_path), ctx.now_ns()) {
             Ok(served) => pubs.publish(&served),
             Err(e) => error!("initial map {map_path} not loaded: {e}"),
         }
@@ -131,7 +130,7 @@ fn main() -> anyhow::Result<()> {
             match server.receive_request() {
                 Ok(Some((id, Ros(req)))) => {
                     info!(path = %req.path, "load_map request");
-                    let reply = state.handle_request(&maps, req.path.trim(), o3dsim_kit::frames::wall_ns());
+                    let reply = state.handle_request(&maps, req.path.trim(), ctx.now_ns());
                     if let Some(served) = &reply.served {
                         pubs.publish(served);
                     }
@@ -149,7 +148,7 @@ fn main() -> anyhow::Result<()> {
         }
         loop {
             match updates.take() {
-                Ok(Some((update, _))) => match state.serve_update(&update, o3dsim_kit::frames::wall_ns()) {
+                Ok(Some((update, _))) => match state.serve_update(&update, ctx.now_ns()) {
                     Ok(served) => pubs.publish(&served),
                     Err(e) => warn!(error = %e, "live map update refused; keeping the served map"),
                 },
@@ -158,6 +157,12 @@ fn main() -> anyhow::Result<()> {
                     warn!("map update unreadable: {e:?}");
                     break;
                 }
+            }
+        }
+        if !ctx.take_param_changes().is_empty() {
+            match ctx.typed_params::<MapServerParams>() {
+                Ok(p) => state.set_params(p, ctx.now_ns()).iter().for_each(|served| pubs.publish(served)),
+                Err(e) => warn!(error = %e, "changed parameters unreadable; keeping the old ones"),
             }
         }
         ctx.shutdown().sleep(std::time::Duration::from_millis(10));

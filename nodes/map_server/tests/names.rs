@@ -54,8 +54,9 @@ fn launch_files_start_the_map_server_under_its_name_with_its_parameters() {
     for f in ["params/demo.yaml", "params/robot.yaml"] {
         check_launch_file(&repo_root().join(f));
     }
-    // The ROS 2 launch file (launch_ros, not parsed here) names the node the same way.
+    // The ROS 2 launch file names the node the same way (its NODES table: executable, node
+    // name, ...; run against recorders of launch_ros by nodes/o3dsim/tests/launch_py.rs).
     let py =
         std::fs::read_to_string(repo_root().join("nodes/o3dsim/launch/o3dsim.launch.py")).expect("o3dsim.launch.py");
-    assert!(py.contains(&format!("node(\"map_server\", name=\"{}\"", map_server::NODE_NAME)), "o3dsim.launch.py");
+    assert!(py.contains(&format!("(\"map_server\", \"{}\",", map_server::NODE_NAME)), "o3dsim.launch.py");
 }
