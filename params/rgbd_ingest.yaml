@@ -8,6 +8,7 @@ rgbd_ingest:
     tf_cache_s: 10.0            # dynamic TF history kept
     queue_size: 10              # unpaired images / pairs waiting for TF kept per queue
     drop_empty_depth: true      # drop frames whose depth has no valid pixel
+    undistort: true             # plumb_bob / rational_polynomial camera_info: remap colour, depth, ids to the pinhole K (fusion back-projects pinhole)
     compressed_color: false     # subscribe to /rgb/image_raw/compressed (jpeg/png) instead of /rgb/image_raw
     instance_ids: true          # also match /semantic/instance_ids (simulator ground truth) when published
     reliable_images: false      # best effort matches reliable and best-effort publishers

@@ -10,6 +10,7 @@ pub mod bag;
 pub mod decode;
 pub mod node;
 pub mod sync;
+pub mod undistort;
 /// The TF buffer and robot pose (they live in the kit, shared with the goal-sending nodes).
 pub use o3dsim_kit::tf;
 

@@ -78,6 +78,7 @@ impl IngestParams {
             queue_size: queue_size as usize,
             drop_empty_depth: ctx.param("drop_empty_depth", d.drop_empty_depth)?,
             require_pose: true,
+            undistort: ctx.param("undistort", d.undistort)?,
             topics: IngestTopics::default(),
         };
         Ok(Self {

@@ -69,6 +69,10 @@ pub struct SyncConfig {
     /// `world_frame_id` = its camera frame and `world_from_camera` = identity (the camera's pose
     /// in its own frame) and counted in [`SyncStats::frames_unposed`].
     pub require_pose: bool,
+    /// Undistort colour, depth and instance ids to the pinhole model of the camera matrix when
+    /// the camera info has `plumb_bob`/`rational_polynomial` coefficients (an unrectified
+    /// Azure Kinect colour camera); fusion back-projects with the pinhole model.
+    pub undistort: bool,
     /// Topic names.
     pub topics: IngestTopics,
 }
@@ -84,6 +88,7 @@ impl Default for SyncConfig {
             queue_size: 10,
             drop_empty_depth: true,
             require_pose: true,
+            undistort: true,
             topics: IngestTopics::default(),
         }
     }
@@ -228,6 +233,8 @@ pub struct Synchronizer {
     ids_seen: bool,
     pairs: VecDeque<Pair>,
     camera_info: Option<CameraInfo>,
+    /// The remap of the current camera info, when it has distortion to undo.
+    undistorter: Option<crate::undistort::Undistorter>,
     last_color_ns: Option<i64>,
     last_depth_ns: Option<i64>,
     last_ids_ns: Option<i64>,
@@ -267,6 +274,7 @@ impl Synchronizer {
             ids_seen: false,
             pairs: VecDeque::new(),
             camera_info: None,
+            undistorter: None,
             last_color_ns: None,
             last_depth_ns: None,
             last_ids_ns: None,
@@ -648,16 +656,48 @@ impl Synchronizer {
             Some(pose) => (self.cfg.world_frame.clone(), pose),
             None => (camera_frame_id.clone(), nalgebra::Isometry3::identity()),
         };
+        let (mut color_rgb8, mut depth_m, mut instance_ids) = (rgb.data, depth_m, instance_ids);
+        if self.cfg.undistort {
+            let ci = ci.clone();
+            if let Some(u) = self.undistorter_for(&ci) {
+                color_rgb8 = u.color_rgb8(&color_rgb8);
+                depth_m = u.depth_m(&depth_m);
+                instance_ids = instance_ids.map(|ids| u.instance_ids(&ids));
+            }
+        }
         Some(PosedFrame {
             stamp_ns,
             camera_frame_id,
             world_frame_id,
             intrinsics: Intrinsics { width: rgb.width, height: rgb.height, fx, fy, cx, cy },
-            color_rgb8: rgb.data,
+            color_rgb8,
             depth_m,
             world_from_camera,
             instance_ids,
         })
+    }
+
+    /// The remap for `ci` (built once per calibration); `None` for pinhole images, and for a
+    /// model it cannot undo (warned, images used as they are).
+    fn undistorter_for(&mut self, ci: &CameraInfo) -> Option<&crate::undistort::Undistorter> {
+        /// Rays farther than this from the axis on the z = 1 plane (~63 degrees) are left out:
+        /// fitted models fold back beyond the field of view.
+        const MAX_RADIUS: f64 = 2.0;
+        if !self.undistorter.as_ref().is_some_and(|u| u.fits(ci)) {
+            self.undistorter = match crate::undistort::Undistorter::from_camera_info(ci, MAX_RADIUS) {
+                Ok(u) => {
+                    if u.is_some() {
+                        tracing::info!(model = %ci.distortion_model, "undistorting images to the pinhole model");
+                    }
+                    u
+                }
+                Err(e) => {
+                    warn(&mut self.stats, WarningKind::BadCameraInfo, &format_args!("{e}: images used as pinhole"));
+                    None
+                }
+            };
+        }
+        self.undistorter.as_ref()
     }
 }
 
