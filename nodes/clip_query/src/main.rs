@@ -32,9 +32,7 @@ use tracing::{info, warn};
 
 fn main() -> anyhow::Result<()> {
     o3dsim_kit::logging::init("info");
-    let (mut ctx, _rest) = NodeCtx::from_env("clip_query")?;
-    let params: ClipQueryNodeParams =
-        serde_yaml::from_value(ctx.params().nested()).context("clip_query parameters (params/clip_query.yaml)")?;
+    let (mut ctx, params, _rest) = NodeCtx::from_env_typed::<ClipQueryNodeParams>("clip_query", &[])?;
     let map_path: String = ctx.param("map_path", String::new())?;
     let frame_id: String = ctx.param("frame_id", "map".to_string())?;
     let wanted = params.space().map_err(|e| anyhow::anyhow!("embedding_space: {e}"))?;
@@ -75,7 +73,7 @@ fn main() -> anyhow::Result<()> {
         match text_sub.take() {
             Ok(Some((msg, _))) => {
                 busy = true;
-                let header = Header::new(o3dsim_kit::frames::wall_ns(), frame_id.clone());
+                let header = Header::new(ctx.now_ns(), frame_id.clone());
                 let result = query_result(&msg.data, answer(&msg.data, 0), header, engine.as_ref().map(|e| e.space));
                 if let Err(e) = result_pub.publish(result) {
                     warn!("query_result not published: {e:?}");

@@ -55,9 +55,7 @@ impl Planning {
 
 fn main() -> anyhow::Result<()> {
     o3dsim_kit::logging::init("info");
-    let (mut ctx, _rest) = NodeCtx::from_env("goal_planner")?;
-    let params: GoalPlannerNodeParams =
-        serde_yaml::from_value(ctx.params().nested()).context("goal_planner parameters (params/goal_planner.yaml)")?;
+    let (mut ctx, params, _rest) = NodeCtx::from_env_typed::<GoalPlannerNodeParams>("goal_planner", &[])?;
     let map_path: String = ctx.param("map_path", String::new())?;
     let mut models = TextModels::new("", &ctx.param("minilm_model_dir", String::new())?);
     let nav2 = Nav2Options::from_ctx(&ctx, "topic", 10.0)?;
@@ -105,7 +103,7 @@ fn main() -> anyhow::Result<()> {
                     Ok(plan) => {
                         info!(request = %msg.data, instance = ?plan.instance_ids, kind = %plan.kind, x = plan.goal.x_m, y = plan.goal.y_m, yaw = plan.goal.yaw_rad, path_m = plan.path_length_m, "goal planned");
                         plan.warnings.iter().for_each(|w| warn!("{w}"));
-                        match sender.send(plan.goal.to_pose_stamped(o3dsim_kit::frames::wall_ns(), &params.map_frame)) {
+                        match sender.send(plan.goal.to_pose_stamped(ctx.now_ns(), &params.map_frame)) {
                             Ok(pending) => active = pending.map(|g| (g, msg.data)),
                             Err(e) => warn!("goal not sent: {e}"),
                         }

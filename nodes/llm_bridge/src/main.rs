@@ -36,6 +36,7 @@ use llm_bridge::{
     BridgeParams, CommandEngine, CommandRunner, GoalSource, NavError, NavGoal, NavOutcome, Navigator, StepContext,
     Viewer,
 };
+use o3dsim_kit::clock::Clock;
 use o3dsim_kit::map_follow::MapFollower;
 use o3dsim_kit::nav2::{GoalSender, Nav2Options, Nav2Outcome};
 use o3dsim_kit::node::NodeCtx;
@@ -45,14 +46,14 @@ use o3dsim_msgs::snapshot::MapVersion;
 use o3dsim_msgs::{CommandStatus, StringMsg};
 use tracing::{info, warn};
 
-/// The executor's navigator: the kit's Nav2 goal sender.
-struct Nav2Navigator(GoalSender, String);
+/// The executor's navigator: the kit's Nav2 goal sender, the goal frame and the node's clock.
+struct Nav2Navigator(GoalSender, String, Clock);
 
 impl Navigator for Nav2Navigator {
     fn navigate(&mut self, goal: &NavGoal, ctx: &StepContext) -> Result<NavOutcome, NavError> {
         let p = goal.pose;
         info!(step = goal.step, x = p.x_m, y = p.y_m, yaw = p.yaw_rad, "goal sent");
-        match self.0.drive(p.to_pose_stamped(o3dsim_kit::frames::wall_ns(), &self.1), &|| ctx.should_stop()) {
+        match self.0.drive(p.to_pose_stamped(self.2.now_ns(), &self.1), &|| ctx.should_stop()) {
             Ok(Nav2Outcome::Succeeded) => Ok(NavOutcome::Succeeded),
             Ok(Nav2Outcome::Canceled) => Ok(NavOutcome::Canceled),
             Ok(Nav2Outcome::Aborted(reason)) => Ok(NavOutcome::Aborted { reason }),
@@ -104,8 +105,9 @@ fn main() -> anyhow::Result<()> {
     let commands = ctx.subscription::<StringMsg>("/o3dsim/command", qos::reliable())?;
     let status_pub = ctx.publisher::<CommandStatus>("/o3dsim/command_status", qos::reliable())?;
     let tf = TfListener::new(&mut ctx)?;
-    let navigator = Nav2Navigator(GoalSender::create(&mut ctx, &nav2)?, map_frame.clone());
-    let mut runner = CommandRunner::new(navigator, &map_frame, Arc::new(o3dsim_kit::frames::wall_ns));
+    let navigator = Nav2Navigator(GoalSender::create(&mut ctx, &nav2)?, map_frame.clone(), ctx.clock());
+    let clock = ctx.clock();
+    let mut runner = CommandRunner::new(navigator, &map_frame, Arc::new(move || clock.now_ns()));
     let mut robot = RobotPose::new(&map_frame, &robot_frame, start_pose);
     info!(mode = ?nav2.mode, "llm_bridge ready on /o3dsim/command");
     let publish = |s: CommandStatus| {

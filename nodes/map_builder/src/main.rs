@@ -32,7 +32,7 @@ use perception::{DetectorKind, Perceiver, PerceptionParams};
 fn main() -> anyhow::Result<()> {
     o3dsim_kit::logging::init("info");
     let (mut ctx, _rest) = NodeCtx::from_env("map_builder")?;
-    let np: OnlineParams = serde_yaml::from_value(ctx.params().nested()).context("params/map_builder.yaml")?;
+    let np: OnlineParams = ctx.typed_params().context("params/map_builder.yaml")?;
     let iceoryx_service: String = ctx.param("iceoryx_service", o3dsim_kit::frames::DEFAULT_SERVICE.to_string())?;
     let maps =
         MapsDir::for_node(&np.maps_dir, &np.map_path).context("maps_dir (the folder save requests may write in)")?;
@@ -55,9 +55,10 @@ fn main() -> anyhow::Result<()> {
     let labels_volatile = ctx.subscription::<LabelTable>("/semantic/labels", qos::reliable())?;
     let save_sub = ctx.subscription::<StringMsg>("~/save", qos::reliable())?;
     let update_pub = ctx.publisher::<MapSnapshot>(o3dsim_kit::map_follow::UPDATE_TOPIC, qos::latched())?;
+    let clock = ctx.clock();
     let publish_update = |builder: &OnlineBuilder| {
         let map = builder.snapshot();
-        match o3dsim_msgs::snapshot::snapshot_of(&map, 0, "map_builder", o3dsim_kit::frames::wall_ns()) {
+        match o3dsim_msgs::snapshot::snapshot_of(&map, 0, "map_builder", clock.now_ns()) {
             Ok(snap) => {
                 if let Err(e) = update_pub.publish(snap) {
                     tracing::warn!("map update not published: {e:?}");

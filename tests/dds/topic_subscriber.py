@@ -1,0 +1,536 @@
+#!/usr/bin/env python3
+"""Independent DDS peer: a subscriber of the topics the o3dsim nodes publish, on Cyclone DDS
+(PyPI `cyclonedds`).
+
+The types below are written by hand from the ROS 2 (Jazzy) .msg definitions (sensor_msgs,
+visualization_msgs, vision_msgs 4.x, nav_msgs, geometry_msgs, tf2_msgs, rosgraph_msgs, std_msgs)
+and from this repository's msgs/ros/o3dsim_msgs/msg/*.msg, in the rmw naming
+`pkg::msg::dds_::Name_` and DDS topic `rt/<topic>`; nothing is taken from the Rust types.
+
+Each `--sub TOPIC=TYPE[:QOS[:COUNT]]` opens one reader (QOS `latched`: reliable, transient local, keep
+last 1, as rclcpp's latched publishers and RViz/Nav2 map subscribers; `reliable`: reliable,
+volatile, keep last 10; `sensor`: best effort, volatile, keep last 5). Prints `MATCHED TOPIC` when
+a writer matched, then one JSON line per message received:
+  {"topic": "/o3dsim/instances", "type": "o3dsim_msgs/msg/InstanceArray", "msg": {...}}
+with every field decoded. Byte arrays are summarised as {"len", "sha256"} (and `values` when
+short); a PointCloud2 also gets `points` (x, y, z per point, read with the offsets and datatypes
+its `fields` announce) and `rgb` ([r, g, b] from the packed rgb/rgba field); an OccupancyGrid's
+data gets `counts` per cell value. With `--flat`, each message is instead printed as one line per
+leaf field, `TOPIC<TAB>N<TAB>PATH<TAB>VALUE` (N: the message's index on its topic, PATH dotted
+with list indices, VALUE as JSON with strings unquoted), for readers without a JSON parser.
+Exits 0 once every reader has COUNT (default `--count`) messages, 1 on timeout.
+
+Run inside `shared/tools/netns-lo` only.
+Usage: topic_subscriber.py [--domain N] [--timeout-s 30] [--count 1] --sub /o3dsim/map=nav_msgs/msg/OccupancyGrid:latched ...
+"""
+import argparse
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import struct
+import sys
+import time
+from dataclasses import dataclass
+
+if os.environ.get("O3DSIM_IN_NETNS") != "1":
+    sys.exit("topic_subscriber.py opens DDS: run it inside shared/tools/netns-lo")
+os.environ.setdefault(
+    "CYCLONEDDS_URI",
+    "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\" multicast=\"true\"/>"
+    "</Interfaces></General></Domain></CycloneDDS>",
+)
+
+from cyclonedds.core import Policy, Qos  # noqa: E402
+from cyclonedds.domain import DomainParticipant  # noqa: E402
+from cyclonedds.idl import IdlStruct  # noqa: E402
+from cyclonedds.idl.types import array, float32, float64, int8, int32, int64, sequence, uint8, uint32, uint64  # noqa: E402,E501
+from cyclonedds.sub import DataReader  # noqa: E402
+from cyclonedds.topic import Topic  # noqa: E402
+from cyclonedds.util import duration  # noqa: E402
+
+
+# builtin_interfaces, std_msgs, rosgraph_msgs
+@dataclass
+class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
+    sec: int32
+    nanosec: uint32
+
+
+@dataclass
+class Duration(IdlStruct, typename="builtin_interfaces::msg::dds_::Duration_"):
+    sec: int32
+    nanosec: uint32
+
+
+@dataclass
+class Header(IdlStruct, typename="std_msgs::msg::dds_::Header_"):
+    stamp: Time
+    frame_id: str
+
+
+@dataclass
+class String(IdlStruct, typename="std_msgs::msg::dds_::String_"):
+    data: str
+
+
+@dataclass
+class ColorRGBA(IdlStruct, typename="std_msgs::msg::dds_::ColorRGBA_"):
+    r: float32
+    g: float32
+    b: float32
+    a: float32
+
+
+@dataclass
+class Clock(IdlStruct, typename="rosgraph_msgs::msg::dds_::Clock_"):
+    clock: Time
+
+
+# geometry_msgs, tf2_msgs
+@dataclass
+class Point(IdlStruct, typename="geometry_msgs::msg::dds_::Point_"):
+    x: float64
+    y: float64
+    z: float64
+
+
+@dataclass
+class Vector3(IdlStruct, typename="geometry_msgs::msg::dds_::Vector3_"):
+    x: float64
+    y: float64
+    z: float64
+
+
+@dataclass
+class Quaternion(IdlStruct, typename="geometry_msgs::msg::dds_::Quaternion_"):
+    x: float64
+    y: float64
+    z: float64
+    w: float64
+
+
+@dataclass
+class Pose(IdlStruct, typename="geometry_msgs::msg::dds_::Pose_"):
+    position: Point
+    orientation: Quaternion
+
+
+@dataclass
+class PoseStamped(IdlStruct, typename="geometry_msgs::msg::dds_::PoseStamped_"):
+    header: Header
+    pose: Pose
+
+
+@dataclass
+class PoseWithCovariance(IdlStruct, typename="geometry_msgs::msg::dds_::PoseWithCovariance_"):
+    pose: Pose
+    covariance: array[float64, 36]
+
+
+@dataclass
+class Transform(IdlStruct, typename="geometry_msgs::msg::dds_::Transform_"):
+    translation: Vector3
+    rotation: Quaternion
+
+
+@dataclass
+class TransformStamped(IdlStruct, typename="geometry_msgs::msg::dds_::TransformStamped_"):
+    header: Header
+    child_frame_id: str
+    transform: Transform
+
+
+@dataclass
+class TFMessage(IdlStruct, typename="tf2_msgs::msg::dds_::TFMessage_"):
+    transforms: sequence[TransformStamped]
+
+
+# sensor_msgs
+@dataclass
+class PointField(IdlStruct, typename="sensor_msgs::msg::dds_::PointField_"):
+    name: str
+    offset: uint32
+    datatype: uint8
+    count: uint32
+
+
+@dataclass
+class PointCloud2(IdlStruct, typename="sensor_msgs::msg::dds_::PointCloud2_"):
+    header: Header
+    height: uint32
+    width: uint32
+    fields: sequence[PointField]
+    is_bigendian: bool
+    point_step: uint32
+    row_step: uint32
+    data: sequence[uint8]
+    is_dense: bool
+
+
+@dataclass
+class Image(IdlStruct, typename="sensor_msgs::msg::dds_::Image_"):
+    header: Header
+    height: uint32
+    width: uint32
+    encoding: str
+    is_bigendian: uint8
+    step: uint32
+    data: sequence[uint8]
+
+
+@dataclass
+class CompressedImage(IdlStruct, typename="sensor_msgs::msg::dds_::CompressedImage_"):
+    header: Header
+    format: str
+    data: sequence[uint8]
+
+
+@dataclass
+class RegionOfInterest(IdlStruct, typename="sensor_msgs::msg::dds_::RegionOfInterest_"):
+    x_offset: uint32
+    y_offset: uint32
+    height: uint32
+    width: uint32
+    do_rectify: bool
+
+
+@dataclass
+class CameraInfo(IdlStruct, typename="sensor_msgs::msg::dds_::CameraInfo_"):
+    header: Header
+    height: uint32
+    width: uint32
+    distortion_model: str
+    d: sequence[float64]
+    k: array[float64, 9]
+    r: array[float64, 9]
+    p: array[float64, 12]
+    binning_x: uint32
+    binning_y: uint32
+    roi: RegionOfInterest
+
+
+# visualization_msgs (Jazzy: texture, uv_coordinates, mesh_file)
+@dataclass
+class UVCoordinate(IdlStruct, typename="visualization_msgs::msg::dds_::UVCoordinate_"):
+    u: float32
+    v: float32
+
+
+@dataclass
+class MeshFile(IdlStruct, typename="visualization_msgs::msg::dds_::MeshFile_"):
+    filename: str
+    data: sequence[uint8]
+
+
+@dataclass
+class Marker(IdlStruct, typename="visualization_msgs::msg::dds_::Marker_"):
+    header: Header
+    ns: str
+    id: int32
+    type: int32
+    action: int32
+    pose: Pose
+    scale: Vector3
+    color: ColorRGBA
+    lifetime: Duration
+    frame_locked: bool
+    points: sequence[Point]
+    colors: sequence[ColorRGBA]
+    texture_resource: str
+    texture: CompressedImage
+    uv_coordinates: sequence[UVCoordinate]
+    text: str
+    mesh_resource: str
+    mesh_file: MeshFile
+    mesh_use_embedded_materials: bool
+
+
+@dataclass
+class MarkerArray(IdlStruct, typename="visualization_msgs::msg::dds_::MarkerArray_"):
+    markers: sequence[Marker]
+
+
+# vision_msgs 4.x
+@dataclass
+class ObjectHypothesis(IdlStruct, typename="vision_msgs::msg::dds_::ObjectHypothesis_"):
+    class_id: str
+    score: float64
+
+
+@dataclass
+class ObjectHypothesisWithPose(IdlStruct, typename="vision_msgs::msg::dds_::ObjectHypothesisWithPose_"):
+    hypothesis: ObjectHypothesis
+    pose: PoseWithCovariance
+
+
+@dataclass
+class BoundingBox3D(IdlStruct, typename="vision_msgs::msg::dds_::BoundingBox3D_"):
+    center: Pose
+    size: Vector3
+
+
+@dataclass
+class Detection3D(IdlStruct, typename="vision_msgs::msg::dds_::Detection3D_"):
+    header: Header
+    results: sequence[ObjectHypothesisWithPose]
+    bbox: BoundingBox3D
+    id: str
+
+
+@dataclass
+class Detection3DArray(IdlStruct, typename="vision_msgs::msg::dds_::Detection3DArray_"):
+    header: Header
+    detections: sequence[Detection3D]
+
+
+# nav_msgs
+@dataclass
+class MapMetaData(IdlStruct, typename="nav_msgs::msg::dds_::MapMetaData_"):
+    map_load_time: Time
+    resolution: float32
+    width: uint32
+    height: uint32
+    origin: Pose
+
+
+@dataclass
+class OccupancyGrid(IdlStruct, typename="nav_msgs::msg::dds_::OccupancyGrid_"):
+    header: Header
+    info: MapMetaData
+    data: sequence[int8]
+
+
+# o3dsim_msgs, from msgs/ros/o3dsim_msgs/msg/*.msg
+@dataclass
+class Instance(IdlStruct, typename="o3dsim_msgs::msg::dds_::Instance_"):
+    id: uint32
+    label: str
+    label_confidence: float32
+    centroid: Point
+    aabb_min: Point
+    aabb_max: Point
+    obb_pose: Pose
+    obb_size: Vector3
+    num_points: uint32
+    num_detections: uint32
+
+
+@dataclass
+class InstanceArray(IdlStruct, typename="o3dsim_msgs::msg::dds_::InstanceArray_"):
+    header: Header
+    instances: sequence[Instance]
+
+
+@dataclass
+class MapSnapshot(IdlStruct, typename="o3dsim_msgs::msg::dds_::MapSnapshot_"):
+    header: Header
+    version: uint64
+    sha256: str
+    source: str
+    num_instances: uint32
+    data: sequence[uint8]
+
+
+@dataclass
+class CommandStatus(IdlStruct, typename="o3dsim_msgs::msg::dds_::CommandStatus_"):
+    header: Header
+    command_id: uint64
+    command: str
+    state: uint8
+    program: str
+    step: uint32
+    num_steps: uint32
+    instance_id: int64
+    instance_label: str
+    goal: PoseStamped
+    message: str
+
+
+TYPES = {
+    "std_msgs/msg/String": String,
+    "rosgraph_msgs/msg/Clock": Clock,
+    "geometry_msgs/msg/PoseStamped": PoseStamped,
+    "tf2_msgs/msg/TFMessage": TFMessage,
+    "sensor_msgs/msg/PointCloud2": PointCloud2,
+    "sensor_msgs/msg/Image": Image,
+    "sensor_msgs/msg/CompressedImage": CompressedImage,
+    "sensor_msgs/msg/CameraInfo": CameraInfo,
+    "visualization_msgs/msg/MarkerArray": MarkerArray,
+    "vision_msgs/msg/Detection3DArray": Detection3DArray,
+    "nav_msgs/msg/OccupancyGrid": OccupancyGrid,
+    "o3dsim_msgs/msg/InstanceArray": InstanceArray,
+    "o3dsim_msgs/msg/MapSnapshot": MapSnapshot,
+    "o3dsim_msgs/msg/CommandStatus": CommandStatus,
+}
+
+# sensor_msgs/PointField datatypes → struct format (little endian added below).
+POINT_FIELD_FORMATS = {1: "b", 2: "B", 3: "h", 4: "H", 5: "i", 6: "I", 7: "f", 8: "d"}
+
+
+def as_bytes(v):
+    """A uint8/int8 sequence as bytes, whichever way the binding delivered it."""
+    if isinstance(v, (bytes, bytearray, memoryview)):
+        return bytes(v)
+    return bytes((x + 256) % 256 for x in v)
+
+
+def bytes_summary(b, signed=False):
+    out = {"len": len(b), "sha256": hashlib.sha256(b).hexdigest()}
+    if len(b) <= 64:
+        out["values"] = [x - 256 if signed and x > 127 else x for x in b]
+    return out
+
+
+def finite(v):
+    """JSON has no NaN/inf: they are written as strings."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return repr(v)
+    return v
+
+
+def to_json(v):
+    if dataclasses.is_dataclass(v):
+        out = {}
+        for f in dataclasses.fields(v):
+            x = getattr(v, f.name)
+            if f.name == "data" and not isinstance(x, str):
+                out[f.name] = bytes_summary(as_bytes(x), signed=isinstance(v, OccupancyGrid))
+            else:
+                out[f.name] = to_json(x)
+        return out
+    if isinstance(v, (bytes, bytearray)):
+        return bytes_summary(bytes(v))
+    if isinstance(v, (list, tuple)):
+        return [to_json(x) for x in v]
+    return finite(v)
+
+
+def cloud_points(m):
+    """x, y, z of every point and [r, g, b] from the packed colour, by the announced fields."""
+    data = as_bytes(m.data)
+    order = ">" if m.is_bigendian else "<"
+    fields = {f.name: f for f in m.fields}
+    if not all(k in fields for k in "xyz"):
+        return {"error": f"no x, y, z fields in {sorted(fields)}"}
+    n = m.width * m.height
+    if n * m.point_step > len(data):
+        return {"error": f"{n} points of {m.point_step} bytes but {len(data)} data bytes"}
+    unpack = {}
+    for k in ("x", "y", "z"):
+        fmt = POINT_FIELD_FORMATS.get(fields[k].datatype)
+        if fmt is None:
+            return {"error": f"field {k} datatype {fields[k].datatype}"}
+        unpack[k] = (order + fmt, fields[k].offset)
+    colour = fields.get("rgb") or fields.get("rgba")
+    points, rgb = [], []
+    for i in range(n):
+        base = i * m.point_step
+        points.append([finite(struct.unpack_from(f, data, base + off)[0]) for f, off in (unpack[k] for k in "xyz")])
+        if colour is not None:
+            # PCL packs 0x00RRGGBB into the 4 bytes of a FLOAT32 (or UINT32) field.
+            packed = struct.unpack_from(order + "I", data, base + colour.offset)[0]
+            rgb.append([(packed >> 16) & 0xFF, (packed >> 8) & 0xFF, packed & 0xFF])
+    return {"points": points, "rgb": rgb if colour is not None else None}
+
+
+def describe(m):
+    out = to_json(m)
+    if isinstance(m, PointCloud2):
+        out.update(cloud_points(m))
+    if isinstance(m, OccupancyGrid):
+        counts = {}
+        for b in as_bytes(m.data):
+            v = b - 256 if b > 127 else b
+            counts[str(v)] = counts.get(str(v), 0) + 1
+        out["data"]["counts"] = counts
+    return out
+
+
+def flat_lines(prefix, v):
+    """(path, value) of every leaf of a JSON-like value."""
+    if isinstance(v, dict):
+        for k, x in v.items():
+            yield from flat_lines(f"{prefix}.{k}" if prefix else k, x)
+    elif isinstance(v, list):
+        for i, x in enumerate(v):
+            yield from flat_lines(f"{prefix}.{i}" if prefix else str(i), x)
+    elif isinstance(v, str):
+        yield prefix, json.dumps(v)[1:-1]
+    else:
+        yield prefix, json.dumps(v)
+
+
+def qos_for(kind):
+    rel = Policy.Reliability.Reliable(max_blocking_time=duration(seconds=1))
+    if kind == "latched":
+        return Qos(rel, Policy.Durability.TransientLocal, Policy.History.KeepLast(1))
+    if kind == "reliable":
+        return Qos(rel, Policy.Durability.Volatile, Policy.History.KeepLast(10))
+    if kind == "sensor":
+        return Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile, Policy.History.KeepLast(5))
+    sys.exit(f"unknown QoS {kind!r} (latched, reliable, sensor)")
+
+
+def parse_sub(spec):
+    topic, sep, rest = spec.partition("=")
+    if not sep or not topic.startswith("/"):
+        sys.exit(f"--sub {spec!r}: want /topic=pkg/msg/Type[:qos]")
+    ty, _, rest = rest.partition(":")
+    kind, _, count = rest.partition(":")
+    if ty not in TYPES:
+        sys.exit(f"--sub {spec!r}: unknown type {ty!r} (known: {', '.join(sorted(TYPES))})")
+    if count and not count.isdigit():
+        sys.exit(f"--sub {spec!r}: count {count!r} is not a number")
+    return topic, ty, kind or "reliable", int(count) if count else None
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    ap.add_argument("--timeout-s", type=float, default=30.0)
+    ap.add_argument("--count", type=int, default=1, help="messages to wait for on each topic")
+    ap.add_argument("--sub", action="append", required=True,
+                    help="/topic=pkg/msg/Type[:latched|reliable|sensor[:count]]")
+    ap.add_argument("--flat", action="store_true", help="one TOPIC<TAB>N<TAB>PATH<TAB>VALUE line per field")
+    a = ap.parse_args()
+
+    dp = DomainParticipant(a.domain)
+    readers = []
+    for spec in a.sub:
+        topic, ty, kind, count = parse_sub(spec)
+        cls = TYPES[ty]
+        readers.append({
+            "topic": topic, "type": ty, "cls": cls, "got": 0, "matched": False,
+            "want": a.count if count is None else count,
+            "reader": DataReader(dp, Topic(dp, "rt" + topic, cls), qos=qos_for(kind)),
+        })
+    deadline = time.time() + a.timeout_s
+    while time.time() < deadline and any(r["got"] < r["want"] for r in readers):
+        for r in readers:
+            if not r["matched"] and len(r["reader"].get_matched_publications()) > 0:
+                r["matched"] = True
+                print(f"MATCHED {r['topic']}", flush=True)
+            if r["got"] >= r["want"]:
+                continue
+            for m in r["reader"].take(N=10):
+                if not isinstance(m, r["cls"]) or r["got"] >= r["want"]:
+                    continue
+                if a.flat:
+                    for path, value in flat_lines("", describe(m)):
+                        print(f"{r['topic']}\t{r['got']}\t{path}\t{value}")
+                    sys.stdout.flush()
+                else:
+                    print(json.dumps({"topic": r["topic"], "type": r["type"], "msg": describe(m)}), flush=True)
+                r["got"] += 1
+        time.sleep(0.005)
+    missing = [f"{r['topic']} ({r['got']} of {r['want']}, writer {'matched' if r['matched'] else 'not matched'})"
+               for r in readers if r["got"] < r["want"]]
+    if missing:
+        print("topic_subscriber: timed out waiting for " + ", ".join(missing), file=sys.stderr)
+        sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()
