@@ -38,6 +38,25 @@ pub enum PipelineArg {
     Oracle,
 }
 
+/// Where the full pipeline's detections come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PerceptionArg {
+    /// Ground truth: the instance-id image's exact masks.
+    Gt,
+    /// A closed-set detector without SAM: the true boxes (optionally missed, jittered, noised)
+    /// and masks from depth inside each box.
+    Box,
+}
+
+/// The mask step of `--perception box`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BoxMaskArg {
+    /// The CenterNet path's step: one depth band around the box's median depth.
+    Band,
+    /// The depth-connected component of the box's object surface.
+    Component,
+}
+
 /// How the resolver treats near-ties.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum PolicyArg {
@@ -88,6 +107,71 @@ pub struct EvalArgs {
     /// Smallest ground-truth mask that becomes a detection, pixels.
     #[arg(long, default_value_t = 50)]
     pub min_mask_px: usize,
+    /// Perception of the full pipeline: exact masks (`gt`) or boxes + masks from depth (`box`).
+    #[arg(long, value_enum, default_value_t = PerceptionArg::Gt)]
+    pub perception: PerceptionArg,
+    /// Furniture arrangement of --seeds scenes (clutter scenes are cached as clutter_seed_<N>).
+    #[arg(long, value_enum, default_value_t = crate::cmd_synth::LayoutArg::Standard)]
+    pub layout: crate::cmd_synth::LayoutArg,
+    /// Box mode: probability that a visible object is missed in a frame.
+    #[arg(long, default_value_t = 0.0)]
+    pub box_miss_rate: f32,
+    /// Box mode: standard deviation of each box edge's shift, share of the box size.
+    #[arg(long, default_value_t = 0.0)]
+    pub box_jitter_frac: f32,
+    /// Box mode: scores are 1 - noise * uniform(0, 1).
+    #[arg(long, default_value_t = 0.0)]
+    pub box_score_noise: f32,
+    /// Box mode: the mask step.
+    #[arg(long, value_enum, default_value_t = BoxMaskArg::Component)]
+    pub box_mask: BoxMaskArg,
+    /// Box mode: depth band of `--box-mask band`, m (perception.yaml's depth_band_m).
+    #[arg(long, default_value_t = 0.35)]
+    pub box_band_m: f32,
+    /// Box mode, `--box-mask component`: depth step that still joins neighbouring pixels at zero
+    /// range, m.
+    #[arg(long, default_value_t = 0.03)]
+    pub box_edge_abs_m: f32,
+    /// Box mode, `--box-mask component`: added per metre of range, m/m.
+    #[arg(long, default_value_t = 0.03)]
+    pub box_edge_rel: f32,
+    /// Box mode: seed of the miss / jitter / score draws.
+    #[arg(long, default_value_t = 0)]
+    pub box_seed: u64,
+}
+
+impl EvalArgs {
+    /// The perception front end these arguments ask for.
+    pub fn perception_mode(&self) -> PerceptionMode {
+        match self.perception {
+            PerceptionArg::Gt => PerceptionMode::GroundTruth { min_mask_px: self.min_mask_px },
+            PerceptionArg::Box => PerceptionMode::Boxes(perception::BoxModeParams {
+                min_visible_px: self.min_mask_px,
+                miss_rate: self.box_miss_rate,
+                jitter_frac: self.box_jitter_frac,
+                score_noise: self.box_score_noise,
+                mask: match self.box_mask {
+                    BoxMaskArg::Band => perception::BoxMask::Band { band_m: self.box_band_m },
+                    BoxMaskArg::Component => {
+                        perception::BoxMask::Component { edge_abs_m: self.box_edge_abs_m, edge_rel: self.box_edge_rel }
+                    }
+                },
+                seed: self.box_seed,
+            }),
+        }
+    }
+}
+
+/// Perception of the full pipeline on synthetic scenes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PerceptionMode {
+    /// Exact masks from the instance-id image; ids under `min_mask_px` pixels are skipped.
+    GroundTruth {
+        /// Smallest mask, pixels.
+        min_mask_px: usize,
+    },
+    /// True boxes, masks from depth ([`perception::detections_from_instance_boxes`]).
+    Boxes(perception::BoxModeParams),
 }
 
 /// The real pipeline, in process.
@@ -95,7 +179,7 @@ pub struct FullPipeline {
     fusion: FusionParams,
     planner: GoalPlannerNodeParams,
     policy: AmbiguityPolicy,
-    min_mask_px: usize,
+    perception: PerceptionMode,
 }
 
 /// A built map with what commands need.
@@ -129,7 +213,10 @@ impl Pipeline for FullPipeline {
     type Map = FullMap;
 
     fn name(&self) -> String {
-        "full".into()
+        match self.perception {
+            PerceptionMode::GroundTruth { .. } => "full".into(),
+            PerceptionMode::Boxes(_) => "full_box".into(),
+        }
     }
 
     fn build(&self, scene: SceneInput<'_>) -> Result<FullMap, PipelineError> {
@@ -144,14 +231,16 @@ impl Pipeline for FullPipeline {
                 tracing::warn!(stamp = f.stamp_ns, "frame without instance ids");
                 return Vec::new();
             };
-            match perception::detections_from_instance_ids(
-                ids,
-                f.intrinsics.width,
-                f.intrinsics.height,
-                &labels,
-                self.min_mask_px,
-                None,
-            ) {
+            let (w, h) = (f.intrinsics.width, f.intrinsics.height);
+            let dets = match &self.perception {
+                PerceptionMode::GroundTruth { min_mask_px } => {
+                    perception::detections_from_instance_ids(ids, w, h, &labels, *min_mask_px, None)
+                }
+                PerceptionMode::Boxes(p) => {
+                    perception::detections_from_instance_boxes(ids, w, h, &labels, &f.depth_m, f.stamp_ns as u64, p)
+                }
+            };
+            match dets {
                 Ok(mut dets) => {
                     for d in &mut dets {
                         d.text = one_hot(&vocabulary, &d.label);
@@ -300,10 +389,14 @@ pub fn referit3d(dir: &Path) -> Result<Vec<ReferenceAccuracy>> {
 /// Run `o3dsim eval`.
 pub fn run(args: EvalArgs) -> Result<()> {
     let mut dirs: Vec<PathBuf> = args.scenes.clone();
+    let layout: synth::layout::LayoutStyle = args.layout.into();
     for seed in &args.seeds {
-        let dir = args.cache.join(format!("seed_{seed}"));
-        synth::demo::ensure_scene(&dir, *seed, &synth::SynthConfig::default())
-            .with_context(|| format!("generating seed {seed}"))?;
+        let dir = match layout {
+            synth::layout::LayoutStyle::Standard => args.cache.join(format!("seed_{seed}")),
+            synth::layout::LayoutStyle::Clutter => args.cache.join(format!("clutter_seed_{seed}")),
+        };
+        let synth_cfg = synth::SynthConfig { layout, ..synth::SynthConfig::default() };
+        synth::demo::ensure_scene(&dir, *seed, &synth_cfg).with_context(|| format!("generating seed {seed}"))?;
         dirs.push(dir);
     }
     if dirs.is_empty() {
@@ -334,7 +427,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
                     PolicyArg::BestGuess => AmbiguityPolicy::BestGuess,
                     PolicyArg::Ask => AmbiguityPolicy::Ask,
                 };
-                let p = FullPipeline { fusion, planner, policy, min_mask_px: args.min_mask_px };
+                let p = FullPipeline { fusion, planner, policy, perception: args.perception_mode() };
                 evaluate_scene(&p, dir, &cfg)?
             }
         };

@@ -35,6 +35,27 @@ pub struct SynthArgs {
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Furniture arrangement (overrides the params): `standard` or `clutter`.
+    #[arg(long, value_enum)]
+    pub layout: Option<LayoutArg>,
+}
+
+/// Furniture arrangement of a generated scene (`synth::layout::LayoutStyle`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LayoutArg {
+    /// The default scenes (sofa, dining table with four chairs, bed, shelves).
+    Standard,
+    /// Dining set with 4–8 chairs pushed in, sofa with armchairs, desks, full shelves.
+    Clutter,
+}
+
+impl From<LayoutArg> for synth::layout::LayoutStyle {
+    fn from(a: LayoutArg) -> Self {
+        match a {
+            LayoutArg::Standard => synth::layout::LayoutStyle::Standard,
+            LayoutArg::Clutter => synth::layout::LayoutStyle::Clutter,
+        }
+    }
 }
 
 /// Reads a [`SynthConfig`] from YAML, accepting the plain fields or a ROS-style
@@ -66,6 +87,9 @@ pub fn run(args: SynthArgs) -> Result<()> {
         cfg.num_frames = n;
     }
     cfg.parallel = !args.serial;
+    if let Some(l) = args.layout {
+        cfg.layout = l.into();
+    }
     cfg.validate()?;
     let bar = ProgressBar::new(u64::from(cfg.num_frames));
     bar.set_style(

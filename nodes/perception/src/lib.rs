@@ -24,7 +24,9 @@ pub mod types;
 
 pub use config::{DetectorKind, PerceptionParams};
 pub use error::{PerceptionError, Result};
-pub use gt::detections_from_instance_ids;
+pub use gt::{
+    depth_component_mask, detections_from_instance_boxes, detections_from_instance_ids, BoxMask, BoxModeParams,
+};
 pub use overlay::{draw_overlay, summarize, DetectionSummary, FrameSummary};
 pub use pipeline::{Perceiver, RoleTimings};
 pub use text::{cosine, CachedTextEncoder, ClipTextEncoder, ClipTokenizer, MiniLmEncoder, TextEncoder};

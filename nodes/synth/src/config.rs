@@ -40,6 +40,8 @@ pub struct SynthConfig {
     pub dropout_probability: f64,
     /// Render with all cores (rayon); output is identical either way.
     pub parallel: bool,
+    /// Furniture arrangement (`standard`, the default scenes, or `clutter`).
+    pub layout: crate::layout::LayoutStyle,
 }
 
 impl Default for SynthConfig {
@@ -60,6 +62,7 @@ impl Default for SynthConfig {
             edge_hole_probability: 0.7,
             dropout_probability: 0.001,
             parallel: true,
+            layout: crate::layout::LayoutStyle::Standard,
         }
     }
 }

@@ -102,6 +102,14 @@ pub struct EvalConfig {
     pub box_margin_m: f64,
     /// Share of an instance's points that must lie in the truth box for a match.
     pub min_point_fraction: f64,
+    /// An instance is *merged* when a second truth object holds at least this share of its
+    /// points (points attributed to the nearest truth part within `box_margin_m`).
+    #[serde(default = "default_merge_share")]
+    pub merged_share_min: f64,
+}
+
+fn default_merge_share() -> f64 {
+    0.2
 }
 
 impl Default for EvalConfig {
@@ -112,6 +120,7 @@ impl Default for EvalConfig {
             grid_cell_m: 0.05,
             box_margin_m: 0.05,
             min_point_fraction: 0.5,
+            merged_share_min: default_merge_share(),
         }
     }
 }
@@ -145,8 +154,69 @@ pub struct InstanceMatch {
     pub best_truth_id: Option<u32>,
     /// Share of its points inside that object's box.
     pub point_fraction: f64,
-    /// Whether it counts as a match (enough points, labels agree).
+    /// Whether it counts as a match (enough points, labels agree, not merged).
     pub matched: bool,
+    /// Truth objects holding at least `merged_share_min` of its points (by truth parts), most
+    /// first; two or more = a merged instance (it then never counts as a match).
+    #[serde(default)]
+    pub covers: Vec<u32>,
+}
+
+/// Instance accuracy of one class (canonical label): truth side and map side.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct LabelMapping {
+    /// Truth objects of the class.
+    pub truth_objects: usize,
+    /// Of them, matched by at least one instance.
+    pub recalled: usize,
+    /// Of them, matched by two or more instances (split).
+    pub split: usize,
+    /// Map instances with the label.
+    pub map_instances: usize,
+    /// Of them, matched.
+    pub matched: usize,
+    /// Of them, covering two or more truth objects (merged).
+    pub merged: usize,
+}
+
+impl LabelMapping {
+    /// Adds another count in.
+    pub fn add(&mut self, o: &LabelMapping) {
+        self.truth_objects += o.truth_objects;
+        self.recalled += o.recalled;
+        self.split += o.split;
+        self.map_instances += o.map_instances;
+        self.matched += o.matched;
+        self.merged += o.merged;
+    }
+
+    /// matched / map instances (1 when none).
+    pub fn precision(&self) -> f64 {
+        ratio(self.matched, self.map_instances, 1.0)
+    }
+
+    /// recalled / truth objects (1 when none).
+    pub fn recall(&self) -> f64 {
+        ratio(self.recalled, self.truth_objects, 1.0)
+    }
+
+    /// merged / map instances (0 when none).
+    pub fn merged_rate(&self) -> f64 {
+        ratio(self.merged, self.map_instances, 0.0)
+    }
+
+    /// split / truth objects (0 when none).
+    pub fn split_rate(&self) -> f64 {
+        ratio(self.split, self.truth_objects, 0.0)
+    }
+}
+
+fn ratio(a: usize, b: usize, empty: f64) -> f64 {
+    if b == 0 {
+        empty
+    } else {
+        a as f64 / b as f64
+    }
 }
 
 /// Instance precision and recall of a map.
@@ -170,6 +240,55 @@ pub struct MappingReport {
     pub instances: Vec<InstanceMatch>,
     /// Truth objects no instance matched, as `id:label`.
     pub missed: Vec<String>,
+    /// Instances covering two or more truth objects.
+    #[serde(default)]
+    pub merged_instances: usize,
+    /// Truth objects matched by two or more instances.
+    #[serde(default)]
+    pub split_objects: usize,
+    /// merged_instances / num_map_instances.
+    #[serde(default)]
+    pub merged_rate: f64,
+    /// split_objects / num_truth_objects.
+    #[serde(default)]
+    pub split_rate: f64,
+    /// Per canonical label.
+    #[serde(default)]
+    pub by_label: BTreeMap<String, LabelMapping>,
+}
+
+/// Truth objects holding at least `share_min` of `points` (each point given to the object with
+/// the nearest part within `margin_m`; at most 2000 evenly spread points), most first. Empty when
+/// the truth has no parts.
+pub fn covered_objects(points: &[[f32; 3]], truth: &SceneTruth, margin_m: f64, share_min: f64) -> Vec<u32> {
+    if points.is_empty() || truth.objects.iter().all(|o| o.parts.is_empty()) {
+        return Vec::new();
+    }
+    let step = points.len().div_ceil(2000).max(1);
+    let mut counts: BTreeMap<u32, usize> = BTreeMap::new();
+    let mut n = 0usize;
+    for p in points.iter().step_by(step) {
+        n += 1;
+        let q = [p[0] as f64, p[1] as f64, p[2] as f64];
+        let mut best: Option<(f64, u32)> = None;
+        for o in &truth.objects {
+            if !o.contains_m(q, margin_m) {
+                continue;
+            }
+            if let Some(d) = o.distance_to_parts_m(q) {
+                if d <= margin_m && best.is_none_or(|(bd, _)| d < bd) {
+                    best = Some((d, o.id));
+                }
+            }
+        }
+        if let Some((_, id)) = best {
+            *counts.entry(id).or_insert(0) += 1;
+        }
+    }
+    let mut out: Vec<(usize, u32)> =
+        counts.into_iter().filter(|&(_, c)| c as f64 >= share_min * n as f64).map(|(id, c)| (c, id)).collect();
+    out.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+    out.into_iter().map(|(_, id)| id).collect()
 }
 
 /// Matches map instances to truth objects (see the module docs).
@@ -218,13 +337,15 @@ pub fn match_instances(map: &MapSummary, truth: &SceneTruth, cfg: &EvalConfig) -
             Some((agrees, f, _, id)) => (Some(id), f, agrees),
             None => (None, 0.0, false),
         };
-        let matched = labels_agree && point_fraction >= cfg.min_point_fraction;
+        let covers = covered_objects(&inst.points_m, truth, cfg.box_margin_m, cfg.merged_share_min);
+        let matched = labels_agree && point_fraction >= cfg.min_point_fraction && covers.len() < 2;
         instances.push(InstanceMatch {
             map_id: inst.id,
             label: inst.label.clone(),
             best_truth_id,
             point_fraction,
             matched,
+            covers,
         });
     }
     let matched_instances = instances.iter().filter(|m| m.matched).count();
@@ -233,6 +354,28 @@ pub fn match_instances(map: &MapSummary, truth: &SceneTruth, cfg: &EvalConfig) -
         truth.objects.iter().filter(|o| !recalled.contains(&o.id)).map(|o| format!("{}:{}", o.id, o.label)).collect();
     let n_map = map.instances.len();
     let n_truth = truth.objects.len();
+    let mut hits: BTreeMap<u32, usize> = BTreeMap::new();
+    for m in instances.iter().filter(|m| m.matched) {
+        if let Some(t) = m.best_truth_id {
+            *hits.entry(t).or_insert(0) += 1;
+        }
+    }
+    let mut by_label: BTreeMap<String, LabelMapping> = BTreeMap::new();
+    for o in &truth.objects {
+        let e = by_label.entry(canonical_label(&o.label)).or_default();
+        e.truth_objects += 1;
+        let h = hits.get(&o.id).copied().unwrap_or(0);
+        e.recalled += usize::from(h >= 1);
+        e.split += usize::from(h >= 2);
+    }
+    for m in &instances {
+        let e = by_label.entry(canonical_label(&m.label)).or_default();
+        e.map_instances += 1;
+        e.matched += usize::from(m.matched);
+        e.merged += usize::from(m.covers.len() >= 2);
+    }
+    let merged_instances = instances.iter().filter(|m| m.covers.len() >= 2).count();
+    let split_objects = hits.values().filter(|&&h| h >= 2).count();
     MappingReport {
         num_map_instances: n_map,
         num_truth_objects: n_truth,
@@ -243,6 +386,11 @@ pub fn match_instances(map: &MapSummary, truth: &SceneTruth, cfg: &EvalConfig) -
         recall: if n_truth == 0 { 1.0 } else { recalled.len() as f64 / n_truth as f64 },
         instances,
         missed,
+        merged_instances,
+        split_objects,
+        merged_rate: ratio(merged_instances, n_map, 0.0),
+        split_rate: ratio(split_objects, n_truth, 0.0),
+        by_label,
     }
 }
 
@@ -496,6 +644,102 @@ pub struct EvalReport {
     pub mean_recall: f64,
     /// ReferIt3D selection accuracy, when asked for.
     pub referit3d: Vec<ReferenceAccuracy>,
+    /// Instance accuracy over all scenes pooled (counts summed, then rates).
+    #[serde(default)]
+    pub instances: InstanceAccuracy,
+}
+
+/// Pooled instance accuracy: precision, recall, merged and split rates, overall and per label.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct InstanceAccuracy {
+    /// Matched instances / map instances.
+    pub precision: f64,
+    /// Recalled objects / truth objects.
+    pub recall: f64,
+    /// Merged instances / map instances.
+    pub merged_rate: f64,
+    /// Split objects / truth objects.
+    pub split_rate: f64,
+    /// All labels' counts summed.
+    pub totals: LabelMapping,
+    /// Per canonical label: counts and the same four rates.
+    pub by_label: BTreeMap<String, LabelRates>,
+}
+
+/// One label's counts and rates.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct LabelRates {
+    /// The counts.
+    #[serde(flatten)]
+    pub counts: LabelMapping,
+    /// matched / map instances.
+    pub precision: f64,
+    /// recalled / truth objects.
+    pub recall: f64,
+    /// merged / map instances.
+    pub merged_rate: f64,
+    /// split / truth objects.
+    pub split_rate: f64,
+}
+
+impl LabelRates {
+    /// Rates of `counts`.
+    pub fn of(counts: LabelMapping) -> Self {
+        Self {
+            precision: counts.precision(),
+            recall: counts.recall(),
+            merged_rate: counts.merged_rate(),
+            split_rate: counts.split_rate(),
+            counts,
+        }
+    }
+}
+
+impl InstanceAccuracy {
+    /// Pools the mapping reports of several scenes.
+    pub fn pool<'a>(reports: impl IntoIterator<Item = &'a MappingReport>) -> Self {
+        let mut totals = LabelMapping::default();
+        let mut by: BTreeMap<String, LabelMapping> = BTreeMap::new();
+        for r in reports {
+            for (l, c) in &r.by_label {
+                by.entry(l.clone()).or_default().add(c);
+                totals.add(c);
+            }
+        }
+        Self {
+            precision: totals.precision(),
+            recall: totals.recall(),
+            merged_rate: totals.merged_rate(),
+            split_rate: totals.split_rate(),
+            totals,
+            by_label: by.into_iter().map(|(l, c)| (l, LabelRates::of(c))).collect(),
+        }
+    }
+
+    /// A plain-text table, one row per label and a total row.
+    pub fn table(&self) -> String {
+        let mut s = format!(
+            "{:<12} {:>5} {:>5} {:>6} {:>6} {:>7} {:>6}\n",
+            "label", "truth", "map", "prec", "recall", "merged", "split"
+        );
+        let row = |s: &mut String, l: &str, c: &LabelMapping| {
+            s.push_str(&format!(
+                "{:<12} {:>5} {:>5} {:>6.3} {:>6.3} {:>7.3} {:>6.3}\n",
+                l,
+                c.truth_objects,
+                c.map_instances,
+                c.precision(),
+                c.recall(),
+                c.merged_rate(),
+                c.split_rate()
+            ));
+        };
+        for (l, r) in &self.by_label {
+            row(&mut s, l, &r.counts);
+        }
+        row(&mut s, "ALL", &self.totals);
+        s
+    }
 }
 
 impl EvalReport {
@@ -512,7 +756,8 @@ impl EvalReport {
         let n = scenes.len().max(1) as f64;
         let mean_precision = scenes.iter().map(|s| s.mapping.precision).sum::<f64>() / n;
         let mean_recall = scenes.iter().map(|s| s.mapping.recall).sum::<f64>() / n;
-        Self { scenes, overall, by_kind, mean_precision, mean_recall, referit3d: Vec::new() }
+        let instances = InstanceAccuracy::pool(scenes.iter().map(|s| &s.mapping));
+        Self { scenes, overall, by_kind, mean_precision, mean_recall, referit3d: Vec::new(), instances }
     }
 
     /// A plain-text table: one row per scene, per kind, and ReferIt3D rows.
@@ -545,6 +790,8 @@ impl EvalReport {
             self.mean_precision,
             self.mean_recall
         ));
+        s.push_str("\ninstances (all scenes pooled):\n");
+        s.push_str(&self.instances.table());
         s.push_str("\nby query kind:\n");
         s.push_str(&format!("{:<12} {:>4} {:>8} {:>9}\n", "kind", "n", "success", "selection"));
         for (k, r) in &self.by_kind {
@@ -578,6 +825,7 @@ mod tests {
             aabb_max: hi,
             yaw_rad: None,
             front_point: None,
+            parts: Vec::new(),
         }
     }
 

@@ -300,8 +300,38 @@ fn shelf(b: &mut Builder, x: f64, y: f64, yaw: f64) -> f64 {
     0.95 + 0.012
 }
 
-/// Builds the room for `seed`. The same seed always gives the same layout, bit for bit.
-pub fn generate_layout(seed: u64) -> Layout {
+/// Which furniture arrangement a seed is dressed with.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, Hash)]
+#[serde(rename_all = "snake_case")]
+pub enum LayoutStyle {
+    /// The fixed outline of the module docs (sofa, dining table with four chairs, bed, shelves).
+    #[default]
+    Standard,
+    /// A cluttered room: a dining set of 4–8 chairs pushed in with gaps under 10 cm, a sofa with
+    /// armchairs side by side, desks side by side with office chairs and monitors, shelves side
+    /// by side holding small objects, objects half hidden behind others ([`generate_clutter`]).
+    Clutter,
+}
+
+impl LayoutStyle {
+    /// The layout of `seed` in this style.
+    pub fn generate(self, seed: u64) -> Layout {
+        match self {
+            LayoutStyle::Standard => generate_layout(seed),
+            LayoutStyle::Clutter => generate_clutter(seed),
+        }
+    }
+}
+
+/// The empty room shared by every style: floor, ceiling, walls with two doorways, an outer shell.
+struct Room {
+    b: Builder,
+    d: f64,
+    h: f64,
+    doorways: Vec<Doorway>,
+}
+
+fn room(seed: u64) -> Room {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(1);
     let w: f64 = rng.random_range(6.6..7.4);
@@ -371,6 +401,14 @@ pub fn generate_layout(seed: u64) -> Layout {
         Doorway { from_xy_m: b.map_xy(dn0, 0.0), to_xy_m: b.map_xy(dn1, 0.0), height_m: DOOR_H },
         Doorway { from_xy_m: b.map_xy(0.0, dl0), to_xy_m: b.map_xy(0.0, dl1), height_m: DOOR_H },
     ];
+    Room { b, d, h, doorways }
+}
+
+/// Builds the room for `seed`. The same seed always gives the same layout, bit for bit.
+pub fn generate_layout(seed: u64) -> Layout {
+    let Room { mut b, d, h, doorways } = room(seed);
+    let w = b.w;
+    let mirror = b.mirror;
 
     // Far wall: sofa, floor lamp in the corner.
     let sofa_x = 1.6 + b.j(0.08);
@@ -448,6 +486,211 @@ pub fn generate_layout(seed: u64) -> Layout {
         objects: b.objects,
         doorways,
         start_xy_yaw,
+    }
+}
+
+/// A dining chair seen as a 0.44 m wide seat, facing `yaw` (towards the table).
+fn dining_chair(b: &mut Builder, x: f64, y: f64, yaw: f64, color: [f32; 3]) {
+    chair(b, x, y, yaw, color);
+}
+
+/// An armchair (label `chair`): a low upholstered block with arms and a back, 0.8 m wide.
+fn armchair(b: &mut Builder, x: f64, y: f64, yaw: f64, fabric: [f32; 3]) {
+    let f = b.begin("chair", x, y, yaw, true);
+    let weave = Texture::Speckle { cell_m: 0.03 };
+    b.part(f, bx(0.4, 0.4, 0.2), [0.0, 0.0, 0.2], fabric, weave);
+    b.part(f, bx(0.1, 0.4, 0.25), [-0.3, 0.0, 0.65], fabric, weave);
+    for side in [0.32, -0.32] {
+        b.part(f, bx(0.3, 0.08, 0.1), [0.1, side, 0.5], fabric, weave);
+    }
+}
+
+/// An office chair: a five-star base as a disc, a column, a seat and a back.
+fn office_chair(b: &mut Builder, x: f64, y: f64, yaw: f64, color: [f32; 3]) {
+    let yaw = yaw + b.j(0.15);
+    let f = b.begin("chair", x, y, yaw, true);
+    let metal = [0.15, 0.15, 0.16];
+    b.part(f, cyl(0.28, 0.025), [0.0, 0.0, 0.05], metal, Texture::Plain);
+    b.part(f, cyl(0.03, 0.17), [0.0, 0.0, 0.25], metal, Texture::Plain);
+    b.part(f, bx(0.24, 0.24, 0.04), [0.0, 0.0, 0.46], color, Texture::Plain);
+    b.part(f, bx(0.03, 0.22, 0.25), [-0.22, 0.0, 0.8], color, Texture::Plain);
+}
+
+/// A shelf `half_width_m` wide (half) with four boards; returns the board heights above the
+/// floor that can hold objects.
+fn wide_shelf(b: &mut Builder, x: f64, y: f64, yaw: f64, half_width_m: f64) -> [f64; 3] {
+    let f = b.begin("shelf", x, y, yaw, true);
+    let wood = b.pick(&WOOD);
+    b.part(f, bx(0.01, half_width_m, 0.9), [-0.165, 0.0, 0.9], wood, Texture::Plain);
+    for side in [half_width_m - 0.01, -(half_width_m - 0.01)] {
+        b.part(f, bx(0.175, 0.01, 0.9), [0.0, side, 0.9], wood, Texture::Plain);
+    }
+    for z in [0.05, 0.5, 0.95, 1.4, 1.788] {
+        b.part(f, bx(0.17, half_width_m - 0.02, 0.012), [0.0, 0.0, z], wood, Texture::Plain);
+    }
+    [0.512, 0.962, 1.412]
+}
+
+/// A small object standing at (`x`, `y`) on a surface at `base_z`: a bottle, a book or a vase.
+fn small_object(b: &mut Builder, x: f64, y: f64, base_z: f64, yaw: f64) {
+    match b.rng.random_range(0..3) {
+        0 => bottle(b, x, y, base_z),
+        1 => {
+            let f = b.begin("book", x, y, yaw, false);
+            let c = b.pick(&FABRIC);
+            b.part(f, bx(0.1, 0.04, 0.13), [0.0, 0.0, base_z + 0.13], c, Texture::Plain);
+        }
+        _ => {
+            let f = b.begin("vase", x, y, 0.0, false);
+            let c = b.pick(&[[0.85, 0.85, 0.82], [0.20, 0.35, 0.60], [0.70, 0.35, 0.20]]);
+            b.part(f, cyl(0.06, 0.1), [0.0, 0.0, base_z + 0.1], c, Texture::Plain);
+        }
+    }
+}
+
+/// Builds a cluttered room for `seed` ([`LayoutStyle::Clutter`]); the walls, doorways and robot
+/// start are those of [`generate_layout`], and the middle of the room where the robot drives is
+/// kept clear. The same seed always gives the same layout, bit for bit.
+///
+/// - far wall: a dining table with 2–4 chairs on each long side (4–8 in all, with chairs at the
+///   ends when there is room), pushed in under the top, neighbours 1–9 cm apart; those on the
+///   far side are half hidden behind the table; a bottle on the table;
+/// - the left wall (beyond its doorway): a sofa with an armchair at each end, 0–5 cm apart,
+///   a plant half hidden behind the far armchair;
+/// - the right wall: two desks side by side (touching) with a monitor (`tv`) each and an office
+///   chair pushed in, then two shelves side by side (touching) holding small objects;
+/// - near wall: a TV on a cabinet, a plant in the corner.
+pub fn generate_clutter(seed: u64) -> Layout {
+    let Room { mut b, d, h, doorways } = room(seed);
+    b.rng.set_stream(2);
+    let w = b.w;
+    let mirror = b.mirror;
+
+    // Dining set against the far wall.
+    let per_side: usize = b.rng.random_range(2..=4);
+    let gap = b.rng.random_range(0.01..0.09);
+    let pitch = 0.44 + gap;
+    let half_len = 0.5 * per_side as f64 * pitch + 0.05;
+    let ends = per_side < 4 && b.rng.random_bool(0.6);
+    let ty = d - 1.35 + b.j(0.05);
+    let tx = 0.5 * w + b.j(0.15);
+    let half_depth = 0.45;
+    let f = b.begin("table", tx, ty, 0.0, false);
+    let wood = b.pick(&WOOD);
+    b.part(f, bx(half_len, half_depth, 0.02), [0.0, 0.0, 0.73], wood, Texture::Plain);
+    for (sx, sy) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
+        b.part(f, cyl(0.03, 0.355), [sx * (half_len - 0.06), sy * (half_depth - 0.06), 0.355], wood, Texture::Plain);
+    }
+    let chair_c = b.pick(&CHAIR);
+    for side in [-1.0, 1.0] {
+        for k in 0..per_side {
+            let x = tx - 0.5 * (per_side as f64 - 1.0) * pitch + k as f64 * pitch;
+            // Pushed in: the seat's front 8–16 cm under the top.
+            let push = b.rng.random_range(0.08..0.16);
+            let y = ty + side * (half_depth + 0.22 - push);
+            let yaw = if side < 0.0 { FRAC_PI_2 } else { -FRAC_PI_2 };
+            let jx = b.j(0.01);
+            dining_chair(&mut b, x + jx, y, yaw, chair_c);
+        }
+    }
+    if ends {
+        for side in [-1.0, 1.0] {
+            let push = b.rng.random_range(0.05..0.12);
+            let x = tx + side * (half_len + 0.22 - push);
+            let yaw = if side < 0.0 { 0.0 } else { PI };
+            let jy = b.j(0.03);
+            dining_chair(&mut b, x, ty + jy, yaw, chair_c);
+        }
+    }
+    let (jx, jy) = (b.j(0.3), b.j(0.15));
+    bottle(&mut b, tx + jx, ty + jy, 0.75);
+
+    // Sofa with an armchair at each end along the left wall, beyond the doorway.
+    let fabric = b.pick(&FABRIC);
+    let sofa_half = 0.8;
+    let g1 = b.rng.random_range(0.0..0.05);
+    let g2 = b.rng.random_range(0.0..0.05);
+    let y0 = 2.05 + b.j(0.03);
+    let arm1_y = y0 + 0.4;
+    let sofa_y = arm1_y + 0.4 + g1 + sofa_half;
+    let arm2_y = sofa_y + sofa_half + g2 + 0.4;
+    let f = b.begin("sofa", 0.5, sofa_y, 0.0, true);
+    let weave = Texture::Speckle { cell_m: 0.03 };
+    b.part(f, bx(0.45, sofa_half, 0.21), [0.0, 0.0, 0.21], fabric, weave);
+    b.part(f, bx(0.1, sofa_half, 0.225), [-0.35, 0.0, 0.645], fabric, weave);
+    for side in [sofa_half - 0.09, -(sofa_half - 0.09)] {
+        b.part(f, bx(0.35, 0.09, 0.1), [0.1, side, 0.52], fabric, weave);
+    }
+    let arm_c = b.pick(&FABRIC);
+    let (ja, jb) = (b.j(0.05), b.j(0.05));
+    armchair(&mut b, 0.45, arm1_y, ja, arm_c);
+    armchair(&mut b, 0.45, arm2_y, jb, arm_c);
+    // Behind the far armchair (from the room), against the far wall: half hidden.
+    if arm2_y + 0.4 + 0.62 < d {
+        plant(&mut b, 0.3, d - 0.3);
+    }
+    lamp(&mut b, w - 0.3, d - 0.3, 0.0, true);
+
+    // Desks side by side (touching) with monitors and office chairs, right wall, near end.
+    let desk_c = b.pick(&WOOD);
+    let chair2_c = b.pick(&CHAIR);
+    let desk_half = 0.6;
+    for k in 0..2 {
+        let y = 0.45 + desk_half + k as f64 * 2.0 * desk_half;
+        let f = b.begin("desk", w - 0.32, y, PI, true);
+        b.part(f, bx(0.3, desk_half, 0.02), [0.0, 0.0, 0.74], desk_c, Texture::Plain);
+        for (lx, ly) in [(0.26, 1.0), (0.26, -1.0), (-0.26, 1.0), (-0.26, -1.0)] {
+            b.part(f, bx(0.02, 0.02, 0.36), [lx, ly * (desk_half - 0.03), 0.36], desk_c, Texture::Plain);
+        }
+        let my = y + b.j(0.2);
+        let f = b.begin("tv", w - 0.45, my, PI, true);
+        b.part(f, bx(0.08, 0.12, 0.01), [0.0, 0.0, 0.77], [0.1, 0.1, 0.1], Texture::Plain);
+        b.part(f, bx(0.02, 0.3, 0.18), [0.0, 0.0, 0.99], [0.05, 0.05, 0.07], Texture::Plain);
+        let push = b.rng.random_range(0.05..0.15);
+        let jy = b.j(0.1);
+        office_chair(&mut b, w - 0.62 - 0.24 + push, y + jy, 0.0, chair2_c);
+    }
+
+    // Shelves side by side (touching) holding small objects, right wall, far end.
+    let shelf_half = 0.45;
+    let first_y = 0.45 + 4.0 * desk_half + 0.25 + shelf_half;
+    for k in 0..2 {
+        let y = first_y + k as f64 * 2.0 * shelf_half;
+        if y + shelf_half > d - 0.05 {
+            break;
+        }
+        let boards = wide_shelf(&mut b, w - 0.18, y, PI, shelf_half);
+        for z in boards {
+            let n: usize = b.rng.random_range(0..=2);
+            for i in 0..n {
+                let oy = y - shelf_half + 0.2 + (i as f64 + 0.5) * (2.0 * shelf_half - 0.4) / n as f64;
+                let yaw = b.j(0.3);
+                let (jx, jy) = (b.j(0.03), b.j(0.05));
+                small_object(&mut b, w - 0.2 + jx, oy + jy, z, yaw);
+            }
+        }
+    }
+
+    // Near wall: a TV on a cabinet left of the door, a plant in the corner.
+    let cx = 1.8 + b.j(0.1);
+    let f = b.begin("cabinet", cx, 0.23, FRAC_PI_2, true);
+    let cab = b.pick(&WOOD);
+    b.part(f, bx(0.22, 0.7, 0.25), [0.0, 0.0, 0.25], cab, Texture::Plain);
+    let f = b.begin("tv", cx, 0.2, FRAC_PI_2, true);
+    b.part(f, bx(0.08, 0.15, 0.02), [0.0, 0.0, 0.52], [0.1, 0.1, 0.1], Texture::Plain);
+    b.part(f, bx(0.03, 0.5, 0.3), [0.0, 0.0, 0.85], [0.05, 0.05, 0.07], Texture::Plain);
+    plant(&mut b, 0.35, 0.35);
+
+    let [sx, sy] = b.map_xy(w * 0.5, 0.95);
+    Layout {
+        seed,
+        room_size_m: [w, d],
+        wall_height_m: h,
+        mirrored: mirror,
+        parts: b.parts,
+        objects: b.objects,
+        doorways,
+        start_xy_yaw: [sx, sy, FRAC_PI_2],
     }
 }
 

@@ -31,6 +31,43 @@ pub struct TruthObject {
     /// A point on the front face (box centre pushed to the box edge along the front), m.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub front_point: Option<[f64; 3]>,
+    /// The solids it is made of, as oriented boxes (cylinders and balls by their bounding box),
+    /// so a point can be told apart between touching objects whose axis-aligned boxes overlap.
+    /// Empty in scenes written before parts were stored.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub parts: Vec<TruthPart>,
+}
+
+/// One solid of a truth object: an oriented box (yaw about z only), map frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TruthPart {
+    /// Centre, m.
+    pub center_m: [f64; 3],
+    /// Rotation about z, rad.
+    pub yaw_rad: f64,
+    /// Half side lengths along the part's own x, y, z, m.
+    pub half_m: [f64; 3],
+}
+
+impl TruthPart {
+    /// The part of a layout primitive (its bounding box in its own frame).
+    pub fn of(part: &crate::layout::Part) -> Self {
+        let half_m = match part.shape {
+            crate::layout::Shape::Box { half_m } => half_m,
+            crate::layout::Shape::Cylinder { radius_m, half_height_m } => [radius_m, radius_m, half_height_m],
+            crate::layout::Shape::Ball { radius_m } => [radius_m; 3],
+        };
+        Self { center_m: part.center_m, yaw_rad: part.yaw_rad, half_m }
+    }
+
+    /// Euclidean distance from `p` to the solid, m (0 inside).
+    pub fn distance_m(&self, p: [f64; 3]) -> f64 {
+        let d = [p[0] - self.center_m[0], p[1] - self.center_m[1], p[2] - self.center_m[2]];
+        let (s, c) = self.yaw_rad.sin_cos();
+        let local = [c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]];
+        let out: f64 = (0..3).map(|k| (local[k].abs() - self.half_m[k]).max(0.0).powi(2)).sum();
+        out.sqrt()
+    }
 }
 
 impl TruthObject {
@@ -44,6 +81,11 @@ impl TruthObject {
     /// Whether `p` lies in the box grown by `margin_m` on every side.
     pub fn contains_m(&self, p: [f64; 3], margin_m: f64) -> bool {
         (0..3).all(|k| p[k] >= self.aabb_min[k] - margin_m && p[k] <= self.aabb_max[k] + margin_m)
+    }
+
+    /// Distance from `p` to the nearest of its parts, m (0 inside; `None` without parts).
+    pub fn distance_to_parts_m(&self, p: [f64; 3]) -> Option<f64> {
+        self.parts.iter().map(|q| q.distance_m(p)).min_by(f64::total_cmp)
     }
 }
 
@@ -111,6 +153,7 @@ impl SceneTruth {
                     aabb_max: hi,
                     yaw_rad: o.front_yaw_rad,
                     front_point,
+                    parts: o.parts.iter().filter_map(|&i| layout.parts.get(i)).map(TruthPart::of).collect(),
                 }
             })
             .collect();

@@ -10,7 +10,6 @@ use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
 
 use crate::config::SynthConfig;
-use crate::layout::generate_layout;
 use crate::queries::{generate_queries, QuerySet};
 use crate::render::{RenderedFrame, Renderer};
 use crate::trajectory::{base_poses, world_from_base, world_from_camera};
@@ -124,7 +123,7 @@ pub fn render_frames(
     mut sink: impl FnMut(u32, &Isometry3<f64>, &RenderedFrame) -> Result<(), SynthError>,
 ) -> Result<(), SynthError> {
     cfg.validate()?;
-    let layout = generate_layout(seed);
+    let layout = cfg.layout.generate(seed);
     let renderer = Renderer::new(&layout);
     let intr = cfg.intrinsics();
     for (i, base) in base_poses(&layout, cfg.num_frames).iter().enumerate() {
@@ -145,7 +144,7 @@ pub fn generate_scene(
 ) -> Result<SceneOutput, SynthError> {
     cfg.validate()?;
     std::fs::create_dir_all(dir).map_err(SynthError::io(dir))?;
-    let layout = generate_layout(seed);
+    let layout = cfg.layout.generate(seed);
     let truth = SceneTruth::from_layout(&layout, cfg.camera_height_m, cfg.num_frames, [cfg.width, cfg.height]);
     let queries = generate_queries(&truth);
     let intr = cfg.intrinsics();

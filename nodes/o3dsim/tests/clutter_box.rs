@@ -1,0 +1,43 @@
+//! Box-mode perception on a cluttered synthetic room (issue 15): the true 2D boxes and labels,
+//! masks from depth inside each box as a detector without SAM makes them, then the real fusion.
+//! Floors a little below what it measures; when the measurement moves up, move them up too.
+
+mod common;
+
+use common::*;
+use serde_json::Value;
+
+#[test]
+fn box_mode_on_one_clutter_seed_keeps_its_instance_accuracy() {
+    let cache = tempfile::tempdir().expect("tempdir");
+    let out = o3dsim_ok(&[
+        "eval",
+        "--seeds",
+        "101",
+        "--layout",
+        "clutter",
+        "--perception",
+        "box",
+        "--cache",
+        cache.path().to_str().expect("utf-8"),
+        "--json",
+    ]);
+    let report: Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("eval JSON ({e}):\n{out}"));
+    let acc = &report["instances"];
+    let get = |k: &str| acc[k].as_f64().unwrap_or_else(|| panic!("instances.{k} in {acc}"));
+    let (precision, recall, merged, split) = (get("precision"), get("recall"), get("merged_rate"), get("split_rate"));
+    eprintln!(
+        "clutter seed 101, box mode: precision {precision:.3} recall {recall:.3} merged {merged:.3} split {split:.3}"
+    );
+    // Measured (2026-12-17, component masks, params/map_builder.yaml): precision 0.759, recall
+    // 0.700, merged 0.138, split 0.033. Floors a little below (the issue's targets are not met
+    // yet: 0.95 / 0.90 / 0.02 / 0.05).
+    const PRECISION_FLOOR: f64 = 0.70;
+    const RECALL_FLOOR: f64 = 0.65;
+    const MERGED_CEILING: f64 = 0.20;
+    const SPLIT_CEILING: f64 = 0.10;
+    assert!(precision >= PRECISION_FLOOR, "precision fell to {precision:.3}");
+    assert!(recall >= RECALL_FLOOR, "recall fell to {recall:.3}");
+    assert!(merged <= MERGED_CEILING, "merged rose to {merged:.3}");
+    assert!(split <= SPLIT_CEILING, "split rose to {split:.3}");
+}
