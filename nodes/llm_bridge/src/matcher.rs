@@ -207,6 +207,10 @@ pub fn singularize(word: &str) -> String {
     if let Some((_, s)) = IRREGULAR.iter().find(|(p, _)| *p == word) {
         return (*s).to_string();
     }
+    // Compounds of an irregular plural: "bookshelves" → "bookshelf".
+    if let Some((p, s)) = IRREGULAR.iter().find(|(p, _)| word.ends_with(p)) {
+        return format!("{}{}", &word[..word.len() - p.len()], s);
+    }
     if let Some(stem) = word.strip_suffix("ies") {
         return format!("{stem}y");
     }

@@ -91,7 +91,13 @@ impl RuleParser {
         let text = check_input(text, self.max_input_chars)?;
         let tokens = tokenize(text);
         let words: Vec<&str> = tokens.iter().map(String::as_str).collect();
-        let mut ctx = Ctx { context: None, last: None, lenient: false };
+        let mut ctx = Ctx {
+            context: None,
+            last: None,
+            lenient: false,
+            fronted: Vec::new(),
+            limits_relations: self.limits.max_relations,
+        };
         let mut program = Vec::new();
         for segment in split_steps(&words) {
             if let Some(step) = parse_step(&segment, &mut ctx)? {
@@ -118,10 +124,25 @@ impl RuleParser {
         let text = check_input(text, self.max_input_chars)?;
         let tokens = tokenize(text);
         let words: Vec<&str> = tokens.iter().map(String::as_str).collect();
-        let mut ctx = Ctx { context: None, last: None, lenient: true };
+        let mut ctx = Ctx {
+            context: None,
+            last: None,
+            lenient: true,
+            fronted: Vec::new(),
+            limits_relations: self.limits.max_relations,
+        };
         let mut first_error = None;
         for segment in split_steps(&words) {
-            match parse_step(&segment, &mut ctx) {
+            let mut parsed = parse_step(&segment, &mut ctx);
+            // "in the stack of 2 pillows, it's the bottom pillow": a clause that does not
+            // parse is skipped for the one after the next comma.
+            let mut from = 0;
+            while parsed.is_err() {
+                let Some(c) = segment[from..].iter().position(|w| *w == ",") else { break };
+                from += c + 1;
+                parsed = parse_step(&segment[from..], &mut ctx);
+            }
+            match parsed {
                 Ok(Some(step)) => {
                     if let Some(r) = step.references().first() {
                         let r = (*r).clone();
@@ -146,6 +167,11 @@ struct Ctx {
     last: Option<Reference>,
     /// Skip unknown words instead of rejecting.
     lenient: bool,
+    /// Lenient only: relations of a fronted phrase ("on the bed, the pillow ...") for the next
+    /// target.
+    fronted: Vec<Relation>,
+    /// Most relations one reference may hold.
+    limits_relations: usize,
 }
 
 fn cut(s: &str) -> String {
@@ -332,6 +358,13 @@ const CONTEXT_PREFIX: &[&[&str]] = &[
     &["looking", "at"],
 ];
 
+/// Words that open a leading viewpoint clause ("if you are facing ..., ", "when standing ...,").
+const VIEW_CLAUSE_STARTS: &[&str] =
+    &["if", "when", "while", "whilst", "standing", "sitting", "from", "as", "assuming", "imagine", "looking", "facing"];
+
+/// Words after which a viewpoint clause names what the speaker faces.
+const VIEW_WORDS: &[&str] = &["facing", "face", "looking", "look", "towards", "toward"];
+
 /// Split at sentence ends, "then", "after that", and "and"/"," before a verb.
 fn split_steps<'a>(words: &[&'a str]) -> Vec<Vec<&'a str>> {
     let mut out = Vec::new();
@@ -348,7 +381,9 @@ fn split_steps<'a>(words: &[&'a str]) -> Vec<Vec<&'a str>> {
     while i < words.len() {
         let w = words[i];
         let next = words.get(i + 1).copied().unwrap_or("");
-        if matches!(w, "." | ";" | "!" | "?") || w == "then" || w == "afterwards" {
+        let sequencing = matches!(w, "then" | "afterwards" | "afterward" | "finally" | "lastly" | "subsequently")
+            || (matches!(w, "next" | "second" | "third") && VERB_STARTS.contains(&next));
+        if matches!(w, "." | ";" | "!" | "?") || sequencing {
             flush(&mut cur, &mut out);
             i += 1;
             continue;
@@ -390,6 +425,37 @@ fn parse_step(segment: &[&str], ctx: &mut Ctx) -> Result<Option<Step>, ParseErro
     if t.is_empty() {
         return Ok(None);
     }
+    if ctx.lenient {
+        if let Some(comma) = t.iter().position(|w| *w == ",") {
+            let clause = &t[..comma];
+            // "when standing in the middle of the room facing the cabinets, ...", "if you are
+            // sitting at the desk, ...": a leading viewpoint clause names where the speaker is,
+            // not the target; what it faces becomes the context ("the one on the left").
+            if clause.first().is_some_and(|w| VIEW_CLAUSE_STARTS.contains(w)) {
+                if let Some(f) = clause.iter().position(|w| VIEW_WORDS.contains(w)) {
+                    let skip =
+                        usize::from(matches!(clause.get(f + 1), Some(&"at") | Some(&"towards") | Some(&"toward")));
+                    if let Ok(r) = parse_reference(&clause[f + 1 + skip..], ctx) {
+                        ctx.context = Some(r);
+                    }
+                }
+                return parse_step(&t[comma + 1..], ctx);
+            }
+            // "on the bed close to the door, it's the pillow ...": a fronted relation applies to
+            // the target that follows.
+            if let Some((n, _)) = longest(clause, RELATIONS) {
+                if n < clause.len() && clause.iter().any(|w| !DETERMINERS.contains(w)) {
+                    let probe: Vec<&str> = std::iter::once("thing").chain(clause.iter().copied()).collect();
+                    if let Ok(r) = parse_reference(&probe, ctx) {
+                        if r.description == "thing" && !r.relations.is_empty() {
+                            ctx.fronted.extend(r.relations);
+                            return parse_step(&t[comma + 1..], ctx);
+                        }
+                    }
+                }
+            }
+        }
+    }
     // "facing the front of the cabinet" alone: sets what "it" refers to.
     if let Some(p) = CONTEXT_PREFIX.iter().find(|p| starts(t, p)) {
         let rest = &t[p.len()..];
@@ -427,7 +493,12 @@ fn parse_step(segment: &[&str], ctx: &mut Ctx) -> Result<Option<Step>, ParseErro
         ctx.last = Some(b.clone());
         return Ok(Some(Step::GoBetween { a, b }));
     }
-    let target = parse_reference(rest, ctx)?;
+    let mut target = parse_reference(rest, ctx)?;
+    if ctx.lenient {
+        let room = ctx.limits_relations.saturating_sub(target.relations.len());
+        let fronted: Vec<Relation> = std::mem::take(&mut ctx.fronted);
+        target.relations.extend(fronted.into_iter().take(room));
+    }
     ctx.last = Some(target.clone());
     single_target_step(verb, target).map(Some).ok_or_else(|| unrecognized(t))
 }
@@ -458,6 +529,7 @@ enum Rel {
     Right,
     Front,
     Behind,
+    Facing,
 }
 
 const RELATIONS: &[(&[&str], Rel)] = &[
@@ -474,6 +546,23 @@ const RELATIONS: &[(&[&str], Rel)] = &[
     (&["nearest"], Rel::Closest),
     (&["closest"], Rel::Closest),
     (&["beside"], Rel::Closest),
+    (&["against"], Rel::Closest),
+    (&["up", "against"], Rel::Closest),
+    (&["touching"], Rel::Closest),
+    (&["at"], Rel::Closest),
+    (&["alongside"], Rel::Closest),
+    (&["in", "proximity", "to"], Rel::Closest),
+    (&["closest", "in", "proximity", "to"], Rel::Closest),
+    (&["nearest", "in", "proximity", "to"], Rel::Closest),
+    (&["furthest", "away", "from"], Rel::Farthest),
+    (&["farthest", "away", "from"], Rel::Farthest),
+    (&["inbetween"], Rel::Between),
+    (&["infront", "of"], Rel::Front),
+    (&["facing"], Rel::Facing),
+    (&["faces"], Rel::Facing),
+    (&["facing", "towards"], Rel::Facing),
+    (&["facing", "toward"], Rel::Facing),
+    (&["turned", "towards"], Rel::Facing),
     (&["by"], Rel::Closest),
     (&["farthest", "from"], Rel::Farthest),
     (&["furthest", "from"], Rel::Farthest),
@@ -508,12 +597,18 @@ const RELATIONS: &[(&[&str], Rel)] = &[
     (&["to", "the", "left", "side", "of"], Rel::Left),
     (&["at", "the", "left", "of"], Rel::Left),
     (&["left", "of"], Rel::Left),
+    (&["on", "the", "lefthand", "side", "of"], Rel::Left),
+    (&["on", "the", "left", "hand", "side", "of"], Rel::Left),
+    (&["to", "the", "lefthand", "side", "of"], Rel::Left),
     (&["to", "the", "right", "of"], Rel::Right),
     (&["on", "the", "right", "of"], Rel::Right),
     (&["on", "the", "right", "side", "of"], Rel::Right),
     (&["to", "the", "right", "side", "of"], Rel::Right),
     (&["at", "the", "right", "of"], Rel::Right),
     (&["right", "of"], Rel::Right),
+    (&["on", "the", "righthand", "side", "of"], Rel::Right),
+    (&["on", "the", "right", "hand", "side", "of"], Rel::Right),
+    (&["to", "the", "righthand", "side", "of"], Rel::Right),
     (&["in", "front", "of"], Rel::Front),
     (&["at", "the", "front", "of"], Rel::Front),
     (&["behind"], Rel::Behind),
@@ -521,6 +616,43 @@ const RELATIONS: &[(&[&str], Rel)] = &[
     (&["at", "the", "back", "of"], Rel::Behind),
     (&["in", "back", "of"], Rel::Behind),
 ];
+
+/// The relation `rel` to `anchor`.
+fn relation_of(rel: Rel, anchor: Reference) -> Relation {
+    let anchor = Box::new(anchor);
+    match rel {
+        Rel::Closest => Relation::Closest { anchor },
+        Rel::Farthest => Relation::Farthest { anchor },
+        Rel::On => Relation::On { anchor },
+        Rel::Above => Relation::Above { anchor },
+        Rel::Below => Relation::Below { anchor },
+        Rel::Supporting => Relation::Supporting { anchor },
+        Rel::Left => Relation::LeftOf { anchor },
+        Rel::Right => Relation::RightOf { anchor },
+        Rel::Front => Relation::InFrontOf { anchor },
+        Rel::Behind => Relation::Behind { anchor },
+        Rel::Facing => Relation::Facing { anchor },
+        Rel::Between => Relation::Between { a: anchor.clone(), b: anchor },
+    }
+}
+
+/// "X is REL Y" read from Y's side ("a lamp on it": the target supports the lamp); `None` for
+/// "between".
+fn inverse_of(rel: Rel) -> Option<Rel> {
+    Some(match rel {
+        Rel::Closest => Rel::Closest,
+        Rel::Farthest => Rel::Farthest,
+        Rel::On => Rel::Supporting,
+        Rel::Supporting => Rel::On,
+        Rel::Above => Rel::Below,
+        Rel::Below => Rel::Above,
+        Rel::Left => Rel::Right,
+        Rel::Right => Rel::Left,
+        Rel::Front => Rel::Behind,
+        Rel::Behind => Rel::Front,
+        Rel::Facing | Rel::Between => return None,
+    })
+}
 
 /// "from the left", "on the right", "on the far left": sets the ordinal's side.
 const SIDES: &[(&[&str], OrdinalFrom)] = &[
@@ -542,6 +674,12 @@ const SIDES: &[(&[&str], OrdinalFrom)] = &[
     (&["at", "the", "right"], OrdinalFrom::Right),
     (&["on", "your", "right"], OrdinalFrom::Right),
     (&["on", "my", "right"], OrdinalFrom::Right),
+    (&["on", "the", "righthand", "side"], OrdinalFrom::Right),
+    (&["on", "the", "right", "hand", "side"], OrdinalFrom::Right),
+    (&["on", "the", "lefthand", "side"], OrdinalFrom::Left),
+    (&["on", "the", "left", "hand", "side"], OrdinalFrom::Left),
+    (&["on", "your", "right", "side"], OrdinalFrom::Right),
+    (&["on", "your", "left", "side"], OrdinalFrom::Left),
 ];
 
 const DETERMINERS: &[&str] = &["the", "a", "an", "that", "this", "these", "those", "some"];
@@ -693,11 +831,25 @@ fn parse_reference(t: &[&str], ctx: &Ctx) -> Result<Reference, ParseError> {
     }
     if ctx.lenient {
         const LEAD: &[&str] = &["it", "is", "its", "there", "are", "correct", "one", "you", "want"];
-        while i < t.len() && (DETERMINERS.contains(&t[i]) || LEAD.contains(&t[i])) {
+        // Counts before a plural ("the two beds", "all 3 curtains") are not part of the name.
+        const COUNTS: &[&str] = &["all", "both", "two", "three", "four", "five", "six", "several", "many"];
+        let count = |w: &str| COUNTS.contains(&w) || (!w.is_empty() && w.chars().all(|c| c.is_ascii_digit()));
+        while i < t.len() && (DETERMINERS.contains(&t[i]) || LEAD.contains(&t[i]) || count(t[i])) {
             i += 1;
         }
     }
     let t = &t[i..];
+    if ctx.lenient {
+        // "click the small door", "you are looking for the brown box": words before an article
+        // inside the noun phrase are an unknown verb, not part of the name.
+        let mut j = 0;
+        while j < t.len() && !is_np_boundary(&t[j..], true) {
+            if j > 0 && matches!(t[j], "the" | "a" | "an") {
+                return parse_reference(&t[j..], ctx);
+            }
+            j += 1;
+        }
+    }
     if pronoun(t) {
         return ctx
             .context
@@ -723,7 +875,7 @@ fn parse_reference(t: &[&str], ctx: &Ctx) -> Result<Reference, ParseError> {
             side = Some(if w == "left" { OrdinalFrom::Left } else { OrdinalFrom::Right });
         } else if w == "far" && matches!(t.get(i + 1), Some(&"left") | Some(&"right")) {
             // "the far left chair"
-        } else if w == "most" || DETERMINERS.contains(&w) {
+        } else if w == "most" || DETERMINERS.contains(&w) || (ctx.lenient && w == "," && i > 0) {
             // "the most left", stray determiners
         } else {
             break;
@@ -737,15 +889,34 @@ fn parse_reference(t: &[&str], ctx: &Ctx) -> Result<Reference, ParseError> {
             "small" | "little" | "tiny" => Some(OrdinalFrom::Smallest),
             "large" | "big" | "huge" => Some(OrdinalFrom::Largest),
             "tall" => Some(OrdinalFrom::Tallest),
+            "short" => Some(OrdinalFrom::Shortest),
+            "long" | "wide" => Some(OrdinalFrom::Largest),
+            "low" => Some(OrdinalFrom::Lowest),
             _ => break,
         };
         i += 1;
     }
     let np_start = i;
+    // "the largest of the bookshelves", "the second of the chairs": the noun follows "of".
+    let qualified = index.is_some() || side.is_some() || superlative.is_some() || weak.is_some();
+    if t.get(np_start) == Some(&"of") && (ctx.lenient || qualified) {
+        let mut inner = parse_reference(&t[np_start + 1..], ctx)?;
+        if inner.ordinal.is_none() {
+            let from = superlative.or(side).or(weak).or(index.map(|_| OrdinalFrom::Left));
+            inner.ordinal = from.map(|from| crate::program::Ordinal { index: index.unwrap_or(1), from });
+        }
+        return Ok(inner);
+    }
     while i < t.len() && !is_np_boundary(&t[i..], ctx.lenient) {
         i += 1;
     }
-    let description = t[np_start..i].join(" ");
+    let mut description = t[np_start..i].join(" ");
+    if description.is_empty() && ctx.lenient {
+        // "facing the sinks, it is the one on the right": "one" means what the speaker faces.
+        if let Some(c) = &ctx.context {
+            description = c.description.clone();
+        }
+    }
     if description.is_empty() {
         return Err(ParseError::Unrecognized {
             fragment: if t.is_empty() {
@@ -788,32 +959,69 @@ fn parse_reference(t: &[&str], ctx: &Ctx) -> Result<Reference, ParseError> {
             let phrase = &body[..end];
             let relation = if rel == Rel::Between {
                 let Some(and) = phrase.iter().position(|w| *w == "and") else {
+                    if ctx.lenient {
+                        // "between the two beds", "in the middle of the other cups": two
+                        // instances of one description.
+                        if let Ok(both) = parse_reference(phrase, ctx) {
+                            relations.push(Relation::Between { a: Box::new(both.clone()), b: Box::new(both) });
+                        }
+                        i += n + end;
+                        continue;
+                    }
                     return Err(ParseError::Unrecognized {
                         fragment: format!("between needs two objects: {}", cut(&phrase.join(" "))),
                     });
                 };
-                Relation::Between {
-                    a: Box::new(parse_reference(&phrase[..and], ctx)?),
-                    b: Box::new(parse_reference(&phrase[and + 1..], ctx)?),
+                match (parse_reference(&phrase[..and], ctx), parse_reference(&phrase[and + 1..], ctx)) {
+                    (Ok(a), Ok(b)) => Relation::Between { a: Box::new(a), b: Box::new(b) },
+                    (Err(e), _) | (_, Err(e)) => {
+                        if ctx.lenient {
+                            i += n + end;
+                            continue;
+                        }
+                        return Err(e);
+                    }
                 }
             } else {
-                let anchor = Box::new(parse_reference(phrase, ctx)?);
-                match rel {
-                    Rel::Closest => Relation::Closest { anchor },
-                    Rel::Farthest => Relation::Farthest { anchor },
-                    Rel::On => Relation::On { anchor },
-                    Rel::Above => Relation::Above { anchor },
-                    Rel::Below => Relation::Below { anchor },
-                    Rel::Supporting => Relation::Supporting { anchor },
-                    Rel::Left => Relation::LeftOf { anchor },
-                    Rel::Right => Relation::RightOf { anchor },
-                    Rel::Front => Relation::InFrontOf { anchor },
-                    Rel::Behind | Rel::Between => Relation::Behind { anchor },
+                match parse_reference(phrase, ctx) {
+                    Ok(anchor) => relation_of(rel, anchor),
+                    // Lenient: a relation whose anchor is not understood is dropped, not fatal.
+                    Err(_) if ctx.lenient => {
+                        i += n + end;
+                        continue;
+                    }
+                    Err(e) => return Err(e),
                 }
             };
             relations.push(relation);
             i += n + end;
             continue;
+        }
+        if ctx.lenient && rest[0] == "with" {
+            // "the chair with a window behind it": the target is in front of the window.
+            let stop = anchor_end(&rest[1..]) + 1;
+            let hit = (2..stop).find_map(|p| {
+                let (n, rel) = longest(&rest[p..stop], RELATIONS)?;
+                matches!(rest.get(p + n), Some(&"it") | Some(&"them")).then_some((p, n, rel))
+            });
+            if let Some((p, n, rel)) = hit {
+                if let (Some(inverse), Ok(anchor)) = (inverse_of(rel), parse_reference(&rest[1..p], ctx)) {
+                    relations.push(relation_of(inverse, anchor));
+                    i += p + n + 1;
+                    continue;
+                }
+            }
+            // "the table with plants", "the desk with the lamp": the target is by them.
+            let has_on = rest[1..stop].contains(&"on");
+            if !has_on && stop > 1 {
+                if let Ok(anchor) = parse_reference(&rest[1..stop], ctx) {
+                    if anchor.relations.is_empty() && anchor.ordinal.is_none() {
+                        relations.push(relation_of(Rel::Closest, anchor));
+                        i += stop;
+                        continue;
+                    }
+                }
+            }
         }
         if rest[0] == "with" {
             // "with a lamp on top (of it)", "with a tv on its top", "with a plant on it"
@@ -916,6 +1124,8 @@ mod tests {
         assert_eq!(r.description, "table");
         let r = target(&p("go to the chair that is to the left of the desk")[0]).clone();
         assert_eq!(r.relations[0].name(), "left_of");
+        let r = target(&p("go to the chair facing the tv")[0]).clone();
+        assert_eq!((r.description.as_str(), r.relations[0].name()), ("chair", "facing"));
         let r = target(&p("go to the chair next to the table that is under the window")[0]).clone();
         assert_eq!(r.relations.len(), 1);
         assert_eq!(r.relations[0].anchors()[0].relations[0].name(), "below");
@@ -938,8 +1148,73 @@ mod tests {
         assert!(matches!(p("stop between the sofa and the TV")[0], Step::GoBetween { .. }));
         assert!(matches!(p("wait next to the fridge")[0], Step::GoNear { .. }));
         assert!(matches!(p("stop at the door")[0], Step::GoTo { .. }));
+        // Sequencing words split steps even without "and" before them.
+        let prog = p("go to the sofa, finally face the tv");
+        assert_eq!(prog.len(), 2);
+        assert!(matches!(prog[1], Step::Face { .. }));
+        let prog = p("go to the sofa, next go to the fridge, and lastly face the tv");
+        assert_eq!(prog.len(), 3);
+        assert_eq!(target(&prog[1]).description, "fridge");
+        assert_eq!(target(&p("go to the chair next to the table")[0]).relations[0].name(), "closest");
         let prog = p("go to the sofa and then face it");
         assert_eq!(target(&prog[1]).description, "sofa");
+    }
+
+    fn lenient(text: &str) -> (Reference, Option<Reference>) {
+        RuleParser::default().parse_reference_lenient_with_view(text).unwrap_or_else(|e| panic!("{text}: {e}"))
+    }
+
+    #[test]
+    fn lenient_viewpoint_clauses() {
+        // A leading viewpoint clause sets what "the one" means and is not the target.
+        let (r, view) = lenient(
+            "When standing in the middle of the room facing the trash cans, the correct one is on the far right.",
+        );
+        assert_eq!(r.description, "trash cans");
+        assert_eq!(r.ordinal, Some(Ordinal { index: 1, from: OrdinalFrom::Right }));
+        assert_eq!(view.map(|v| v.description), Some("trash cans".to_string()));
+        let (r, _) = lenient("If you are sitting at the big desk, the books on the right");
+        assert_eq!(r.description, "books");
+        // A fronted relation applies to the target after the comma.
+        let (r, _) = lenient("On the bed close to the door, it's the pillow");
+        assert_eq!(r.description, "pillow");
+        assert_eq!(r.relations[0].name(), "on");
+        assert_eq!(r.relations[0].anchors()[0].description, "bed");
+        // A clause that does not parse is skipped for the next one.
+        let (r, _) = lenient("In the stack of 2 pillows, it's the bottom pillow.");
+        assert_eq!((r.description.as_str(), r.ordinal.map(|o| o.from)), ("pillow", Some(OrdinalFrom::Lowest)));
+    }
+
+    #[test]
+    fn lenient_noun_phrases() {
+        let (r, _) = lenient("The largest of the bookshelves.");
+        assert_eq!((r.description.as_str(), r.ordinal.map(|o| o.from)), ("bookshelves", Some(OrdinalFrom::Largest)));
+        // Strict too: a partitive after an ordinal is ordinary English.
+        let r = target(&p("go to the second of the chairs")[0]).clone();
+        assert_eq!((r.description.as_str(), r.ordinal.map(|o| o.index)), ("chairs", Some(2)));
+        let (r, _) = lenient("The smaller, shorter trashcan closest to the door.");
+        assert_eq!(r.description, "trashcan");
+        assert_eq!(r.relations[0].name(), "closest");
+        let (r, _) = lenient("click the small door");
+        assert_eq!((r.description.as_str(), r.ordinal.map(|o| o.from)), ("door", Some(OrdinalFrom::Smallest)));
+        let (r, _) = lenient("the couch against the wall");
+        assert_eq!((r.description.as_str(), r.relations[0].name()), ("couch", "closest"));
+        // "between the two beds": both ends are beds.
+        let (r, _) = lenient("The correct lamp is inbetween the two beds.");
+        assert_eq!(r.description, "lamp");
+        let Relation::Between { a, b } = &r.relations[0] else { panic!("between expected: {r:?}") };
+        assert_eq!((a.description.as_str(), b.description.as_str()), ("beds", "beds"));
+        // "with a window behind it": the target is in front of the window.
+        let (r, _) = lenient("The chair with a window behind it.");
+        assert_eq!(r.relations.iter().map(|x| x.name()).collect::<Vec<_>>(), ["in_front_of"]);
+        assert_eq!(r.relations[0].anchors()[0].description, "window");
+        let (r, _) = lenient("the table with plants");
+        assert_eq!((r.description.as_str(), r.relations[0].name()), ("table", "closest"));
+        // A relation whose anchor is not understood is dropped, not fatal.
+        let (r, _) = lenient("the bookshelf that has boxes above and behind it");
+        assert_eq!(r.description, "bookshelf");
+        // Strict parsing is unchanged: between needs two objects.
+        assert!(RuleParser::default().parse("go between the chairs").is_err());
     }
 
     #[test]

@@ -87,6 +87,7 @@ pub const KNOWN_RELATIONS: &[&str] = &[
     "right_of",
     "in_front_of",
     "behind",
+    "facing",
 ];
 
 impl Step {
@@ -252,6 +253,12 @@ pub enum Relation {
         /// The other instance.
         anchor: Box<Reference>,
     },
+    /// The target's intrinsic front faces the anchor ("the chair facing the tv"); holds only
+    /// for targets with a front.
+    Facing {
+        /// What it faces.
+        anchor: Box<Reference>,
+    },
 }
 
 impl Relation {
@@ -269,6 +276,7 @@ impl Relation {
             Relation::RightOf { .. } => "right_of",
             Relation::InFrontOf { .. } => "in_front_of",
             Relation::Behind { .. } => "behind",
+            Relation::Facing { .. } => "facing",
         }
     }
 
@@ -285,7 +293,8 @@ impl Relation {
             | Relation::LeftOf { anchor }
             | Relation::RightOf { anchor }
             | Relation::InFrontOf { anchor }
-            | Relation::Behind { anchor } => vec![anchor],
+            | Relation::Behind { anchor }
+            | Relation::Facing { anchor } => vec![anchor],
         }
     }
 }

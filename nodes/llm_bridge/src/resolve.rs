@@ -230,6 +230,9 @@ impl Default for Resolver {
     }
 }
 
+/// "facing": the anchor lies within 60° of the target's front direction.
+const FACING_MIN_COS: f64 = 0.5;
+
 /// Cost added for a relation that does not hold, so holding candidates always rank first.
 const NOT_HOLDING_COST: f64 = 1000.0;
 
@@ -340,6 +343,23 @@ impl Resolver {
                     && t.aabb_max[2] <= a.aabb_max[2] + cfg.vertical_slack_m
                     && (cfg.loose_vertical || t.center[2] < a.aabb_min[2] + cfg.vertical_slack_m);
                 vertical_cost(t, a, holds)
+            }),
+            Relation::Facing { .. } => min_over(&|a| {
+                let d = dist3(t.center, a.center);
+                let to = [a.center[0] - t.center[0], a.center[1] - t.center[1]];
+                let n = to[0].hypot(to[1]);
+                match t.front_dir_xy() {
+                    Some(front) if n > 1e-9 => {
+                        let cos = dot2(front, to) / n;
+                        let cost = 2.0 * (1.0 - cos) + 0.1 * d;
+                        if cos > FACING_MIN_COS {
+                            (cost, true)
+                        } else {
+                            (NOT_HOLDING_COST + cost, false)
+                        }
+                    }
+                    _ => (NOT_HOLDING_COST + d, false),
+                }
             }),
             Relation::LeftOf { .. }
             | Relation::RightOf { .. }
@@ -590,6 +610,7 @@ pub fn relation_words(relation: &Relation) -> &'static str {
         Relation::RightOf { .. } => "right of",
         Relation::InFrontOf { .. } => "in front of",
         Relation::Behind { .. } => "behind",
+        Relation::Facing { .. } => "facing",
     }
 }
 
@@ -652,8 +673,27 @@ fn xy_gap_m(a: &SceneObject, b: &SceneObject) -> f64 {
     gx.hypot(gy)
 }
 
-/// Cost of "t rests on s": footprints touch and t's bottom is near s's top.
+/// Thinnest plan extent below which a tall box is a vertical surface (a wall, a door).
+const SURFACE_MAX_THICKNESS_M: f64 = 0.35;
+/// Least height of a vertical surface.
+const SURFACE_MIN_HEIGHT_M: f64 = 1.0;
+/// Most gap between a thing and the vertical surface it is "on" (a picture on the wall).
+const SURFACE_CONTACT_M: f64 = 0.15;
+
+/// True for a thin, tall box: a wall, a door, a whiteboard.
+fn is_vertical_surface(s: &SceneObject) -> bool {
+    let size = s.size_m();
+    size[0].min(size[1]) < SURFACE_MAX_THICKNESS_M && size[2] > SURFACE_MIN_HEIGHT_M
+}
+
+/// Cost of "t rests on s": footprints touch and t's bottom is near s's top. On a vertical
+/// surface ("the picture on the wall") it means touching its face, within its height.
 fn on_cost(t: &SceneObject, s: &SceneObject, support_gap_m: f64) -> (f64, bool) {
+    if is_vertical_surface(s) && !is_vertical_surface(t) && t.center[2] > s.aabb_min[2] && t.center[2] < s.aabb_max[2] {
+        let gap = box_gap_m(t, s);
+        let cost = gap + 1e-3 * dist3(t.center, s.center);
+        return if gap <= SURFACE_CONTACT_M { (cost, true) } else { (NOT_HOLDING_COST + cost, false) };
+    }
     let gap_xy = xy_gap_m(t, s);
     let gap_z = t.aabb_min[2] - s.aabb_max[2];
     let holds = gap_xy <= 0.05 && gap_z.abs() <= support_gap_m && t.center[2] > s.center[2];

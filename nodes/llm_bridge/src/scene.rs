@@ -117,6 +117,19 @@ struct SceneFile {
     objects: Vec<SceneObject>,
 }
 
+/// The optional average colour of a scene file's object (ReferIt3D `avg_rgb`).
+#[derive(Deserialize)]
+struct ColorEntry {
+    id: u32,
+    #[serde(default)]
+    avg_rgb: Option<[f64; 3]>,
+}
+
+#[derive(Deserialize)]
+struct ColorFile {
+    objects: Vec<ColorEntry>,
+}
+
 /// A loaded scene: its id (ReferIt3D `scan_id`) and objects.
 #[derive(Debug, Clone)]
 pub struct Scene {
@@ -124,6 +137,8 @@ pub struct Scene {
     pub scan_id: String,
     /// All object instances.
     pub objects: Vec<SceneObject>,
+    /// Average colour (0–255 RGB) by instance id, for the objects whose file gives one.
+    pub colors: std::collections::HashMap<u32, [f64; 3]>,
 }
 
 /// Load a ReferIt3D-style scene (`{"scan_id":..,"objects":[{id,label,center,aabb_min,aabb_max,
@@ -141,5 +156,14 @@ pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
     }
     let scan_id =
         file.scan_id.unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default());
-    Ok(Scene { scan_id, objects: file.objects })
+    // Colours are optional extras: a file without them (or with odd ones) still loads.
+    let colors = serde_json::from_str::<ColorFile>(&text)
+        .map(|c| {
+            c.objects
+                .into_iter()
+                .filter_map(|e| e.avg_rgb.filter(|rgb| rgb.iter().all(|v| v.is_finite())).map(|rgb| (e.id, rgb)))
+                .collect()
+        })
+        .unwrap_or_default();
+    Ok(Scene { scan_id, objects: file.objects, colors })
 }

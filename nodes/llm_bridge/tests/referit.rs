@@ -1,7 +1,10 @@
 //! ReferIt3D grounding on the real development files in `../shared/data/referit3d`.
 
-use llm_bridge::referit::{evaluate, ground_utterance, load_cases, GroundStatus, SceneSource};
+use llm_bridge::referit::{
+    evaluate, ground_utterance, ground_with_colors, load_cases, split_accuracy, GroundStatus, SceneSource,
+};
 use llm_bridge::{load_scene, AmbiguityPolicy, Resolver, RuleParser, Viewer};
+use std::collections::HashMap;
 use std::path::PathBuf;
 
 fn data_dir() -> PathBuf {
@@ -53,12 +56,28 @@ fn nr3d_accuracy_floor() {
     let cases = load_cases(&dir.join("nr3d_dev.csv")).expect("nr3d csv");
     assert_eq!(cases.len(), 500);
     let resolver = Resolver::with_policy(AmbiguityPolicy::BestGuess);
-    let (_, summary) = evaluate(&cases, &SceneSource::Dir(dir.join("scenes")), &RuleParser::default(), &resolver);
-    println!("Nr3D {:.3} {:?}", summary.accuracy(), summary.groups);
-    // Free-form language: measured 0.524 (262 of 500; easy 160/240, hard 102/260), the same
-    // figure as the README; the floor is 0.02 below.
-    assert!(summary.accuracy() >= 0.504, "Nr3D accuracy fell to {:.3}", summary.accuracy());
-    for (group, floor) in [("easy", 0.646), ("hard", 0.372)] {
+    let (results, summary) = evaluate(&cases, &SceneSource::Dir(dir.join("scenes")), &RuleParser::default(), &resolver);
+    let (tuned, held) = split_accuracy(&results);
+    println!(
+        "Nr3D {:.3} {:?}; tuned {}/{} ({:.3}), held back {}/{} ({:.3})",
+        summary.accuracy(),
+        summary.groups,
+        tuned.0,
+        tuned.1,
+        tuned.0 as f64 / tuned.1.max(1) as f64,
+        held.0,
+        held.1,
+        held.0 as f64 / held.1.max(1) as f64
+    );
+    // Free-form language (issue 18): measured 0.618 (309 of 500; easy 178/240, hard 131/260);
+    // before the issue-18 rules 0.524. The floors are 0.02 below the measurements.
+    assert!(summary.accuracy() >= 0.598, "Nr3D accuracy fell to {:.3}", summary.accuracy());
+    // Tuned rows (index % 5 != 4) measured 253/400 = 0.632; held-back rows (index % 5 == 4, never
+    // looked at while tuning) 56/100 = 0.560 (before: 213/400 = 0.532 and 49/100 = 0.490).
+    assert_eq!((tuned.1, held.1), (400, 100), "split sizes");
+    assert!(tuned.0 as f64 / tuned.1 as f64 >= 0.612, "Nr3D tuned rows fell to {}/{}", tuned.0, tuned.1);
+    assert!(held.0 as f64 / held.1 as f64 >= 0.540, "Nr3D held-back rows fell to {}/{}", held.0, held.1);
+    for (group, floor) in [("easy", 0.721), ("hard", 0.484)] {
         let acc = summary.group_accuracy(group).unwrap_or(0.0);
         assert!(acc >= floor, "Nr3D '{group}' accuracy {acc:.3} < {floor}");
     }
@@ -89,4 +108,76 @@ fn robot_policy_asks_on_real_scene() {
     );
     assert_eq!((id, status), (None, GroundStatus::ParseError), "{detail}");
     assert!(detail.starts_with("could not understand"), "{detail}");
+}
+
+fn obj(id: u32, label: &str, center: [f64; 3], size: [f64; 3]) -> llm_bridge::SceneObject {
+    let half = size.map(|s| s / 2.0);
+    llm_bridge::SceneObject {
+        id,
+        label: label.to_string(),
+        center,
+        aabb_min: [center[0] - half[0], center[1] - half[1], center[2] - half[2]],
+        aabb_max: [center[0] + half[0], center[1] + half[1], center[2] + half[2]],
+        front_point: None,
+        yaw_rad: None,
+    }
+}
+
+fn guess(utterance: &str, objects: &[llm_bridge::SceneObject], colors: &HashMap<u32, [f64; 3]>) -> Option<u32> {
+    let viewer = Viewer::at_centroid(objects);
+    let resolver = Resolver::with_policy(AmbiguityPolicy::BestGuess);
+    ground_with_colors(utterance, objects, colors, &viewer, &RuleParser::default(), &resolver).0
+}
+
+/// Issue 18's general rules on a small room: colour and shape words, "the middle one",
+/// negations, "the others", kindred words for absent labels, "on the wall".
+#[test]
+fn nr3d_style_rules() {
+    let room = vec![
+        obj(1, "chair", [0.0, 0.0, 0.45], [0.5, 0.5, 0.9]),
+        obj(2, "chair", [1.0, 0.0, 0.45], [0.5, 0.5, 0.9]),
+        obj(3, "chair", [3.0, 0.0, 0.45], [0.5, 0.5, 0.9]),
+        obj(4, "copier", [5.0, 0.0, 0.6], [0.8, 0.6, 1.2]),
+        obj(5, "table", [0.0, 3.0, 0.4], [1.0, 1.0, 0.8]),
+        obj(6, "table", [3.0, 3.0, 0.4], [2.4, 0.8, 0.8]),
+        obj(7, "wall", [1.0, 4.0, 1.5], [8.0, 0.1, 3.0]),
+        obj(8, "picture", [1.0, 1.0, 0.95], [0.6, 0.5, 0.1]),
+        obj(9, "picture", [1.0, 3.9, 1.6], [0.6, 0.05, 0.5]),
+    ];
+    let mut colors = HashMap::new();
+    colors.insert(1, [40.0, 40.0, 45.0]);
+    colors.insert(2, [230.0, 230.0, 225.0]);
+    colors.insert(3, [120.0, 70.0, 30.0]);
+    assert_eq!(guess("the white chair", &room, &colors), Some(2));
+    assert_eq!(guess("the black chair", &room, &colors), Some(1));
+    assert_eq!(guess("the brown chair", &room, &colors), Some(3));
+    assert_eq!(guess("the middle chair", &room, &colors), Some(2));
+    assert_eq!(guess("the square table", &room, &colors), Some(5));
+    assert_eq!(guess("the long table", &room, &colors), Some(6));
+    // "the copy machine" is the copier: the chair by it, and not the one by it.
+    assert_eq!(guess("the chair next to the copy machine", &room, &colors), Some(3));
+    assert_ne!(guess("the chair that is not next to the copy machine", &room, &colors), Some(3));
+    assert_eq!(guess("the chair farthest from the others", &room, &colors), Some(3));
+    // A picture hanging on the wall is "on" it; the one lying on the chair is not.
+    assert_eq!(guess("the picture on the wall", &room, &colors), Some(9));
+    // "facing": the chair whose front points at the tv, not the nearer one turned away.
+    let mut facing_room = vec![
+        obj(1, "chair", [0.0, 0.0, 0.45], [0.5, 0.5, 0.9]),
+        obj(2, "chair", [0.0, 2.0, 0.45], [0.5, 0.5, 0.9]),
+        obj(3, "tv", [3.0, 0.5, 1.0], [0.1, 1.0, 0.6]),
+    ];
+    facing_room[0].front_point = Some([-0.25, 0.0, 0.45]);
+    facing_room[1].front_point = Some([0.25, 2.0, 0.45]);
+    assert_eq!(guess("the chair facing the tv", &facing_room, &colors), Some(2));
+    // "in the corner" with no object labelled corner: the one nearest a corner of the room.
+    let corner_room = vec![
+        obj(1, "floor", [3.0, 2.5, 0.0], [6.0, 5.0, 0.1]),
+        obj(2, "box", [1.0, 2.5, 0.2], [0.4, 0.4, 0.4]),
+        obj(3, "box", [3.0, 2.0, 0.2], [0.4, 0.4, 0.4]),
+        obj(4, "box", [5.6, 4.6, 0.2], [0.4, 0.4, 0.4]),
+    ];
+    assert_eq!(guess("the box in the corner", &corner_room, &colors), Some(4));
+    assert_eq!(guess("the box", &corner_room, &colors), Some(2));
+    // Without a fitting word the guess is the lowest id: each answer above is the rule's.
+    assert_eq!(guess("the chair", &room, &colors), Some(1));
 }
