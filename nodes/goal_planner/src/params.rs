@@ -197,10 +197,10 @@ impl Default for GoalPlannerNodeParams {
 impl GoalPlannerNodeParams {
     /// Parses the `ros__parameters` of `node_name` from a ROS 2 params YAML (missing keys keep
     /// their defaults; a missing node section gives all defaults).
-    pub fn from_ros_yaml(text: &str, node_name: &str) -> Result<Self, serde_yaml::Error> {
-        let doc: serde_yaml::Value = serde_yaml::from_str(text)?;
+    pub fn from_ros_yaml(text: &str, node_name: &str) -> Result<Self, serde_norway::Error> {
+        let doc: serde_norway::Value = serde_norway::from_str(text)?;
         match doc.get(node_name).and_then(|n| n.get("ros__parameters")) {
-            Some(v) => serde_yaml::from_value(v.clone()),
+            Some(v) => serde_norway::from_value(v.clone()),
             None => Ok(Self::default()),
         }
     }

@@ -309,7 +309,7 @@ fn yaml_and_pgm_export_are_readable() {
     assert_eq!(px([0, 0]), PGM_UNKNOWN);
     // The top-left pixel is the highest-y, lowest-x cell.
     assert_eq!(pgm.pixels[0], PGM_UNKNOWN);
-    let yaml: serde_yaml::Value = serde_yaml::from_str(&std::fs::read_to_string(&files.yaml_path).unwrap()).unwrap();
+    let yaml: serde_norway::Value = serde_norway::from_str(&std::fs::read_to_string(&files.yaml_path).unwrap()).unwrap();
     assert_eq!(yaml["image"].as_str(), Some("room.pgm"));
     assert_eq!(yaml["mode"].as_str(), Some("trinary"));
     assert_eq!(yaml["resolution"].as_f64(), Some(0.05));
@@ -378,7 +378,7 @@ fn language_primitives() {
     assert_eq!(face.path_length_m, 0.0);
     assert!(Target::new(TargetKind::GoBetween, &[chair_o]).is_err());
     assert_eq!("in_front_of".parse::<TargetKind>().unwrap(), TargetKind::InFrontOf);
-    let json = serde_yaml::to_string(&goto).unwrap();
+    let json = serde_norway::to_string(&goto).unwrap();
     assert!(json.contains("go_to"));
 }
 

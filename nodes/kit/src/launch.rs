@@ -55,7 +55,7 @@ pub struct NodeSpec {
     pub params_file: Option<PathBuf>,
     /// Parameter overrides, `key: value`, passed as `-p key:=value`.
     #[serde(default)]
-    pub parameters: std::collections::BTreeMap<String, serde_yaml::Value>,
+    pub parameters: std::collections::BTreeMap<String, serde_norway::Value>,
     /// Remappings `from: to`, passed as `-r from:=to`.
     #[serde(default)]
     pub remappings: std::collections::BTreeMap<String, String>,
@@ -233,9 +233,9 @@ impl LaunchFile {
     /// relative `params_file` and `*_path` / `*_dir` parameters. Validates names and the policy.
     pub fn parse(text: &str, path: &Path) -> Result<Self, LaunchError> {
         let err = |message: String| LaunchError::File { path: path.to_owned(), message };
-        let doc: serde_yaml::Value = serde_yaml::from_str(text).map_err(|e| err(e.to_string()))?;
+        let doc: serde_norway::Value = serde_norway::from_str(text).map_err(|e| err(e.to_string()))?;
         let section = doc.get("o3dsim_launch").cloned().ok_or_else(|| err("no `o3dsim_launch:` section".into()))?;
-        let mut lf: LaunchFile = serde_yaml::from_value(section).map_err(|e| err(format!("o3dsim_launch: {e}")))?;
+        let mut lf: LaunchFile = serde_norway::from_value(section).map_err(|e| err(format!("o3dsim_launch: {e}")))?;
         lf.restart.validate().map_err(err)?;
         let mut names = std::collections::BTreeSet::new();
         for n in &lf.nodes {
@@ -255,10 +255,10 @@ impl LaunchFile {
             }
             // `*_path` / `*_dir` parameters given here are relative to this file too.
             for (k, v) in n.parameters.iter_mut() {
-                if let serde_yaml::Value::String(s) = v {
+                if let serde_norway::Value::String(s) = v {
                     let is_path = k.ends_with("_path") || k.ends_with("_dir");
                     if is_path && !s.is_empty() && Path::new(s.as_str()).is_relative() {
-                        *v = serde_yaml::Value::String(base.join(s.as_str()).display().to_string());
+                        *v = serde_norway::Value::String(base.join(s.as_str()).display().to_string());
                     }
                 }
             }
@@ -292,7 +292,7 @@ pub fn command_for(spec: &NodeSpec, exe: &Path) -> Command {
     }
     for (k, v) in &spec.parameters {
         let v = match v {
-            serde_yaml::Value::String(s) => s.clone(),
+            serde_norway::Value::String(s) => s.clone(),
             // JSON is YAML flow style: one line that `-p name:=value` parses back.
             other => serde_json::to_string(other).unwrap_or_default(),
         };

@@ -352,7 +352,7 @@ pub struct ParamChange {
     /// Flat name (`grid.resolution_m`).
     pub name: String,
     /// The new value, as YAML.
-    pub value: serde_yaml::Value,
+    pub value: serde_norway::Value,
 }
 
 /// Parameters as remote sets left them, shared with the validator and set action.
@@ -366,7 +366,7 @@ struct LiveParams {
 type ParamCheck = dyn Fn(&Params) -> Result<(), String> + Send + Sync;
 
 fn decode_typed<P: serde::de::DeserializeOwned>(params: &Params) -> Result<P, ParamError> {
-    serde_yaml::from_value(params.nested()).map_err(|e| ParamError::Type {
+    serde_norway::from_value(params.nested()).map_err(|e| ParamError::Type {
         name: "(all)".into(),
         value: "the node's parameters".into(),
         expected: std::any::type_name::<P>(),
@@ -382,7 +382,7 @@ pub struct NodeBuilder {
     name: String,
     namespace: String,
     params: Params,
-    declared: BTreeMap<String, serde_yaml::Value>,
+    declared: BTreeMap<String, serde_norway::Value>,
     runtime: Vec<String>,
     checks: Vec<Box<ParamCheck>>,
 }
@@ -412,7 +412,7 @@ impl NodeBuilder {
         let p: P = decode_typed(&self.params)?;
         self.declared = declared_values(&p, &self.params)?;
         self.checks.push(Box::new(|params: &Params| {
-            serde_yaml::from_value::<P>(params.nested()).map(|_| ()).map_err(|e| e.to_string())
+            serde_norway::from_value::<P>(params.nested()).map(|_| ()).map_err(|e| e.to_string())
         }));
         Ok(p)
     }
@@ -423,7 +423,7 @@ impl NodeBuilder {
         T: serde::Serialize + serde::de::DeserializeOwned,
     {
         let v = self.params.get(name, default)?;
-        let yaml = serde_yaml::to_value(&v)
+        let yaml = serde_norway::to_value(&v)
             .map_err(|e| ParamError::Struct { ty: std::any::type_name::<T>(), why: e.to_string() })?;
         self.declared.insert(name.to_string(), yaml);
         Ok(v)
@@ -443,7 +443,7 @@ impl NodeBuilder {
     }
 
     /// The parameters this node will declare, flat name → value.
-    pub fn declared(&self) -> &BTreeMap<String, serde_yaml::Value> {
+    pub fn declared(&self) -> &BTreeMap<String, serde_norway::Value> {
         &self.declared
     }
 
@@ -463,7 +463,7 @@ impl NodeBuilder {
         for p in rules.unmatched(declared.keys().map(String::as_str)) {
             tracing::warn!(pattern = p, "runtime parameter pattern matches no declared parameter");
         }
-        let use_sim_time = matches!(declared.get(USE_SIM_TIME), Some(serde_yaml::Value::Bool(true)));
+        let use_sim_time = matches!(declared.get(USE_SIM_TIME), Some(serde_norway::Value::Bool(true)));
         let live = Arc::new(Mutex::new(LiveParams { params: params.clone(), changes: Vec::new() }));
         // ros2-client validates and "sets" every declared value when the node is created: until
         // it exists, everything passes and nothing is recorded as a change.

@@ -8,7 +8,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use ros2_client::parameters::ParameterValue;
-use serde_yaml::Value;
+use serde_norway::Value;
 
 /// Why arguments or parameters are invalid.
 #[derive(Debug, thiserror::Error)]
@@ -126,7 +126,7 @@ impl RosArgs {
                     let Some((k, val)) = split_assign(&v) else {
                         return Err(ParamError::BadArg { arg: v, why: "expected name:=value" });
                     };
-                    let parsed = serde_yaml::from_str::<Value>(val).unwrap_or_else(|_| Value::String(val.to_string()));
+                    let parsed = serde_norway::from_str::<Value>(val).unwrap_or_else(|_| Value::String(val.to_string()));
                     out.params.push((k.trim_start_matches('/').to_string(), parsed));
                 }
                 "-r" | "--remap" => {
@@ -230,7 +230,7 @@ fn flatten(prefix: &str, v: &Value, out: &mut BTreeMap<String, Value>) {
             for (k, v) in m {
                 let key = match k {
                     Value::String(s) => s.clone(),
-                    other => serde_yaml::to_string(other).unwrap_or_default().trim().to_string(),
+                    other => serde_norway::to_string(other).unwrap_or_default().trim().to_string(),
                 };
                 let name = if prefix.is_empty() { key } else { format!("{prefix}.{key}") };
                 flatten(&name, v, out);
@@ -278,7 +278,7 @@ impl Params {
 
     /// Merges params YAML text (`node: {ros__parameters: {...}}`).
     pub fn merge_yaml(&mut self, text: &str, namespace: &str, node_name: &str) -> Result<(), String> {
-        let doc: Value = serde_yaml::from_str(text).map_err(|e| e.to_string())?;
+        let doc: Value = serde_norway::from_str(text).map_err(|e| e.to_string())?;
         let Value::Mapping(top) = doc else {
             return if doc.is_null() { Ok(()) } else { Err("top level is not a mapping of node names".into()) };
         };
@@ -317,7 +317,7 @@ impl Params {
     /// The flat `a.b.c` parameters rebuilt into a nested YAML mapping, so a node library's serde
     /// struct (`grid: {resolution_m: ..}`) can be read from them in one go.
     pub fn nested(&self) -> Value {
-        fn insert(map: &mut serde_yaml::Mapping, parts: &[&str], value: Value) {
+        fn insert(map: &mut serde_norway::Mapping, parts: &[&str], value: Value) {
             let Some((first, rest)) = parts.split_first() else { return };
             let key = Value::String((*first).to_string());
             if rest.is_empty() {
@@ -332,7 +332,7 @@ impl Params {
                 insert(m, rest, value);
             }
         }
-        let mut root = serde_yaml::Mapping::new();
+        let mut root = serde_norway::Mapping::new();
         for (name, value) in self.iter() {
             let parts: Vec<&str> = name.split('.').collect();
             insert(&mut root, &parts, value.clone());
@@ -345,9 +345,9 @@ impl Params {
     pub fn get<T: serde::de::DeserializeOwned>(&self, name: &str, default: T) -> Result<T, ParamError> {
         match self.values.get(name) {
             None => Ok(default),
-            Some(v) => serde_yaml::from_value::<T>(v.clone()).map_err(|e| ParamError::Type {
+            Some(v) => serde_norway::from_value::<T>(v.clone()).map_err(|e| ParamError::Type {
                 name: name.to_string(),
-                value: serde_yaml::to_string(v).unwrap_or_default().trim().to_string(),
+                value: serde_norway::to_string(v).unwrap_or_default().trim().to_string(),
                 expected: std::any::type_name::<T>(),
                 why: e.to_string(),
             }),
@@ -361,7 +361,7 @@ impl Params {
 /// type may be set later); anything else (nested arrays, mappings in arrays, integers beyond
 /// i64) is declared as its YAML text in a string and is not exact.
 pub fn parameter_value(v: &Value) -> (ParameterValue, bool) {
-    let text = || ParameterValue::String(serde_yaml::to_string(v).unwrap_or_default().trim().to_string());
+    let text = || ParameterValue::String(serde_norway::to_string(v).unwrap_or_default().trim().to_string());
     match v {
         Value::Null => (ParameterValue::NotSet, true),
         Value::Bool(b) => (ParameterValue::Boolean(*b), true),
@@ -426,7 +426,7 @@ pub fn declared_values<T: serde::Serialize>(
     given: &Params,
 ) -> Result<BTreeMap<String, Value>, ParamError> {
     let ty = std::any::type_name::<T>();
-    let v = serde_yaml::to_value(effective).map_err(|e| ParamError::Struct { ty, why: e.to_string() })?;
+    let v = serde_norway::to_value(effective).map_err(|e| ParamError::Struct { ty, why: e.to_string() })?;
     if !v.is_mapping() {
         return Err(ParamError::Struct { ty, why: "does not serialise to a mapping".into() });
     }
@@ -588,7 +588,7 @@ mod tests {
     #[test]
     fn yaml_values_become_typed_ros_parameters_and_back() {
         use ParameterValue as P;
-        let v = |s: &str| serde_yaml::from_str::<Value>(s).unwrap();
+        let v = |s: &str| serde_norway::from_str::<Value>(s).unwrap();
         assert_eq!(parameter_value(&v("true")), (P::Boolean(true), true));
         assert_eq!(parameter_value(&v("3")), (P::Integer(3), true));
         assert_eq!(parameter_value(&v("0.05")), (P::Double(0.05), true));
@@ -638,7 +638,7 @@ mod tests {
     fn a_typed_struct_is_declared_flat_with_its_defaults_and_the_other_given_parameters() {
         let mut given = Params::default();
         given.merge_yaml("n:\n  ros__parameters:\n    grid: {resolution_m: 1}\n    extra: 7\n", "/", "n").unwrap();
-        let effective: Outer = serde_yaml::from_value(given.nested()).unwrap();
+        let effective: Outer = serde_norway::from_value(given.nested()).unwrap();
         let d = declared_values(&effective, &given).unwrap();
         let keys: Vec<&str> = d.keys().map(String::as_str).collect();
         assert_eq!(keys, vec!["extra", "frame_id", "grid.cells", "grid.resolution_m", "service_mapping"]);
@@ -661,7 +661,7 @@ mod tests {
         current.set("frame_id", Value::from("map"));
         current.set("grid.cells", Value::from(10));
         current.set("map_path", Value::from("a.o3dsim"));
-        let check = |p: &Params| serde_yaml::from_value::<Outer>(p.nested()).map(|_| ()).map_err(|e| e.to_string());
+        let check = |p: &Params| serde_norway::from_value::<Outer>(p.nested()).map(|_| ()).map_err(|e| e.to_string());
         // Safe and well typed: accepted, the next parameters carry it.
         let next = rules.check_set(&current, "frame_id", &ParameterValue::String("world".into()), &check).unwrap();
         assert_eq!(next.get("frame_id", String::new()).unwrap(), "world");

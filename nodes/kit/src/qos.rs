@@ -29,9 +29,9 @@ pub fn reliable_depth(depth: usize) -> QosProfile {
 /// reliability 1 reliable / 2 best effort, durability 1 transient local / 2 volatile).
 /// `None` when absent or unreadable.
 pub fn from_offered_qos_yaml(yaml: &str) -> Option<QosProfile> {
-    let v: serde_yaml::Value = serde_yaml::from_str(yaml).ok()?;
+    let v: serde_norway::Value = serde_norway::from_str(yaml).ok()?;
     let p = match &v {
-        serde_yaml::Value::Sequence(s) => s.first()?.clone(),
+        serde_norway::Value::Sequence(s) => s.first()?.clone(),
         other => other.clone(),
     };
     if !p.is_mapping() {

@@ -68,13 +68,13 @@ pub const NODE_PARAMETERS: &[&str] = &[
 impl BridgeParams {
     /// Parses the node's `ros__parameters` mapping, leaving out [`NODE_PARAMETERS`]; any other
     /// unknown key is an error (a misspelt parameter must not pass silently).
-    pub fn from_ros_parameters(mut params: serde_yaml::Value) -> Result<BridgeParams, serde_yaml::Error> {
-        if let serde_yaml::Value::Mapping(m) = &mut params {
+    pub fn from_ros_parameters(mut params: serde_norway::Value) -> Result<BridgeParams, serde_norway::Error> {
+        if let serde_norway::Value::Mapping(m) = &mut params {
             for key in NODE_PARAMETERS {
                 m.remove(*key);
             }
         }
-        serde_yaml::from_value(params)
+        serde_norway::from_value(params)
     }
 
     /// The backend these parameters describe (the LLM client is built only when used); an LLM

@@ -6,7 +6,7 @@ use llm_bridge::BridgeParams;
 fn params_yaml_is_the_defaults() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../params/llm_bridge.yaml");
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    let doc: serde_yaml::Value = serde_yaml::from_str(&text).expect("yaml");
+    let doc: serde_norway::Value = serde_norway::from_str(&text).expect("yaml");
     let params =
         doc.get("llm_bridge").and_then(|n| n.get("ros__parameters")).cloned().expect("llm_bridge: ros__parameters:");
     for key in llm_bridge::NODE_PARAMETERS {
@@ -23,7 +23,7 @@ fn params_yaml_is_the_defaults() {
     let _ = parsed.resolver();
     // A misspelt key is refused, not ignored.
     let mut bad = params;
-    if let serde_yaml::Value::Mapping(m) = &mut bad {
+    if let serde_norway::Value::Mapping(m) = &mut bad {
         m.insert("nav2_mod".into(), "topic".into());
     }
     assert!(BridgeParams::from_ros_parameters(bad).is_err(), "unknown key accepted");

@@ -192,22 +192,22 @@ impl FusionParams {
     /// their defaults, unknown keys are logged and ignored (the file may hold other nodes' keys).
     pub fn from_ros_yaml(text: &str, path_for_errors: &str) -> Result<Self, ParamsError> {
         let yaml_err = |reason: String| ParamsError::Yaml { path: path_for_errors.to_string(), reason };
-        let root: serde_yaml::Value = serde_yaml::from_str(text).map_err(|e| yaml_err(e.to_string()))?;
+        let root: serde_norway::Value = serde_norway::from_str(text).map_err(|e| yaml_err(e.to_string()))?;
         let block = root
             .get("map_builder")
             .and_then(|n| n.get("ros__parameters"))
             .cloned()
-            .unwrap_or(serde_yaml::Value::Mapping(Default::default()));
+            .unwrap_or(serde_norway::Value::Mapping(Default::default()));
         Self::from_block(block, path_for_errors)
     }
 
     /// Parses the contents of a `ros__parameters:` block (a mapping; e.g. a node's merged
     /// parameters): missing keys keep their defaults, unknown keys other than [`NODE_PARAMS`]
     /// are logged and ignored.
-    pub fn from_block(block: serde_yaml::Value, path_for_errors: &str) -> Result<Self, ParamsError> {
+    pub fn from_block(block: serde_norway::Value, path_for_errors: &str) -> Result<Self, ParamsError> {
         let yaml_err = |reason: String| ParamsError::Yaml { path: path_for_errors.to_string(), reason };
-        if let (serde_yaml::Value::Mapping(given), Ok(serde_yaml::Value::Mapping(known))) =
-            (&block, serde_yaml::to_value(Self::default()))
+        if let (serde_norway::Value::Mapping(given), Ok(serde_norway::Value::Mapping(known))) =
+            (&block, serde_norway::to_value(Self::default()))
         {
             for key in given.keys() {
                 let node_key = key.as_str().is_some_and(|k| NODE_PARAMS.contains(&k));
@@ -216,7 +216,7 @@ impl FusionParams {
                 }
             }
         }
-        let params: Self = serde_yaml::from_value(block).map_err(|e| yaml_err(e.to_string()))?;
+        let params: Self = serde_norway::from_value(block).map_err(|e| yaml_err(e.to_string()))?;
         params.validate()?;
         Ok(params)
     }
@@ -320,9 +320,9 @@ mod tests {
     #[test]
     fn shipped_params_file_lists_every_node_key_and_nothing_unknown() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../params/map_builder.yaml");
-        let root: serde_yaml::Value = serde_yaml::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        let root: serde_norway::Value = serde_norway::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
         let block = root["map_builder"]["ros__parameters"].as_mapping().unwrap().clone();
-        let serde_yaml::Value::Mapping(fusion) = serde_yaml::to_value(FusionParams::default()).unwrap() else {
+        let serde_norway::Value::Mapping(fusion) = serde_norway::to_value(FusionParams::default()).unwrap() else {
             panic!("not a mapping")
         };
         for key in block.keys() {
@@ -339,7 +339,7 @@ mod tests {
             assert!(block.contains_key(key), "fusion parameter {key:?} missing from params/map_builder.yaml");
         }
         // The node's block parses as the fusion's (node keys are not fusion parameters).
-        assert_eq!(FusionParams::from_block(serde_yaml::Value::Mapping(block), "x").unwrap(), FusionParams::default());
+        assert_eq!(FusionParams::from_block(serde_norway::Value::Mapping(block), "x").unwrap(), FusionParams::default());
     }
 
     #[test]

@@ -145,10 +145,10 @@ impl Default for MapServerParams {
 impl MapServerParams {
     /// Parses the `ros__parameters` of `node_name` from a ROS 2 params YAML (missing keys keep
     /// their defaults).
-    pub fn from_ros_yaml(text: &str, node_name: &str) -> Result<Self, serde_yaml::Error> {
-        let doc: serde_yaml::Value = serde_yaml::from_str(text)?;
+    pub fn from_ros_yaml(text: &str, node_name: &str) -> Result<Self, serde_norway::Error> {
+        let doc: serde_norway::Value = serde_norway::from_str(text)?;
         match doc.get(node_name).and_then(|n| n.get("ros__parameters")) {
-            Some(v) => serde_yaml::from_value(v.clone()),
+            Some(v) => serde_norway::from_value(v.clone()),
             None => Ok(Self::default()),
         }
     }
@@ -753,7 +753,7 @@ mod tests {
         assert_eq!(MapServerParams::from_ros_yaml(&text, NODE_NAME).unwrap(), MapServerParams::default());
         // The file's entry is the node's (an entry under another name would be ignored, and this
         // comparison with the defaults would pass without reading anything).
-        let doc: serde_yaml::Value = serde_yaml::from_str(&text).unwrap();
+        let doc: serde_norway::Value = serde_norway::from_str(&text).unwrap();
         let entry = doc.get(NODE_NAME).and_then(|n| n.get("ros__parameters")).expect("an o3dsim_map_server entry");
         assert!(entry.get("grid").is_some() && entry.get("markers").is_some(), "{entry:?}");
         assert!(doc.get("map_server").is_none(), "Nav2's node name: its entry would not apply to ours");

@@ -104,9 +104,9 @@ fn close(a: f64, b: f64) -> bool {
 /// The grid goal_planner plans on for `map`: its own parameters (`params/goal_planner.yaml`).
 fn goal_planner_grid(map: &Map) -> Grid {
     let text = std::fs::read_to_string(repo_root().join("params/goal_planner.yaml")).expect("params/goal_planner.yaml");
-    let doc: serde_yaml::Value = serde_yaml::from_str(&text).expect("goal_planner.yaml parses");
+    let doc: serde_norway::Value = serde_norway::from_str(&text).expect("goal_planner.yaml parses");
     let grid = doc["goal_planner"]["ros__parameters"]["grid"].clone();
-    let params: GridParams = serde_yaml::from_value(grid).expect("goal_planner grid parameters");
+    let params: GridParams = serde_norway::from_value(grid).expect("goal_planner grid parameters");
     Grid::from_map(map, &params).expect("a grid for the test map")
 }
 

@@ -62,11 +62,11 @@ impl From<LayoutArg> for synth::layout::LayoutStyle {
 /// `synth: ros__parameters:` wrapper.
 pub fn load_config(path: &std::path::Path) -> Result<SynthConfig> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let value: serde_yaml::Value =
-        serde_yaml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    let value: serde_norway::Value =
+        serde_norway::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
     let inner = value.get("synth").and_then(|v| v.get("ros__parameters")).cloned().unwrap_or(value);
     let cfg: SynthConfig =
-        serde_yaml::from_value(inner).with_context(|| format!("{}: not a synth configuration", path.display()))?;
+        serde_norway::from_value(inner).with_context(|| format!("{}: not a synth configuration", path.display()))?;
     cfg.validate()?;
     Ok(cfg)
 }

@@ -290,8 +290,8 @@ struct RosNode {
 
 impl PerceptionParams {
     /// Parses ROS 2 parameter-file YAML; relative paths resolve against `base_dir`.
-    pub fn from_yaml_str(text: &str, base_dir: &Path) -> std::result::Result<Self, serde_yaml::Error> {
-        let file: RosFile = serde_yaml::from_str(text)?;
+    pub fn from_yaml_str(text: &str, base_dir: &Path) -> std::result::Result<Self, serde_norway::Error> {
+        let file: RosFile = serde_norway::from_str(text)?;
         let mut params = file.perception.ros_parameters;
         params.base_dir = base_dir.to_path_buf();
         Ok(params)

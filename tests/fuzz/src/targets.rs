@@ -743,7 +743,7 @@ fn run_params(data: &[u8], _: &Scratch) -> bool {
                 }
             }
             "goal_planner" => {
-                if let Ok(p) = serde_yaml::from_value::<goal_planner::GoalPlannerNodeParams>(nested) {
+                if let Ok(p) = serde_norway::from_value::<goal_planner::GoalPlannerNodeParams>(nested) {
                     let _ = p.grid.validate();
                     let _ = p.planner.validate();
                 }
@@ -752,10 +752,10 @@ fn run_params(data: &[u8], _: &Scratch) -> bool {
                 let _ = map_builder::FusionParams::from_block(nested, "fuzz");
             }
             map_server::NODE_NAME => {
-                let _ = serde_yaml::from_value::<map_server::MapServerParams>(nested);
+                let _ = serde_norway::from_value::<map_server::MapServerParams>(nested);
             }
             "clip_query" => {
-                let _ = serde_yaml::from_value::<clip_query::ClipQueryNodeParams>(nested);
+                let _ = serde_norway::from_value::<clip_query::ClipQueryNodeParams>(nested);
             }
             _ => {}
         }

@@ -96,8 +96,8 @@ pub fn labels(set: &str) -> Vec<String> {
                     continue;
                 }
                 let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("read {}: {e}", path.display()));
-                let doc: serde_yaml::Value =
-                    serde_yaml::from_str(&text).unwrap_or_else(|e| panic!("parse {}: {e}", path.display()));
+                let doc: serde_norway::Value =
+                    serde_norway::from_str(&text).unwrap_or_else(|e| panic!("parse {}: {e}", path.display()));
                 let objects = doc.get("objects").unwrap_or(&doc);
                 for o in objects.as_sequence().map(Vec::as_slice).unwrap_or_default() {
                     if let Some(l) = o.get("label").and_then(|l| l.as_str()) {

@@ -52,8 +52,8 @@ fn folder_err(metadata: &Path, message: impl Into<String>) -> BagError {
 fn files_from_metadata(dir: &Path, metadata: &Path) -> Result<Vec<PathBuf>, BagError> {
     let text =
         std::fs::read_to_string(metadata).map_err(|source| BagError::Io { path: metadata.to_owned(), source })?;
-    let doc: serde_yaml::Value =
-        serde_yaml::from_str(&text).map_err(|e| folder_err(metadata, format!("not valid YAML: {e}")))?;
+    let doc: serde_norway::Value =
+        serde_norway::from_str(&text).map_err(|e| folder_err(metadata, format!("not valid YAML: {e}")))?;
     let info = doc
         .get("rosbag2_bagfile_information")
         .ok_or_else(|| folder_err(metadata, "no rosbag2_bagfile_information: not a rosbag2 metadata file"))?;
