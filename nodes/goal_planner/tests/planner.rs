@@ -309,7 +309,8 @@ fn yaml_and_pgm_export_are_readable() {
     assert_eq!(px([0, 0]), PGM_UNKNOWN);
     // The top-left pixel is the highest-y, lowest-x cell.
     assert_eq!(pgm.pixels[0], PGM_UNKNOWN);
-    let yaml: serde_norway::Value = serde_norway::from_str(&std::fs::read_to_string(&files.yaml_path).unwrap()).unwrap();
+    let yaml: serde_norway::Value =
+        serde_norway::from_str(&std::fs::read_to_string(&files.yaml_path).unwrap()).unwrap();
     assert_eq!(yaml["image"].as_str(), Some("room.pgm"));
     assert_eq!(yaml["mode"].as_str(), Some("trinary"));
     assert_eq!(yaml["resolution"].as_f64(), Some(0.05));

@@ -126,7 +126,8 @@ impl RosArgs {
                     let Some((k, val)) = split_assign(&v) else {
                         return Err(ParamError::BadArg { arg: v, why: "expected name:=value" });
                     };
-                    let parsed = serde_norway::from_str::<Value>(val).unwrap_or_else(|_| Value::String(val.to_string()));
+                    let parsed =
+                        serde_norway::from_str::<Value>(val).unwrap_or_else(|_| Value::String(val.to_string()));
                     out.params.push((k.trim_start_matches('/').to_string(), parsed));
                 }
                 "-r" | "--remap" => {
