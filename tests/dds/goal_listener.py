@@ -11,78 +11,25 @@ Run inside `shared/tools/netns-lo` only. Usage: goal_listener.py [--domain N] [-
 """
 import argparse
 import json
-import os
 import sys
 import time
-from dataclasses import dataclass
 
-if os.environ.get("O3DSIM_IN_NETNS") != "1":
-    sys.exit("goal_listener.py opens DDS: run it inside shared/tools/netns-lo")
-os.environ.setdefault(
-    "CYCLONEDDS_URI",
-    "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\" multicast=\"true\"/>"
-    "</Interfaces></General></Domain></CycloneDDS>",
-)
+import ros_idl
 
-from cyclonedds.core import Policy, Qos  # noqa: E402
-from cyclonedds.domain import DomainParticipant  # noqa: E402
-from cyclonedds.idl import IdlStruct  # noqa: E402
-from cyclonedds.idl.types import float64, int32, uint32  # noqa: E402
-from cyclonedds.sub import DataReader  # noqa: E402
-from cyclonedds.topic import Topic  # noqa: E402
-from cyclonedds.util import duration  # noqa: E402
-
-
-@dataclass
-class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
-    sec: int32
-    nanosec: uint32
-
-
-@dataclass
-class Header(IdlStruct, typename="std_msgs::msg::dds_::Header_"):
-    stamp: Time
-    frame_id: str
-
-
-@dataclass
-class Point(IdlStruct, typename="geometry_msgs::msg::dds_::Point_"):
-    x: float64
-    y: float64
-    z: float64
-
-
-@dataclass
-class Quaternion(IdlStruct, typename="geometry_msgs::msg::dds_::Quaternion_"):
-    x: float64
-    y: float64
-    z: float64
-    w: float64
-
-
-@dataclass
-class Pose(IdlStruct, typename="geometry_msgs::msg::dds_::Pose_"):
-    position: Point
-    orientation: Quaternion
-
-
-@dataclass
-class PoseStamped(IdlStruct, typename="geometry_msgs::msg::dds_::PoseStamped_"):
-    header: Header
-    pose: Pose
+ros_idl.loopback_only("goal_listener.py")
+from ros_idl import DataReader, DomainParticipant, PoseStamped, Topic, reliable_qos  # noqa: E402
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    ros_idl.add_domain_arg(ap)
     ap.add_argument("--topic", default="/goal_pose")
     ap.add_argument("--timeout-s", type=float, default=20.0)
     ap.add_argument("--count", type=int, default=1)
     a = ap.parse_args()
 
     dp = DomainParticipant(a.domain)
-    qos = Qos(Policy.Reliability.Reliable(max_blocking_time=duration(seconds=1)), Policy.History.KeepLast(10))
-    reader = DataReader(dp, Topic(dp, "rt" + a.topic, PoseStamped), qos=qos)
+    reader = DataReader(dp, Topic(dp, "rt" + a.topic, PoseStamped), qos=reliable_qos())
     deadline = time.time() + a.timeout_s
     matched = False
     got = 0

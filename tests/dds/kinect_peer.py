@@ -13,110 +13,15 @@ Run inside `shared/tools/netns-lo` only. Usage:
   kinect_peer.py --frames 10 --width 64 --height 48 --rate 15 [--domain N]
 """
 import argparse
-import os
 import sys
 import time
-from dataclasses import dataclass, field
 
-if os.environ.get("O3DSIM_IN_NETNS") != "1":
-    sys.exit("kinect_peer.py opens DDS: run it inside shared/tools/netns-lo")
-os.environ.setdefault(
-    "CYCLONEDDS_URI",
-    "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\" multicast=\"true\"/>"
-    "</Interfaces></General></Domain></CycloneDDS>",
-)
+import ros_idl
 
-from cyclonedds.core import Policy, Qos  # noqa: E402
-from cyclonedds.domain import DomainParticipant  # noqa: E402
-from cyclonedds.idl import IdlStruct  # noqa: E402
-from cyclonedds.idl.types import array, float64, int32, sequence, uint8, uint32  # noqa: E402
-from cyclonedds.pub import DataWriter  # noqa: E402
-from cyclonedds.topic import Topic  # noqa: E402
-from cyclonedds.util import duration  # noqa: E402
-
-
-@dataclass
-class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
-    sec: int32
-    nanosec: uint32
-
-
-@dataclass
-class Header(IdlStruct, typename="std_msgs::msg::dds_::Header_"):
-    stamp: Time
-    frame_id: str
-
-
-@dataclass
-class Image(IdlStruct, typename="sensor_msgs::msg::dds_::Image_"):
-    header: Header
-    height: uint32
-    width: uint32
-    encoding: str
-    is_bigendian: uint8
-    step: uint32
-    data: sequence[uint8]
-
-
-@dataclass
-class RegionOfInterest(IdlStruct, typename="sensor_msgs::msg::dds_::RegionOfInterest_"):
-    x_offset: uint32
-    y_offset: uint32
-    height: uint32
-    width: uint32
-    do_rectify: bool
-
-
-@dataclass
-class CameraInfo(IdlStruct, typename="sensor_msgs::msg::dds_::CameraInfo_"):
-    header: Header
-    height: uint32
-    width: uint32
-    distortion_model: str
-    d: sequence[float64]
-    k: array[float64, 9]
-    r: array[float64, 9]
-    p: array[float64, 12]
-    binning_x: uint32
-    binning_y: uint32
-    roi: RegionOfInterest
-
-
-@dataclass
-class Vector3(IdlStruct, typename="geometry_msgs::msg::dds_::Vector3_"):
-    x: float64
-    y: float64
-    z: float64
-
-
-@dataclass
-class Quaternion(IdlStruct, typename="geometry_msgs::msg::dds_::Quaternion_"):
-    x: float64
-    y: float64
-    z: float64
-    w: float64
-
-
-@dataclass
-class Transform(IdlStruct, typename="geometry_msgs::msg::dds_::Transform_"):
-    translation: Vector3
-    rotation: Quaternion
-
-
-@dataclass
-class TransformStamped(IdlStruct, typename="geometry_msgs::msg::dds_::TransformStamped_"):
-    header: Header
-    child_frame_id: str
-    transform: Transform
-
-
-@dataclass
-class TFMessage(IdlStruct, typename="tf2_msgs::msg::dds_::TFMessage_"):
-    transforms: sequence[TransformStamped]
-
-
-def stamp(ns):
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+ros_idl.loopback_only("kinect_peer.py")
+from ros_idl import (CameraInfo, DataWriter, DomainParticipant, Header, Image, Quaternion,  # noqa: E402
+                     RegionOfInterest, TFMessage, Topic, Transform, TransformStamped, Vector3, latched_qos,
+                     reliable_qos, time_from_ns as stamp)
 
 
 def tf(ns, parent, child, x, y, z):
@@ -133,17 +38,13 @@ def main():
     ap.add_argument("--width", type=int, default=64)
     ap.add_argument("--height", type=int, default=48)
     ap.add_argument("--rate", type=float, default=15.0)
-    ap.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    ros_idl.add_domain_arg(ap)
     ap.add_argument("--wait-s", type=float, default=20.0, help="wait this long for the node's readers")
     a = ap.parse_args()
 
     dp = DomainParticipant(a.domain)
-    reliable = Qos(Policy.Reliability.Reliable(max_blocking_time=duration(seconds=1)), Policy.History.KeepLast(10))
-    latched = Qos(
-        Policy.Reliability.Reliable(max_blocking_time=duration(seconds=1)),
-        Policy.Durability.TransientLocal,
-        Policy.History.KeepLast(1),
-    )
+    reliable = reliable_qos()
+    latched = latched_qos()
 
     def writer(name, ty, qos):
         return DataWriter(dp, Topic(dp, "rt" + name, ty), qos=qos)

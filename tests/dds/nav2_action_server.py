@@ -4,7 +4,7 @@
 
 The types are written here from the ROS 2 interface definitions (nav2_msgs/action/NavigateToPose,
 action_msgs, unique_identifier_msgs, geometry_msgs, builtin_interfaces), as rosidl maps them to
-DDS (`pkg::action::dds_::Name_`), not from o3dsim's Rust types. A ROS 2 action is three services
+DDS (`pkg::action::dds_::Name_`), not from o3dsim's Rust types (the common ones in ros_idl.py). A ROS 2 action is three services
 and two topics under `<action>/_action/`:
 
   rq/navigate_to_pose/_action/send_goalRequest    nav2_msgs::action::dds_::NavigateToPose_SendGoal_Request_
@@ -41,27 +41,16 @@ Run inside `shared/tools/netns-lo` only. Usage:
 import argparse
 import json
 import math
-import os
 import sys
 import time
 from dataclasses import dataclass
 
-if os.environ.get("O3DSIM_IN_NETNS") != "1":
-    sys.exit("nav2_action_server.py opens DDS: run it inside shared/tools/netns-lo")
-os.environ.setdefault(
-    "CYCLONEDDS_URI",
-    "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\" multicast=\"true\"/>"
-    "</Interfaces></General></Domain></CycloneDDS>",
-)
+import ros_idl
 
-from cyclonedds.core import Policy, Qos  # noqa: E402
-from cyclonedds.domain import DomainParticipant  # noqa: E402
-from cyclonedds.idl import IdlStruct  # noqa: E402
-from cyclonedds.idl.types import array, float32, float64, int8, int16, int32, int64, sequence, uint8, uint16, uint32, uint64  # noqa: E402,E501
-from cyclonedds.pub import DataWriter  # noqa: E402
-from cyclonedds.sub import DataReader  # noqa: E402
-from cyclonedds.topic import Topic  # noqa: E402
-from cyclonedds.util import duration  # noqa: E402
+ros_idl.loopback_only("nav2_action_server.py")
+from ros_idl import (UUID, DataReader, DataWriter, DomainParticipant, Duration, IdlStruct, PoseStamped,  # noqa: E402
+                     Quaternion, Time, Topic, float32, int8, int16, int64, latched_qos, reliable_qos, sequence,
+                     time_from_ns, uint8, uint16, uint64)
 
 # action_msgs/msg/GoalStatus constants
 STATUS_ACCEPTED = 1
@@ -71,57 +60,6 @@ STATUS_CANCELED = 5
 # action_msgs/srv/CancelGoal return codes
 ERROR_NONE = 0
 ERROR_UNKNOWN_GOAL_ID = 2
-
-
-# --- builtin_interfaces, unique_identifier_msgs, std_msgs, geometry_msgs -------------------------
-@dataclass
-class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
-    sec: int32
-    nanosec: uint32
-
-
-@dataclass
-class Duration(IdlStruct, typename="builtin_interfaces::msg::dds_::Duration_"):
-    sec: int32
-    nanosec: uint32
-
-
-@dataclass
-class UUID(IdlStruct, typename="unique_identifier_msgs::msg::dds_::UUID_"):
-    uuid: array[uint8, 16]
-
-
-@dataclass
-class Header(IdlStruct, typename="std_msgs::msg::dds_::Header_"):
-    stamp: Time
-    frame_id: str
-
-
-@dataclass
-class Point(IdlStruct, typename="geometry_msgs::msg::dds_::Point_"):
-    x: float64
-    y: float64
-    z: float64
-
-
-@dataclass
-class Quaternion(IdlStruct, typename="geometry_msgs::msg::dds_::Quaternion_"):
-    x: float64
-    y: float64
-    z: float64
-    w: float64
-
-
-@dataclass
-class Pose(IdlStruct, typename="geometry_msgs::msg::dds_::Pose_"):
-    position: Point
-    orientation: Quaternion
-
-
-@dataclass
-class PoseStamped(IdlStruct, typename="geometry_msgs::msg::dds_::PoseStamped_"):
-    header: Header
-    pose: Pose
 
 
 # --- action_msgs -----------------------------------------------------------------------------
@@ -231,8 +169,7 @@ class FeedbackMessage(IdlStruct, typename="nav2_msgs::action::dds_::NavigateToPo
 
 
 def now() -> Time:
-    t = time.time_ns()
-    return Time(sec=t // 1_000_000_000, nanosec=t % 1_000_000_000)
+    return time_from_ns(time.time_ns())
 
 
 def yaw_of(q: Quaternion) -> float:
@@ -241,7 +178,7 @@ def yaw_of(q: Quaternion) -> float:
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    ros_idl.add_domain_arg(ap)
     ap.add_argument("--action", default="/navigate_to_pose")
     ap.add_argument("--result-layout", choices=["jazzy", "humble"], default="jazzy")
     ap.add_argument("--count", type=int, default=1, help="exit 0 after this many results")
@@ -251,12 +188,9 @@ def main():
 
     base = a.action.rstrip("/") + "/_action/"
     dp = DomainParticipant(a.domain)
-    xcdr1 = Policy.DataRepresentation(use_cdrv0_representation=True)
-    # As rclcpp's action server: services reliable/volatile, status latched (transient local).
-    service = Qos(Policy.Reliability.Reliable(max_blocking_time=duration(seconds=1)),
-                  Policy.History.KeepLast(10), xcdr1)
-    latched = Qos(Policy.Reliability.Reliable(max_blocking_time=duration(seconds=1)),
-                  Policy.Durability.TransientLocal, Policy.History.KeepLast(1), xcdr1)
+    # As rclcpp's action server: services reliable/volatile, status latched (transient local); XCDR1.
+    service = reliable_qos(xcdr1=True)
+    latched = latched_qos(xcdr1=True)
 
     def server(srv, req_ty, resp_ty):
         r = DataReader(dp, Topic(dp, "rq" + base + srv + "Request", req_ty), qos=service)

@@ -44,27 +44,15 @@ Run inside `shared/tools/netns-lo` only. Usage:
 """
 import argparse
 import json
-import os
 import sys
 import time
 from dataclasses import dataclass, field
 
-if os.environ.get("O3DSIM_IN_NETNS") != "1":
-    sys.exit("param_client.py opens DDS: run it inside shared/tools/netns-lo")
-os.environ.setdefault(
-    "CYCLONEDDS_URI",
-    "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\" multicast=\"true\"/>"
-    "</Interfaces></General></Domain></CycloneDDS>",
-)
+import ros_idl
 
-from cyclonedds.core import Policy, Qos  # noqa: E402
-from cyclonedds.domain import DomainParticipant  # noqa: E402
-from cyclonedds.idl import IdlStruct  # noqa: E402
-from cyclonedds.idl.types import float64, int64, sequence, uint8, uint64  # noqa: E402
-from cyclonedds.pub import DataWriter  # noqa: E402
-from cyclonedds.sub import DataReader  # noqa: E402
-from cyclonedds.topic import Topic  # noqa: E402
-from cyclonedds.util import duration  # noqa: E402
+ros_idl.loopback_only("param_client.py")
+from ros_idl import (DataReader, DataWriter, DomainParticipant, IdlStruct, Topic, float64, int64,  # noqa: E402
+                     reliable_qos, sequence, uint8, uint64)
 
 # rcl_interfaces/msg/ParameterType.msg
 NOT_SET, BOOL, INTEGER, DOUBLE, STRING, BYTE_ARRAY, BOOL_ARRAY, INTEGER_ARRAY, DOUBLE_ARRAY, STRING_ARRAY = range(10)
@@ -241,7 +229,7 @@ def infer_value(text, forced):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    ros_idl.add_domain_arg(ap)
     ap.add_argument("--node", default="/o3dsim_map_server", help="fully qualified node name")
     ap.add_argument("--timeout-s", type=float, default=30.0, help="exit 1 without a reply by then")
     ap.add_argument("--retry-s", type=float, default=2.0, help="resend an unanswered request after this")
@@ -279,56 +267,42 @@ def main():
 
     dp = DomainParticipant(a.domain)
     # As rclcpp's service clients: reliable, volatile, keep last 10; XCDR1 (what rmw_fastrtps writes).
-    qos = Qos(Policy.Reliability.Reliable(max_blocking_time=duration(seconds=1)),
-              Policy.Durability.Volatile, Policy.History.KeepLast(10),
-              Policy.DataRepresentation(use_cdrv0_representation=True))
+    qos = reliable_qos(xcdr1=True)
     writer = DataWriter(dp, Topic(dp, "rq" + service + "Request", type(req)), qos=qos)
     reader = DataReader(dp, Topic(dp, "rr" + service + "Reply", resp_ty), qos=qos)
 
     deadline = time.time() + a.timeout_s
-    while time.time() < deadline:
-        if writer.get_matched_subscriptions() and reader.get_matched_publications():
-            break
-        time.sleep(0.02)
-    else:
+    if not ros_idl.wait_matched(writer, reader, deadline):
         print(f"param_client: no server on {service} within {a.timeout_s} s", file=sys.stderr)
         sys.exit(1)
 
-    attempts = 0
-    sent_at = 0.0
-    while time.time() < deadline:
-        if time.time() - sent_at >= a.retry_s:
-            attempts += 1
-            writer.write(req)
-            sent_at = time.time()
-        for r in reader.take(N=10):
-            if not isinstance(r, resp_ty):
-                continue
-            out = {"node": node, "service": service, "attempts": attempts}
-            if a.cmd == "list":
-                out["names"] = list(r.result.names)
-                out["prefixes"] = list(r.result.prefixes)
-            elif a.cmd == "get":
-                out["values"] = {n: value_json(v) for n, v in zip(a.names, r.values)}
-                out["count"] = len(r.values)
-            elif a.cmd == "types":
-                out["types"] = dict(zip(a.names, list(r.types)))
-            elif a.cmd == "describe":
-                out["descriptors"] = [
-                    {"name": d.name, "type": d.type, "description": d.description,
-                     "additional_constraints": d.additional_constraints, "read_only": d.read_only,
-                     "dynamic_typing": d.dynamic_typing,
-                     "floating_point_range": [[x.from_value, x.to_value, x.step] for x in d.floating_point_range],
-                     "integer_range": [[x.from_value, x.to_value, x.step] for x in d.integer_range]}
-                    for d in r.descriptors]
-            else:
-                out["sent"] = value_json(req.parameters[0].value)
-                out["results"] = [{"successful": x.successful, "reason": x.reason} for x in r.results]
-            print(json.dumps(out), flush=True)
-            return
-        time.sleep(0.005)
-    print(f"param_client: no reply on {service} within {a.timeout_s} s ({attempts} requests sent)", file=sys.stderr)
-    sys.exit(1)
+    r, attempts = ros_idl.call_until_reply(writer, reader, deadline, a.retry_s, lambda n: req,
+                                           lambda r, n: isinstance(r, resp_ty))
+    if r is None:
+        print(f"param_client: no reply on {service} within {a.timeout_s} s ({attempts} requests sent)",
+              file=sys.stderr)
+        sys.exit(1)
+    out = {"node": node, "service": service, "attempts": attempts}
+    if a.cmd == "list":
+        out["names"] = list(r.result.names)
+        out["prefixes"] = list(r.result.prefixes)
+    elif a.cmd == "get":
+        out["values"] = {n: value_json(v) for n, v in zip(a.names, r.values)}
+        out["count"] = len(r.values)
+    elif a.cmd == "types":
+        out["types"] = dict(zip(a.names, list(r.types)))
+    elif a.cmd == "describe":
+        out["descriptors"] = [
+            {"name": d.name, "type": d.type, "description": d.description,
+             "additional_constraints": d.additional_constraints, "read_only": d.read_only,
+             "dynamic_typing": d.dynamic_typing,
+             "floating_point_range": [[x.from_value, x.to_value, x.step] for x in d.floating_point_range],
+             "integer_range": [[x.from_value, x.to_value, x.step] for x in d.integer_range]}
+            for d in r.descriptors]
+    else:
+        out["sent"] = value_json(req.parameters[0].value)
+        out["results"] = [{"successful": x.successful, "reason": x.reason} for x in r.results]
+    print(json.dumps(out), flush=True)
 
 
 if __name__ == "__main__":

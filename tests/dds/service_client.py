@@ -33,28 +33,16 @@ Run inside `shared/tools/netns-lo` only. Usage:
 """
 import argparse
 import json
-import os
 import random
 import sys
 import time
 from dataclasses import dataclass
 
-if os.environ.get("O3DSIM_IN_NETNS") != "1":
-    sys.exit("service_client.py opens DDS: run it inside shared/tools/netns-lo")
-os.environ.setdefault(
-    "CYCLONEDDS_URI",
-    "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\" multicast=\"true\"/>"
-    "</Interfaces></General></Domain></CycloneDDS>",
-)
+import ros_idl
 
-from cyclonedds.core import Policy, Qos  # noqa: E402
-from cyclonedds.domain import DomainParticipant  # noqa: E402
-from cyclonedds.idl import IdlStruct  # noqa: E402
-from cyclonedds.idl.types import float32, int64, sequence, uint32, uint64  # noqa: E402
-from cyclonedds.pub import DataWriter  # noqa: E402
-from cyclonedds.sub import DataReader  # noqa: E402
-from cyclonedds.topic import Topic  # noqa: E402
-from cyclonedds.util import duration  # noqa: E402
+ros_idl.loopback_only("service_client.py")
+from ros_idl import (DataReader, DataWriter, DomainParticipant, IdlStruct, Topic, float32, int64,  # noqa: E402
+                     reliable_qos, sequence, uint32, uint64)
 
 
 # --- o3dsim_msgs/srv/LoadMap: string path --- bool success, string message --------------------
@@ -123,7 +111,7 @@ SERVICES = {
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    ros_idl.add_domain_arg(ap)
     ap.add_argument("--service", default=None, help="service name (default: the node's default)")
     ap.add_argument("--timeout-s", type=float, default=30.0, help="exit 1 without a reply by then")
     ap.add_argument("--retry-s", type=float, default=2.0, help="resend an unanswered request after this")
@@ -141,9 +129,7 @@ def main():
     name = "/" + (a.service or default_name).strip("/")
     dp = DomainParticipant(a.domain)
     # As rclcpp's service clients: reliable, volatile, keep last 10; XCDR1 (what rmw_cyclonedds writes).
-    qos = Qos(Policy.Reliability.Reliable(max_blocking_time=duration(seconds=1)),
-              Policy.Durability.Volatile, Policy.History.KeepLast(10),
-              Policy.DataRepresentation(use_cdrv0_representation=True))
+    qos = reliable_qos(xcdr1=True)
     writer = DataWriter(dp, Topic(dp, "rq" + name + "Request", req_ty), qos=qos)
     reader = DataReader(dp, Topic(dp, "rr" + name + "Reply", resp_ty), qos=qos)
 
@@ -155,36 +141,25 @@ def main():
             return QueryRequest(header_guid=guid, header_seq=seq, text=a.text, top_k=a.top_k)
         return req_ty(header_guid=guid, header_seq=seq, path=a.path)
 
-    while time.time() < deadline:
-        if writer.get_matched_subscriptions() and reader.get_matched_publications():
-            break
-        time.sleep(0.02)
-    else:
+    if not ros_idl.wait_matched(writer, reader, deadline):
         print(f"service_client: no server on {name} ({srv}) within {a.timeout_s} s", file=sys.stderr)
         sys.exit(1)
 
-    seq = 0
-    sent_at = 0.0
-    while time.time() < deadline:
-        if time.time() - sent_at >= a.retry_s:
-            seq += 1
-            writer.write(request(seq))
-            sent_at = time.time()
-        for r in reader.take(N=10):
-            if not isinstance(r, resp_ty) or r.header_guid != guid or not 1 <= r.header_seq <= seq:
-                continue  # another client's reply, or not a sample
-            out = {"service": name, "srv": srv}
-            for f in fields:
-                v = getattr(r, f)
-                out[f] = list(v) if isinstance(v, (list, tuple)) else v
-            out["header_seq"] = r.header_seq
-            out["attempts"] = seq
-            print(json.dumps(out), flush=True)
-            return
-        time.sleep(0.005)
-    print(f"service_client: no {srv} reply on {name} within {a.timeout_s} s ({seq} requests sent)",
-          file=sys.stderr)
-    sys.exit(1)
+    def ours(r, seq):  # not another client's reply, nor a non-sample
+        return isinstance(r, resp_ty) and r.header_guid == guid and 1 <= r.header_seq <= seq
+
+    r, seq = ros_idl.call_until_reply(writer, reader, deadline, a.retry_s, request, ours)
+    if r is None:
+        print(f"service_client: no {srv} reply on {name} within {a.timeout_s} s ({seq} requests sent)",
+              file=sys.stderr)
+        sys.exit(1)
+    out = {"service": name, "srv": srv}
+    for f in fields:
+        v = getattr(r, f)
+        out[f] = list(v) if isinstance(v, (list, tuple)) else v
+    out["header_seq"] = r.header_seq
+    out["attempts"] = seq
+    print(json.dumps(out), flush=True)
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 """Independent DDS peer: a subscriber of the topics the o3dsim nodes publish, on Cyclone DDS
 (PyPI `cyclonedds`).
 
-The types below are written by hand from the ROS 2 (Jazzy) .msg definitions (sensor_msgs,
+The types below (and the common ones, in ros_idl.py) are written by hand from the ROS 2 (Jazzy) .msg definitions (sensor_msgs,
 visualization_msgs, vision_msgs 4.x, nav_msgs, geometry_msgs, tf2_msgs, rosgraph_msgs, std_msgs)
 and from this repository's msgs/ros/o3dsim_msgs/msg/*.msg, in the rmw naming
 `pkg::msg::dds_::Name_` and DDS topic `rt/<topic>`; nothing is taken from the Rust types.
@@ -28,48 +28,20 @@ import dataclasses
 import hashlib
 import json
 import math
-import os
 import struct
 import sys
 import time
 from dataclasses import dataclass
 
-if os.environ.get("O3DSIM_IN_NETNS") != "1":
-    sys.exit("topic_subscriber.py opens DDS: run it inside shared/tools/netns-lo")
-os.environ.setdefault(
-    "CYCLONEDDS_URI",
-    "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\" multicast=\"true\"/>"
-    "</Interfaces></General></Domain></CycloneDDS>",
-)
+import ros_idl
 
-from cyclonedds.core import Policy, Qos  # noqa: E402
-from cyclonedds.domain import DomainParticipant  # noqa: E402
-from cyclonedds.idl import IdlStruct  # noqa: E402
-from cyclonedds.idl.types import array, float32, float64, int8, int32, int64, sequence, uint8, uint32, uint64  # noqa: E402,E501
-from cyclonedds.sub import DataReader  # noqa: E402
-from cyclonedds.topic import Topic  # noqa: E402
-from cyclonedds.util import duration  # noqa: E402
+ros_idl.loopback_only("topic_subscriber.py")
+from ros_idl import (CameraInfo, Clock, DataReader, DomainParticipant, Duration, Header, IdlStruct, Image,  # noqa: E402
+                     Point, Pose, PoseStamped, TFMessage, Time, Topic, Vector3, array, float32, float64, int8,
+                     int32, int64, latched_qos, reliable_qos, sensor_qos, sequence, uint8, uint32, uint64)
 
 
-# builtin_interfaces, std_msgs, rosgraph_msgs
-@dataclass
-class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
-    sec: int32
-    nanosec: uint32
-
-
-@dataclass
-class Duration(IdlStruct, typename="builtin_interfaces::msg::dds_::Duration_"):
-    sec: int32
-    nanosec: uint32
-
-
-@dataclass
-class Header(IdlStruct, typename="std_msgs::msg::dds_::Header_"):
-    stamp: Time
-    frame_id: str
-
-
+# std_msgs (builtin_interfaces, rosgraph_msgs, tf2_msgs and the common geometry_msgs and sensor_msgs: ros_idl.py)
 @dataclass
 class String(IdlStruct, typename="std_msgs::msg::dds_::String_"):
     data: str
@@ -83,68 +55,11 @@ class ColorRGBA(IdlStruct, typename="std_msgs::msg::dds_::ColorRGBA_"):
     a: float32
 
 
-@dataclass
-class Clock(IdlStruct, typename="rosgraph_msgs::msg::dds_::Clock_"):
-    clock: Time
-
-
-# geometry_msgs, tf2_msgs
-@dataclass
-class Point(IdlStruct, typename="geometry_msgs::msg::dds_::Point_"):
-    x: float64
-    y: float64
-    z: float64
-
-
-@dataclass
-class Vector3(IdlStruct, typename="geometry_msgs::msg::dds_::Vector3_"):
-    x: float64
-    y: float64
-    z: float64
-
-
-@dataclass
-class Quaternion(IdlStruct, typename="geometry_msgs::msg::dds_::Quaternion_"):
-    x: float64
-    y: float64
-    z: float64
-    w: float64
-
-
-@dataclass
-class Pose(IdlStruct, typename="geometry_msgs::msg::dds_::Pose_"):
-    position: Point
-    orientation: Quaternion
-
-
-@dataclass
-class PoseStamped(IdlStruct, typename="geometry_msgs::msg::dds_::PoseStamped_"):
-    header: Header
-    pose: Pose
-
-
+# geometry_msgs
 @dataclass
 class PoseWithCovariance(IdlStruct, typename="geometry_msgs::msg::dds_::PoseWithCovariance_"):
     pose: Pose
     covariance: array[float64, 36]
-
-
-@dataclass
-class Transform(IdlStruct, typename="geometry_msgs::msg::dds_::Transform_"):
-    translation: Vector3
-    rotation: Quaternion
-
-
-@dataclass
-class TransformStamped(IdlStruct, typename="geometry_msgs::msg::dds_::TransformStamped_"):
-    header: Header
-    child_frame_id: str
-    transform: Transform
-
-
-@dataclass
-class TFMessage(IdlStruct, typename="tf2_msgs::msg::dds_::TFMessage_"):
-    transforms: sequence[TransformStamped]
 
 
 # sensor_msgs
@@ -170,45 +85,10 @@ class PointCloud2(IdlStruct, typename="sensor_msgs::msg::dds_::PointCloud2_"):
 
 
 @dataclass
-class Image(IdlStruct, typename="sensor_msgs::msg::dds_::Image_"):
-    header: Header
-    height: uint32
-    width: uint32
-    encoding: str
-    is_bigendian: uint8
-    step: uint32
-    data: sequence[uint8]
-
-
-@dataclass
 class CompressedImage(IdlStruct, typename="sensor_msgs::msg::dds_::CompressedImage_"):
     header: Header
     format: str
     data: sequence[uint8]
-
-
-@dataclass
-class RegionOfInterest(IdlStruct, typename="sensor_msgs::msg::dds_::RegionOfInterest_"):
-    x_offset: uint32
-    y_offset: uint32
-    height: uint32
-    width: uint32
-    do_rectify: bool
-
-
-@dataclass
-class CameraInfo(IdlStruct, typename="sensor_msgs::msg::dds_::CameraInfo_"):
-    header: Header
-    height: uint32
-    width: uint32
-    distortion_model: str
-    d: sequence[float64]
-    k: array[float64, 9]
-    r: array[float64, 9]
-    p: array[float64, 12]
-    binning_x: uint32
-    binning_y: uint32
-    roi: RegionOfInterest
 
 
 # visualization_msgs (Jazzy: texture, uv_coordinates, mesh_file)
@@ -463,13 +343,12 @@ def flat_lines(prefix, v):
 
 
 def qos_for(kind):
-    rel = Policy.Reliability.Reliable(max_blocking_time=duration(seconds=1))
     if kind == "latched":
-        return Qos(rel, Policy.Durability.TransientLocal, Policy.History.KeepLast(1))
+        return latched_qos()
     if kind == "reliable":
-        return Qos(rel, Policy.Durability.Volatile, Policy.History.KeepLast(10))
+        return reliable_qos()
     if kind == "sensor":
-        return Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile, Policy.History.KeepLast(5))
+        return sensor_qos()
     sys.exit(f"unknown QoS {kind!r} (latched, reliable, sensor)")
 
 
@@ -488,7 +367,7 @@ def parse_sub(spec):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    ros_idl.add_domain_arg(ap)
     ap.add_argument("--timeout-s", type=float, default=30.0)
     ap.add_argument("--count", type=int, default=1, help="messages to wait for on each topic")
     ap.add_argument("--sub", action="append", required=True,
