@@ -15,7 +15,7 @@ use o3dsim_msgs::RosMessage;
 
 mod folder;
 mod scan;
-pub use folder::{bag_files, MergeByTime, METADATA_FILE};
+pub use folder::{bag_files, write_metadata, MergeByTime, METADATA_FILE};
 pub use scan::{Damage, ReadLimits};
 
 /// Why a bag could not be read or written.

@@ -30,7 +30,9 @@ pub enum BagCmd {
 pub struct ImportArgs {
     /// Dataset folder or `.mkv` recording.
     pub source: PathBuf,
-    /// Output bag (written atomically).
+    /// Output bag (written atomically): a `.mcap` file, or any other name for a rosbag2 folder
+    /// (`NAME/NAME_0.mcap` and `NAME/metadata.yaml`, as `ros2 bag record -o NAME` writes; the
+    /// folder must not exist yet).
     #[arg(short, long)]
     pub output: PathBuf,
     /// Override intrinsics: fx,fy,cx,cy in pixels.
@@ -105,6 +107,31 @@ pub fn run(cmd: BagCmd) -> anyhow::Result<()> {
 }
 
 fn run_import(a: ImportArgs) -> anyhow::Result<()> {
+    let folder = !a.output.extension().is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
+    if !folder {
+        return import_to(a, None);
+    }
+    // A rosbag2 folder: the bag inside, then metadata.yaml from the bag's own summary; a
+    // failed import removes the folder it made (it did not exist before).
+    let dir = a.output.clone();
+    let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).filter(|n| !n.is_empty() && n != "..");
+    let Some(name) = name else { anyhow::bail!("{}: not a name for a bag folder", dir.display()) };
+    if dir.exists() {
+        anyhow::bail!("{}: already exists (a new bag folder is written, as ros2 bag record does)", dir.display());
+    }
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let file_name = format!("{name}_0.mcap");
+    let written = import_to(ImportArgs { output: dir.join(&file_name), ..a }, Some(&dir))
+        .and_then(|()| Ok(o3dsim_kit::bag::write_metadata(&dir, &file_name)?));
+    if written.is_err() {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    written
+}
+
+/// Imports into the `.mcap` file `a.output` (`folder`: the bag folder it belongs to, for the
+/// summary line).
+fn import_to(a: ImportArgs, folder: Option<&std::path::Path>) -> anyhow::Result<()> {
     // Refuse an output that is the recording itself, a device, a symlink or a folder up front.
     let mut inputs = vec![a.source.as_path()];
     inputs.extend(a.trajectory.as_deref());
@@ -148,7 +175,7 @@ fn run_import(a: ImportArgs) -> anyhow::Result<()> {
     let secs = t0.elapsed().as_secs_f64();
     println!(
         "{}: {} frames from {} ({}), {} messages, {:.1} MiB, {:.1} s ({:.1} frames/s)",
-        a.output.display(),
+        folder.unwrap_or(&a.output).display(),
         summary.frames,
         a.source.display(),
         summary.source,

@@ -113,3 +113,33 @@ fn folder_errors_name_the_missing_file_and_the_storage() {
     let err = o3dsim_err(&["bag", "info", utf8(&empty)]);
     assert!(err.contains("metadata.yaml"), "{err}");
 }
+
+#[test]
+fn bag_import_writes_a_rosbag2_folder_that_rosbags_reads_by_its_metadata() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let data = common::repo_root().join("../shared/data/livingroom1");
+    let folder = dir.path().join("living");
+    o3dsim_ok(&["bag", "import", utf8(&data), "-o", utf8(&folder), "--max-frames", "4"]);
+    assert!(folder.join("living_0.mcap").is_file() && folder.join("metadata.yaml").is_file());
+    let ours: Value =
+        serde_json::from_str(&o3dsim_ok(&["bag", "info", utf8(&folder), "--json"])).expect("bag info JSON");
+    let theirs: Value =
+        serde_json::from_str(&python("check_bag_folder.py", &[utf8(&folder)])).expect("check_bag_folder JSON");
+    assert_eq!(theirs["message_count"], ours["message_count"], "{theirs}");
+    assert_eq!(theirs["decoded"], ours["message_count"], "rosbags decodes every message: {theirs}");
+    for (name, ty, count) in topic_counts(&ours) {
+        assert_eq!(theirs["topics"][&name]["type"], ty.as_str(), "{name}: {theirs}");
+        assert_eq!(theirs["topics"][&name]["count"], count, "{name}: {theirs}");
+        assert_eq!(theirs["topics"][&name]["durability"].as_array().map(Vec::len), Some(1), "{name}: recorded QoS");
+    }
+    assert_eq!(theirs["topics"]["/rgb/camera_info"]["count"], 4);
+    // A second import into the same folder is refused and the first bag is kept.
+    let e = o3dsim_err(&["bag", "import", utf8(&data), "-o", utf8(&folder), "--max-frames", "2"]);
+    assert!(e.contains("already exists"), "{e}");
+    assert!(folder.join("living_0.mcap").is_file());
+    // A failed import leaves no half-made folder.
+    let bad = dir.path().join("bad");
+    let e = o3dsim_err(&["bag", "import", utf8(&dir.path().join("nothing_here")), "-o", utf8(&bad)]);
+    assert!(e.contains("no such file"), "{e}");
+    assert!(!bad.exists(), "the folder of a failed import is removed");
+}

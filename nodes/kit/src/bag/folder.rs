@@ -162,3 +162,74 @@ mod tests {
         assert!(e.contains("a_0.mcap"), "{e}");
     }
 }
+
+/// Writes `metadata.yaml` (rosbag2 bag information, format version 5, storage `mcap`) into
+/// `folder` for its one storage file `file_name`, from that file's own MCAP summary: the topics
+/// with their types, message counts and recorded QoS (`offered_qos_profiles`), the time span
+/// and the message count; so `ros2 bag info/play` and rosbags read the folder as a bag.
+/// Written atomically (a temporary file renamed over it).
+pub fn write_metadata(folder: &Path, file_name: &str) -> Result<(), BagError> {
+    let file = folder.join(file_name);
+    let io = |path: &Path| {
+        let path = path.to_owned();
+        move |source| BagError::Io { path, source }
+    };
+    let opened = std::fs::File::open(&file).map_err(io(&file))?;
+    // SAFETY: as in `BagFile::open`: the file was just written by this process and is not
+    // modified while mapped; the summary is read from the end without touching the rest.
+    let bytes = unsafe { memmap2::Mmap::map(&opened) }.map_err(io(&file))?;
+    let bad = |message: String| BagError::Folder { path: file.clone(), message };
+    let summary = mcap::Summary::read(&bytes)
+        .map_err(|e| bad(format!("no readable MCAP summary: {e}")))?
+        .ok_or_else(|| bad("the MCAP file has no summary section".into()))?;
+    let stats = summary.stats.as_ref().ok_or_else(|| bad("the MCAP summary has no statistics".into()))?;
+    let (start_ns, end_ns) = (stats.message_start_time, stats.message_end_time.max(stats.message_start_time));
+    let mut channels: Vec<_> = summary.channels.values().collect();
+    channels.sort_by(|a, b| a.topic.cmp(&b.topic));
+    let topics: Vec<serde_json::Value> = channels
+        .iter()
+        .map(|c| {
+            serde_json::json!({
+                "topic_metadata": {
+                    "name": c.topic,
+                    "type": c.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+                    "serialization_format": c.message_encoding,
+                    "offered_qos_profiles": c.metadata.get("offered_qos_profiles").cloned().unwrap_or_default(),
+                },
+                "message_count": stats.channel_message_counts.get(&c.id).copied().unwrap_or(0),
+            })
+        })
+        .collect();
+    let span = |start: u64, end: u64, count: u64| {
+        (
+            serde_json::json!({ "nanoseconds_since_epoch": start }),
+            serde_json::json!({ "nanoseconds": end - start }),
+            count,
+        )
+    };
+    let (starting_time, duration, message_count) = span(start_ns, end_ns, stats.message_count);
+    let info = serde_json::json!({
+        "rosbag2_bagfile_information": {
+            "version": 5,
+            "storage_identifier": "mcap",
+            "duration": duration,
+            "starting_time": starting_time,
+            "message_count": message_count,
+            "topics_with_message_count": topics,
+            "compression_format": "",
+            "compression_mode": "",
+            "relative_file_paths": [file_name],
+            "files": [{
+                "path": file_name,
+                "starting_time": starting_time,
+                "duration": duration,
+                "message_count": message_count,
+            }],
+        }
+    });
+    let text = serde_norway::to_string(&info).map_err(|e| bad(format!("metadata not encoded: {e}")))?;
+    let target = folder.join(METADATA_FILE);
+    let tmp = folder.join(format!(".{METADATA_FILE}.tmp"));
+    std::fs::write(&tmp, text).map_err(io(&tmp))?;
+    std::fs::rename(&tmp, &target).map_err(io(&target))
+}
