@@ -28,9 +28,12 @@ map_builder:
     detection_min_points: 16     # drop a detection with fewer points after DBSCAN
     delta_nn_m: 0.025            # nnratio neighbour radius, m (paper: the voxel size)
     match_threshold: 1.2         # join best instance when semantic + volumetric similarity > this (0..2)
+    assoc_other_box_share_min: 0.5  # don't join an instance whose visible points project this share into another box of the frame and less into this one (0 = off; 0..1)
+    assoc_trim_vetoed_points: false  # with that guard: drop a detection's points near an instance it vetoed (another box's object leaking in)
     refine_every_frames: 25      # merge + filter instances every N frames (0 = only at the end)
     merge_overlap_min: 0.7       # refinement merge: nnratio either way at least this (0..1)
     merge_semantic_min: 0.9      # refinement merge: (1 + cos) / 2 at least this (0.9 = cosine 0.8)
+    merge_apart_codetected_frames: 0  # refinement: never merge two instances detected (as separate detections) in this many common frames (0 = off), frames
     obj_min_points: 50           # drop instances with fewer points
     obj_min_detections: 2        # drop instances fused from fewer detections
     obj_min_detection_rate: 0.1  # final filter: drop instances detected in fewer than this share of the frames that had them in view (0 = off)

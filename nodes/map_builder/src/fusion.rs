@@ -218,6 +218,38 @@ impl FusedInstance {
         4 * seen >= tried
     }
 
+    /// Pixels `(u, v)` of (up to `samples` evenly spread of) its points that project into
+    /// `frame` onto a measured depth within `tolerance_m` of their own (visible, unoccluded).
+    pub fn visible_pixels(
+        &self,
+        frame: &PosedFrame,
+        camera_from_world: &nalgebra::Isometry3<f64>,
+        tolerance_m: f32,
+        samples: usize,
+    ) -> Vec<[f32; 2]> {
+        let pts = self.points_m();
+        let intr = &frame.intrinsics;
+        let (w, h) = (intr.width as usize, intr.height as usize);
+        let step = pts.len().div_ceil(samples.max(1)).max(1);
+        let mut out = Vec::with_capacity(samples);
+        for p in pts.iter().step_by(step) {
+            let c = camera_from_world * nalgebra::Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            if c.z <= 1e-3 {
+                continue;
+            }
+            let (u, v) = (intr.fx * c.x / c.z + intr.cx, intr.fy * c.y / c.z + intr.cy);
+            let (ur, vr) = (u.round(), v.round());
+            if !(ur >= 0.0 && vr >= 0.0 && ur < w as f64 && vr < h as f64) {
+                continue;
+            }
+            let Some(&z) = frame.depth_m.get(vr as usize * w + ur as usize) else { continue };
+            if z.is_finite() && z > 0.0 && (z as f64 - c.z).abs() <= tolerance_m as f64 {
+                out.push([u as f32, v as f32]);
+            }
+        }
+        out
+    }
+
     /// The instance's points (voxel means).
     pub fn points_m(&self) -> &[[f32; 3]] {
         &self.grid.cloud().points_m
@@ -542,12 +574,13 @@ impl Fusion {
         ((p.mask_sample_spacing_frac * p.voxel_size_m / pixel_m).floor() as usize).clamp(1, 8)
     }
 
-    /// Best instance for `obs`: (index, aggregate similarity) above the match threshold.
-    fn best_match(&mut self, obs: &Observation) -> Option<(usize, f32)> {
+    /// Best instance for `obs`: (index, aggregate similarity) above the match threshold, among
+    /// those `vetoed` does not rule out.
+    fn best_match(&mut self, obs: &Observation, vetoed: impl Fn(usize) -> bool) -> Option<(usize, f32)> {
         let Self { params: p, instances, stats, .. } = self;
         let mut best: Option<(usize, f32)> = None;
         for (i, inst) in instances.iter_mut().enumerate() {
-            if !aabbs_overlap(&inst.aabb, &obs.aabb, 0.5 * p.delta_nn_m) {
+            if !aabbs_overlap(&inst.aabb, &obs.aabb, 0.5 * p.delta_nn_m) || vetoed(i) {
                 continue;
             }
             stats.nn_pairs += 1;
@@ -593,7 +626,7 @@ impl Fusion {
         drop(samples);
 
         let t = Instant::now();
-        let mut observations = Vec::with_capacity(detections.len());
+        let mut observations: Vec<Observation> = Vec::with_capacity(detections.len());
         let parts = part_detections(detections, self.params.part_box_containment_min);
         for (k, det) in detections.iter().enumerate() {
             if parts[k] {
@@ -618,8 +651,42 @@ impl Fusion {
         let t = Instant::now();
         let n_before = self.instances.len();
         let mut matches = Vec::with_capacity(observations.len());
-        for obs in &observations {
-            matches.push(self.best_match(obs).map(|(i, _)| i).filter(|&i| i < n_before));
+        let projections = self.box_guard_projections(frame, detections, &observations);
+        let boxes: Vec<[f32; 4]> = observations
+            .iter()
+            .map(|o| detections.get(o.source.detection_index as usize).map(|d| d.bbox_px).unwrap_or([0.0; 4]))
+            .collect();
+        let share = self.params.assoc_other_box_share_min;
+        let vetoes: Vec<Vec<usize>> = (0..observations.len())
+            .map(|k| {
+                (0..projections.len())
+                    .filter(|&i| {
+                        projections[i].as_deref().is_some_and(|px| projects_into_other_box(px, &boxes, k, share))
+                    })
+                    .collect()
+            })
+            .collect();
+        if self.params.assoc_trim_vetoed_points {
+            let (delta, min_points) = (self.params.delta_nn_m, self.params.detection_min_points);
+            let mut kept = Vec::with_capacity(observations.len());
+            for (obs, vetoed) in observations.into_iter().zip(vetoes.iter()) {
+                let obs = self.trim_observation(obs, vetoed, delta);
+                if obs.cloud.len() >= min_points {
+                    kept.push((obs, vetoed.clone()));
+                } else {
+                    self.stats.skipped_points += 1;
+                    report.observations -= 1;
+                }
+            }
+            observations = Vec::with_capacity(kept.len());
+            let mut vetoes_kept = Vec::with_capacity(kept.len());
+            for (o, v) in kept {
+                observations.push(o);
+                vetoes_kept.push(v);
+            }
+            self.associate_with_vetoes(&observations, &vetoes_kept, n_before, &mut matches);
+        } else {
+            self.associate_with_vetoes(&observations, &vetoes, n_before, &mut matches);
         }
         for (obs, m) in observations.into_iter().zip(matches) {
             match m {
@@ -654,6 +721,64 @@ impl Fusion {
         report.fusion_ms = ms_since(t_frame);
         tracing::debug!(?report, "frame fused");
         Ok(report)
+    }
+
+    /// Best existing instance (index below `n_before`) of every observation, skipping its vetoes.
+    fn associate_with_vetoes(
+        &mut self,
+        observations: &[Observation],
+        vetoes: &[Vec<usize>],
+        n_before: usize,
+        matches: &mut Vec<Option<usize>>,
+    ) {
+        for (k, obs) in observations.iter().enumerate() {
+            let vetoed = |i: usize| vetoes.get(k).is_some_and(|v| v.contains(&i));
+            matches.push(self.best_match(obs, vetoed).map(|(i, _)| i).filter(|&i| i < n_before));
+        }
+    }
+
+    /// Drops the points of `obs` within `delta_m` of an instance in `vetoed` (another detection's
+    /// object leaking into this detection's box), and refits its box.
+    fn trim_observation(&self, mut obs: Observation, vetoed: &[usize], delta_m: f32) -> Observation {
+        let others: Vec<&FusedInstance> = vetoed
+            .iter()
+            .filter_map(|&i| self.instances.get(i))
+            .filter(|inst| aabbs_overlap(&inst.aabb, &obs.aabb, 0.5 * delta_m))
+            .collect();
+        if others.is_empty() {
+            return obs;
+        }
+        let keep: Vec<usize> = (0..obs.cloud.len())
+            .filter(|&n| !others.iter().any(|inst| inst.grid.has_neighbour(&obs.cloud.points_m[n], delta_m)))
+            .collect();
+        if keep.len() < obs.cloud.len() {
+            obs.cloud = obs.cloud.select(&keep);
+            obs.aabb = aabb_of(&obs.cloud.points_m);
+        }
+        obs
+    }
+
+    /// For the reprojection guard: per instance whose box meets an observation's, its visible
+    /// pixels in `frame` (`None` elsewhere, and for all when the guard is off).
+    fn box_guard_projections(
+        &self,
+        frame: &PosedFrame,
+        detections: &[Detection],
+        observations: &[Observation],
+    ) -> Vec<Option<Vec<[f32; 2]>>> {
+        let p = &self.params;
+        if p.assoc_other_box_share_min <= 0.0 || observations.len() < 2 || detections.is_empty() {
+            return Vec::new();
+        }
+        let camera_from_world = frame.world_from_camera.inverse();
+        self.instances
+            .iter()
+            .map(|inst| {
+                observations.iter().any(|o| aabbs_overlap(&inst.aabb, &o.aabb, 0.5 * p.delta_nn_m)).then(|| {
+                    inst.visible_pixels(frame, &camera_from_world, p.visibility_depth_tolerance_m, GUARD_SAMPLES)
+                })
+            })
+            .collect()
     }
 
     fn create_instance(&mut self, obs: Observation, frame_index: usize) {
@@ -749,6 +874,12 @@ impl Fusion {
                     a.semantic_similarity(&b.embeddings, b.label())
                 };
                 if semantic < p.merge_semantic_min {
+                    continue;
+                }
+                if p.merge_apart_codetected_frames > 0
+                    && self.instances[i].detected_frames.intersection_len(&self.instances[j].detected_frames)
+                        >= p.merge_apart_codetected_frames
+                {
                     continue;
                 }
                 let (a, b) = self.instances.split_at_mut(j);
@@ -892,6 +1023,28 @@ pub fn part_detections(detections: &[Detection], containment_min: f32) -> Vec<bo
     flags
 }
 
+/// Points sampled per instance for the reprojection guard.
+const GUARD_SAMPLES: usize = 64;
+
+/// Fewest visible points for the reprojection guard to decide anything.
+const GUARD_MIN_VISIBLE: usize = 8;
+
+/// The reprojection guard: true when at least `share_min` of `pixels` (an instance's visible
+/// points in a frame) lie inside one of `boxes` other than `boxes[k]`, and less than that share
+/// inside `boxes[k]`: the instance is another detection's object, not box `k`'s (0 = never).
+pub fn projects_into_other_box(pixels: &[[f32; 2]], boxes: &[[f32; 4]], k: usize, share_min: f32) -> bool {
+    if share_min <= 0.0 || pixels.len() < GUARD_MIN_VISIBLE || k >= boxes.len() {
+        return false;
+    }
+    let inside =
+        |b: &[f32; 4]| pixels.iter().filter(|p| p[0] >= b[0] && p[0] <= b[2] && p[1] >= b[1] && p[1] <= b[3]).count();
+    let need = share_min * pixels.len() as f32;
+    if inside(&boxes[k]) as f32 >= need {
+        return false;
+    }
+    boxes.iter().enumerate().any(|(j, b)| j != k && inside(b) as f32 >= need)
+}
+
 /// A set of frame indices (a bitset).
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct FrameSet {
@@ -938,6 +1091,11 @@ impl FrameSet {
     /// Number of frames.
     pub fn len(&self) -> usize {
         self.len
+    }
+
+    /// Number of frames in both `self` and `other`.
+    pub fn intersection_len(&self, other: &FrameSet) -> usize {
+        self.words.iter().zip(&other.words).map(|(a, b)| (a & b).count_ones() as usize).sum()
     }
 
     /// True when empty.
@@ -1203,6 +1361,18 @@ mod tests {
     }
 
     #[test]
+    fn reprojection_guard_vetoes_an_instance_seen_in_another_box() {
+        // Ten visible points of an instance, all in the left box.
+        let px: Vec<[f32; 2]> = (0..10).map(|i| [10.0 + i as f32, 20.0]).collect();
+        let boxes = [[0.0, 0.0, 40.0, 40.0], [50.0, 0.0, 90.0, 40.0], [5.0, 10.0, 80.0, 30.0]];
+        assert!(!projects_into_other_box(&px, &boxes, 0, 0.5), "its own box");
+        assert!(projects_into_other_box(&px, &boxes, 1, 0.5), "another object's box");
+        assert!(!projects_into_other_box(&px, &boxes, 2, 0.5), "a box holding it too (overlapping boxes)");
+        assert!(!projects_into_other_box(&px, &boxes, 1, 0.0), "0 switches it off");
+        assert!(!projects_into_other_box(&px[..3], &boxes, 1, 0.5), "too few visible points: no decision");
+    }
+
+    #[test]
     fn frame_set_counts_distinct_frames() {
         let mut a = FrameSet::single(3);
         a.insert(3);
@@ -1213,6 +1383,8 @@ mod tests {
         b.union_with(&a);
         assert_eq!(b.len(), 3);
         assert!(b.contains(3) && b.contains(4));
+        assert_eq!(a.intersection_len(&b), 2);
+        assert_eq!(FrameSet::single(5).intersection_len(&a), 0);
     }
 
     #[test]

@@ -67,12 +67,25 @@ pub struct FusionParams {
     pub delta_nn_m: f32,
     /// A detection joins its best instance when semantic + volumetric similarity exceeds this (0..2).
     pub match_threshold: f32,
+    /// Reprojection guard of association: an instance whose visible points (projected into the
+    /// detection's frame) lie at least this share inside another detection box of that frame,
+    /// and less than this share inside the detection's own box, is another object and is not
+    /// joined; this keeps touching same-label objects detected side by side apart (0 = off; 0..1).
+    pub assoc_other_box_share_min: f32,
+    /// With that guard: points of a detection lying within `delta_nn_m` of an instance it vetoed
+    /// (another box's object, leaking into this box through a box mask) are dropped before
+    /// association and fusion.
+    pub assoc_trim_vetoed_points: bool,
     /// Merge and filter instances every this many frames (0 = only at the end).
     pub refine_every_frames: usize,
     /// Refinement merges two instances whose nnratio (either way) reaches this (0..1).
     pub merge_overlap_min: f32,
     /// ... and whose semantic similarity (1 + cos) / 2 reaches this (0.9 = cosine 0.8).
     pub merge_semantic_min: f32,
+    /// Refinement never merges two instances detected in at least this many common frames: one
+    /// detection fuses into one instance, so in such a frame they were two separate detections
+    /// (two objects, e.g. touching desks) (0 = off), frames.
+    pub merge_apart_codetected_frames: usize,
     /// Instances with fewer points are dropped at refinement.
     pub obj_min_points: usize,
     /// Instances fused from fewer detections are dropped at refinement.
@@ -134,9 +147,12 @@ impl Default for FusionParams {
             detection_min_points: 16,
             delta_nn_m: 0.025,
             match_threshold: 1.2,
+            assoc_other_box_share_min: 0.5,
+            assoc_trim_vetoed_points: false,
             refine_every_frames: 25,
             merge_overlap_min: 0.7,
             merge_semantic_min: 0.9,
+            merge_apart_codetected_frames: 0,
             obj_min_points: 50,
             obj_min_detections: 2,
             obj_min_detection_rate: 0.1,
@@ -250,6 +266,9 @@ impl FusionParams {
         if !(0.0..=2.0).contains(&self.match_threshold) {
             return bad("match_threshold", "must be in 0..2 (semantic + volumetric)");
         }
+        if !(0.0..=1.0).contains(&self.assoc_other_box_share_min) {
+            return bad("assoc_other_box_share_min", "must be in 0..1");
+        }
         if !(0.0..=1.0).contains(&self.merge_overlap_min) {
             return bad("merge_overlap_min", "must be in 0..1");
         }
@@ -339,7 +358,10 @@ mod tests {
             assert!(block.contains_key(key), "fusion parameter {key:?} missing from params/map_builder.yaml");
         }
         // The node's block parses as the fusion's (node keys are not fusion parameters).
-        assert_eq!(FusionParams::from_block(serde_norway::Value::Mapping(block), "x").unwrap(), FusionParams::default());
+        assert_eq!(
+            FusionParams::from_block(serde_norway::Value::Mapping(block), "x").unwrap(),
+            FusionParams::default()
+        );
     }
 
     #[test]

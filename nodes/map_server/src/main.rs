@@ -23,13 +23,12 @@ use std::path::Path;
 
 use anyhow::Context as _;
 use map_server::{MapServerParams, MapState, ServedMap};
-use o3dsim_kit::node::Ros;
 use o3dsim_kit::node::{NodeCtx, Publisher};
 use o3dsim_kit::qos;
+use o3dsim_kit::serve::Service;
 use o3dsim_msgs::files::MapsDir;
 use o3dsim_msgs::srv::{LoadMapRequest, LoadMapResponse};
 use o3dsim_msgs::{Detection3DArray, InstanceArray, MapSnapshot, MarkerArray, OccupancyGrid, PointCloud2};
-use ros2_client::{Name, ServiceTypeName};
 use tracing::{error, info, warn};
 
 /// The latched publishers of a served map.
@@ -85,7 +84,6 @@ fn main() -> anyhow::Result<()> {
     o3dsim_kit::logging::init("info");
     let (mut ctx, params, _rest) =
         NodeCtx::from_env_typed::<MapServerParams>(map_server::NODE_NAME, map_server::RUNTIME_PARAMS)?;
-    let mapping = ctx.service_mapping()?;
     let pubs = MapPublishers {
         cloud: ctx.publisher("/o3dsim/scene_cloud", qos::latched())?,
         markers: ctx.publisher("/o3dsim/instance_markers", qos::latched())?,
@@ -97,27 +95,19 @@ fn main() -> anyhow::Result<()> {
     // The online map_builder hands its growing map over here; each valid update is served as
     // the next version.
     let updates = ctx.subscription::<MapSnapshot>(o3dsim_kit::map_follow::UPDATE_TOPIC, qos::latched())?;
-    let service_name = ctx.resolve_topic(map_server::LOAD_MAP_SERVICE);
-    let name = Name::parse(&service_name).map_err(|e| anyhow::anyhow!("service name {service_name}: {e:?}"))?;
-    let service_qos = qos::reliable();
-    let server = ctx
-        .ros_node()
-        .create_server::<Ros<LoadMapRequest>, Ros<LoadMapResponse>>(
-            mapping,
-            &name,
-            &ServiceTypeName::new("o3dsim_msgs", "LoadMap"),
-            service_qos.clone(),
-            service_qos,
-        )
-        .map_err(|e| anyhow::anyhow!("creating service {service_name}: {e:?}"))?;
-    info!(service = %service_name, "load_map service ready");
+    let server = Service::<LoadMapRequest, LoadMapResponse>::create(
+        &mut ctx,
+        map_server::LOAD_MAP_SERVICE,
+        o3dsim_msgs::srv::PACKAGE,
+        "LoadMap",
+    )?;
 
     let map_path = params.map_path.clone();
     let maps = MapsDir::for_node(&params.maps_dir, Path::new(&map_path)).context("maps_dir")?;
     info!(maps_dir = %maps.root().display(), "load_map requests are confined to this folder");
     let mut state = MapState::new(params);
     if map_path.is_empty() {
-        warn!("map_path is empty: nothing served until {service_name} is called with a path");
+        warn!("map_path is empty: nothing served until {} is called with a path", server.name());
     } else {
         match state.load(Path::new(&map_path), ctx.now_ns()) {
             Ok(served) => pubs.publish(&served),
@@ -126,26 +116,15 @@ fn main() -> anyhow::Result<()> {
     }
 
     while !ctx.shutdown().requested() {
-        loop {
-            match server.receive_request() {
-                Ok(Some((id, Ros(req)))) => {
-                    info!(path = %req.path, "load_map request");
-                    let reply = state.handle_request(&maps, req.path.trim(), ctx.now_ns());
-                    if let Some(served) = &reply.served {
-                        pubs.publish(served);
-                    }
-                    let resp = LoadMapResponse { success: reply.success, message: reply.message };
-                    if let Err(e) = server.send_response(id, Ros(resp)) {
-                        warn!("load_map response not sent: {e:?}");
-                    }
-                }
-                Ok(None) => break,
-                Err(e) => {
-                    warn!("load_map request unreadable: {e:?}");
-                    break;
-                }
+        let clock = ctx.clock();
+        server.serve(|req| {
+            info!(path = %req.path, "load_map request");
+            let reply = state.handle_request(&maps, req.path.trim(), clock.now_ns());
+            if let Some(served) = &reply.served {
+                pubs.publish(served);
             }
-        }
+            LoadMapResponse { success: reply.success, message: reply.message }
+        });
         loop {
             match updates.take() {
                 Ok(Some((update, _))) => match state.serve_update(&update, ctx.now_ns()) {

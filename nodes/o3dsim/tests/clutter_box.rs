@@ -30,11 +30,12 @@ fn box_mode_on_one_clutter_seed_keeps_its_instance_accuracy() {
         "clutter seed 101, box mode: precision {precision:.3} recall {recall:.3} merged {merged:.3} split {split:.3}"
     );
     // Measured (2026-12-17, component masks, params/map_builder.yaml): precision 0.759, recall
-    // 0.700, merged 0.138, split 0.033. Floors a little below (the targets are not met
-    // yet: 0.95 / 0.90 / 0.02 / 0.05).
-    const PRECISION_FLOOR: f64 = 0.70;
-    const RECALL_FLOOR: f64 = 0.65;
-    const MERGED_CEILING: f64 = 0.20;
+    // 0.700, merged 0.138, split 0.033; with the reprojection guard of association
+    // (assoc_other_box_share_min 0.5): 0.793 / 0.733 / 0.103 / 0.033. Floors a little below (the
+    // issue's targets are not met yet: 0.95 / 0.90 / 0.02 / 0.05).
+    const PRECISION_FLOOR: f64 = 0.75;
+    const RECALL_FLOOR: f64 = 0.70;
+    const MERGED_CEILING: f64 = 0.15;
     const SPLIT_CEILING: f64 = 0.10;
     assert!(precision >= PRECISION_FLOOR, "precision fell to {precision:.3}");
     assert!(recall >= RECALL_FLOOR, "recall fell to {recall:.3}");
