@@ -53,6 +53,7 @@ fn main() -> anyhow::Result<()> {
     let text_sub = ctx.subscription::<StringMsg>("/o3dsim/query", qos::reliable())?;
     let result_pub = ctx.publisher::<QueryResult>("/o3dsim/query_result", qos::reliable())?;
     let service = Service::<QueryRequest, QueryResponse>::create(&mut ctx, "/o3dsim/query", "o3dsim_msgs", "Query")?;
+    info!(service = %service.name(), "query service and topic ready");
     while !ctx.shutdown().requested() {
         if let Some(v) = follower.poll() {
             match engine_of(&v) {

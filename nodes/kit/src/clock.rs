@@ -88,6 +88,12 @@ impl Clock {
     pub fn set_use_sim_time(&self, on: bool) {
         if self.inner.use_sim_time.swap(on, Ordering::SeqCst) != on {
             tracing::info!(use_sim_time = on, "clock source changed");
+            if on && self.inner.sub.is_none() {
+                tracing::warn!(
+                    "use_sim_time switched on at run time, but /clock is read only when the node starts with \
+                     use_sim_time:=true: time stays 0 until a restart"
+                );
+            }
         }
     }
 

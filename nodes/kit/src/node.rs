@@ -532,6 +532,11 @@ impl NodeBuilder {
 /// The node's clock: a best-effort, keep-last-1 reader of `/clock` (rclcpp's `ClockQoS`; it
 /// matches reliable and best-effort publishers).
 fn clock_of(node: &mut ros2_client::Node, use_sim_time: bool) -> Result<Clock, NodeError> {
+    // Only under use_sim_time: ros2-client's spinner already reads /clock as
+    // builtin_interfaces/Time, and RustDDS logs an ERROR for a second type on the same topic.
+    if !use_sim_time {
+        return Ok(Clock::wall());
+    }
     let qos = QosProfile::subscription_default().history(ros2_client::qos::History::KeepLast { depth: 1 });
     let name =
         Name::parse(CLOCK_TOPIC).map_err(|e| NodeError::Name { name: CLOCK_TOPIC.into(), why: format!("{e:?}") })?;

@@ -107,8 +107,11 @@ pub fn run(cmd: BagCmd) -> anyhow::Result<()> {
 }
 
 fn run_import(a: ImportArgs) -> anyhow::Result<()> {
-    let folder = !a.output.extension().is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
-    if !folder {
+    // A name without `.mcap` that is not already a file (or a device, FIFO, link: refused by
+    // the file path's checks) is a new bag folder.
+    let is_mcap = a.output.extension().is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
+    let taken_by_other = std::fs::symlink_metadata(&a.output).is_ok_and(|m| !m.is_dir());
+    if is_mcap || taken_by_other {
         return import_to(a, None);
     }
     // A rosbag2 folder: the bag inside, then metadata.yaml from the bag's own summary; a

@@ -133,36 +133,6 @@ where
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn merge_concatenates_and_interleaves() {
-        let a: Vec<Result<u64, ()>> = vec![Ok(1), Ok(2), Ok(5)];
-        let b: Vec<Result<u64, ()>> = vec![Ok(2), Ok(3), Ok(9)];
-        let got: Vec<u64> = MergeByTime::new(vec![a.into_iter(), b.into_iter()], |t| *t).map(|r| r.unwrap()).collect();
-        assert_eq!(got, vec![1, 2, 2, 3, 5, 9]);
-        let a: Vec<Result<u64, ()>> = vec![Ok(1), Err(())];
-        let b: Vec<Result<u64, ()>> = vec![Ok(7)];
-        let got: Vec<Result<u64, ()>> = MergeByTime::new(vec![a.into_iter(), b.into_iter()], |t| *t).collect();
-        assert_eq!(got, vec![Ok(1), Err(()), Ok(7)]);
-    }
-
-    #[test]
-    fn folder_errors() {
-        let dir = tempfile::tempdir().unwrap();
-        assert!(matches!(bag_files(dir.path()), Err(BagError::Folder { .. })));
-        let meta = dir.path().join(METADATA_FILE);
-        std::fs::write(&meta, "rosbag2_bagfile_information:\n  version: 9\n  storage_identifier: sqlite3\n  relative_file_paths: [a_0.db3]\n").unwrap();
-        let e = bag_files(dir.path()).unwrap_err().to_string();
-        assert!(e.contains("sqlite3"), "{e}");
-        std::fs::write(&meta, "rosbag2_bagfile_information:\n  version: 9\n  storage_identifier: mcap\n  relative_file_paths: [a_0.mcap]\n").unwrap();
-        let e = bag_files(dir.path()).unwrap_err().to_string();
-        assert!(e.contains("a_0.mcap"), "{e}");
-    }
-}
-
 /// Writes `metadata.yaml` (rosbag2 bag information, format version 5, storage `mcap`) into
 /// `folder` for its one storage file `file_name`, from that file's own MCAP summary: the topics
 /// with their types, message counts and recorded QoS (`offered_qos_profiles`), the time span
@@ -232,4 +202,34 @@ pub fn write_metadata(folder: &Path, file_name: &str) -> Result<(), BagError> {
     let tmp = folder.join(format!(".{METADATA_FILE}.tmp"));
     std::fs::write(&tmp, text).map_err(io(&tmp))?;
     std::fs::rename(&tmp, &target).map_err(io(&target))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn merge_concatenates_and_interleaves() {
+        let a: Vec<Result<u64, ()>> = vec![Ok(1), Ok(2), Ok(5)];
+        let b: Vec<Result<u64, ()>> = vec![Ok(2), Ok(3), Ok(9)];
+        let got: Vec<u64> = MergeByTime::new(vec![a.into_iter(), b.into_iter()], |t| *t).map(|r| r.unwrap()).collect();
+        assert_eq!(got, vec![1, 2, 2, 3, 5, 9]);
+        let a: Vec<Result<u64, ()>> = vec![Ok(1), Err(())];
+        let b: Vec<Result<u64, ()>> = vec![Ok(7)];
+        let got: Vec<Result<u64, ()>> = MergeByTime::new(vec![a.into_iter(), b.into_iter()], |t| *t).collect();
+        assert_eq!(got, vec![Ok(1), Err(()), Ok(7)]);
+    }
+
+    #[test]
+    fn folder_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        assert!(matches!(bag_files(dir.path()), Err(BagError::Folder { .. })));
+        let meta = dir.path().join(METADATA_FILE);
+        std::fs::write(&meta, "rosbag2_bagfile_information:\n  version: 9\n  storage_identifier: sqlite3\n  relative_file_paths: [a_0.db3]\n").unwrap();
+        let e = bag_files(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("sqlite3"), "{e}");
+        std::fs::write(&meta, "rosbag2_bagfile_information:\n  version: 9\n  storage_identifier: mcap\n  relative_file_paths: [a_0.mcap]\n").unwrap();
+        let e = bag_files(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("a_0.mcap"), "{e}");
+    }
 }
