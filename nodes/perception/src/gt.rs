@@ -6,6 +6,25 @@ use crate::error::{PerceptionError, Result};
 use crate::text::TextEncoder;
 use crate::types::{Detection, Mask};
 
+/// Per instance id of a `w`-wide id image (0 = none): pixel count and bounding box
+/// `(count, x0, y0, x1, y1)`, inclusive.
+fn id_boxes(instance_ids: &[u32], w: usize) -> BTreeMap<u32, (usize, usize, usize, usize, usize)> {
+    let mut stats: BTreeMap<u32, (usize, usize, usize, usize, usize)> = BTreeMap::new();
+    for (i, &id) in instance_ids.iter().enumerate() {
+        if id == 0 {
+            continue;
+        }
+        let (x, y) = (i % w, i / w);
+        let e = stats.entry(id).or_insert((0, x, y, x, y));
+        e.0 += 1;
+        e.1 = e.1.min(x);
+        e.2 = e.2.min(y);
+        e.3 = e.3.max(x);
+        e.4 = e.4.max(y);
+    }
+    stats
+}
+
 /// Turns an instance-id image (`u32` per pixel, row-major, 0 = no object) and a label table
 /// (id → label) into detections: mask = the id's pixels, box = the mask's extent, score 1,
 /// `gt_instance_id` set, and the label's text embedding when `text` is given. Ids with
@@ -25,20 +44,7 @@ pub fn detections_from_instance_ids(
             instance_ids.len()
         )));
     }
-    // id -> (pixel count, x0, y0, x1, y1)
-    let mut stats: BTreeMap<u32, (usize, usize, usize, usize, usize)> = BTreeMap::new();
-    for (i, &id) in instance_ids.iter().enumerate() {
-        if id == 0 {
-            continue;
-        }
-        let (x, y) = (i % w, i / w);
-        let e = stats.entry(id).or_insert((0, x, y, x, y));
-        e.0 += 1;
-        e.1 = e.1.min(x);
-        e.2 = e.2.min(y);
-        e.3 = e.3.max(x);
-        e.4 = e.4.max(y);
-    }
+    let stats = id_boxes(instance_ids, w);
     let mut out = Vec::new();
     for (id, (count, x0, y0, x1, y1)) in stats {
         if count < min_mask_px.max(1) {
@@ -167,19 +173,7 @@ pub fn detections_from_instance_boxes(
             depth_m.len()
         )));
     }
-    let mut stats: BTreeMap<u32, (usize, usize, usize, usize, usize)> = BTreeMap::new();
-    for (i, &id) in instance_ids.iter().enumerate() {
-        if id == 0 {
-            continue;
-        }
-        let (x, y) = (i % w, i / w);
-        let e = stats.entry(id).or_insert((0, x, y, x, y));
-        e.0 += 1;
-        e.1 = e.1.min(x);
-        e.2 = e.2.min(y);
-        e.3 = e.3.max(x);
-        e.4 = e.4.max(y);
-    }
+    let stats = id_boxes(instance_ids, w);
     let mut out = Vec::new();
     for (id, (count, x0, y0, x1, y1)) in stats {
         if count < params.min_visible_px.max(1) {

@@ -311,12 +311,7 @@ pub fn import(
 
 /// `parent_from_child` as a geometry_msgs Transform.
 pub fn transform_msg(parent_from_child: &Isometry3<f64>) -> m::Transform {
-    let t = parent_from_child.translation.vector;
-    let q = parent_from_child.rotation.quaternion();
-    m::Transform {
-        translation: m::Vector3 { x: t.x, y: t.y, z: t.z },
-        rotation: m::Quaternion { x: q.i, y: q.j, z: q.k, w: q.w },
-    }
+    crate::tf::msg_from_isometry(parent_from_child)
 }
 
 /// A geometry_msgs Transform as an isometry (`parent_from_child`).
