@@ -19,19 +19,8 @@ fn cyclone_client_query_sofa_and_unicorn() {
     let domain = domain(13);
     let dir = tempfile::tempdir().expect("tempdir");
     let map = write_map(dir.path(), "room.o3dsim", 4);
-    let mut node = spawn_node(
-        env!("CARGO_BIN_EXE_clip_query"),
-        "clip_query",
-        domain,
-        &[
-            "--params-file".into(),
-            repo_root().join("params/clip_query.yaml").display().to_string(),
-            "-p".into(),
-            format!("map_path:={}", map.display()),
-            "-p".into(),
-            "service_mapping:=cyclone".into(),
-        ],
-    );
+    let mut node =
+        spawn_node(env!("CARGO_BIN_EXE_clip_query"), "clip_query", domain, &cyclone_map_args("clip_query", &map));
 
     let r = call(domain, 40, &["query", "the sofa", "--top-k", "2"]);
     eprintln!("query 'the sofa': {r}");

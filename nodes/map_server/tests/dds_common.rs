@@ -127,6 +127,19 @@ impl Drop for ChildGuard {
     }
 }
 
+/// `--ros-args` of a node serving `map` in the cyclone service mapping, with its own
+/// `params/<params>.yaml`.
+pub fn cyclone_map_args(params: &str, map: &Path) -> Vec<String> {
+    vec![
+        "--params-file".into(),
+        repo_root().join(format!("params/{params}.yaml")).display().to_string(),
+        "-p".into(),
+        format!("map_path:={}", map.display()),
+        "-p".into(),
+        "service_mapping:=cyclone".into(),
+    ]
+}
+
 /// Starts a node binary on `domain` with `--ros-args` + `args`.
 pub fn spawn_node(bin: &str, name: &'static str, domain: u16, args: &[String]) -> ChildGuard {
     let mut cmd = Command::new(bin);

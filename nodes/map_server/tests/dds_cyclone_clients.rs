@@ -27,19 +27,8 @@ fn cyclone_client_load_map_inside_and_outside_the_maps_folder() {
     let elsewhere = tempfile::tempdir().expect("tempdir");
     let outside = write_map(elsewhere.path(), "outside.o3dsim", 3);
     let maps_root = dir.path().canonicalize().expect("canonical maps folder");
-    let mut server = spawn_node(
-        env!("CARGO_BIN_EXE_map_server"),
-        "map_server",
-        domain,
-        &[
-            "--params-file".into(),
-            repo_root().join("params/map_server.yaml").display().to_string(),
-            "-p".into(),
-            format!("map_path:={}", map.display()),
-            "-p".into(),
-            "service_mapping:=cyclone".into(),
-        ],
-    );
+    let mut server =
+        spawn_node(env!("CARGO_BIN_EXE_map_server"), "map_server", domain, &cyclone_map_args("map_server", &map));
 
     // A valid map inside the maps folder (the folder of map_path), by its relative name.
     let r = call(domain, 40, &["load_map", "small.o3dsim"]);

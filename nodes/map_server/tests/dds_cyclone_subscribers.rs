@@ -267,19 +267,8 @@ fn cyclone_subscriber_reads_every_map_server_topic_and_the_next_map() {
     let dir = tempfile::tempdir().expect("tempdir");
     let room = write_map(dir.path(), "room.o3dsim", 4);
     let small = write_map(dir.path(), "small.o3dsim", 2);
-    let mut server = spawn_node(
-        env!("CARGO_BIN_EXE_map_server"),
-        "map_server",
-        domain,
-        &[
-            "--params-file".into(),
-            repo_root().join("params/map_server.yaml").display().to_string(),
-            "-p".into(),
-            format!("map_path:={}", room.display()),
-            "-p".into(),
-            "service_mapping:=cyclone".into(),
-        ],
-    );
+    let mut server =
+        spawn_node(env!("CARGO_BIN_EXE_map_server"), "map_server", domain, &cyclone_map_args("map_server", &room));
 
     let got = subscribe_all(domain, 60);
     check_served(&got, &room, 1);

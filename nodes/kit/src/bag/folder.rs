@@ -170,14 +170,9 @@ pub fn write_metadata(folder: &Path, file_name: &str) -> Result<(), BagError> {
             })
         })
         .collect();
-    let span = |start: u64, end: u64, count: u64| {
-        (
-            serde_json::json!({ "nanoseconds_since_epoch": start }),
-            serde_json::json!({ "nanoseconds": end - start }),
-            count,
-        )
-    };
-    let (starting_time, duration, message_count) = span(start_ns, end_ns, stats.message_count);
+    let starting_time = serde_json::json!({ "nanoseconds_since_epoch": start_ns });
+    let duration = serde_json::json!({ "nanoseconds": end_ns - start_ns });
+    let message_count = stats.message_count;
     let info = serde_json::json!({
         "rosbag2_bagfile_information": {
             "version": 5,
