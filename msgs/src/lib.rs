@@ -7,6 +7,7 @@
 pub mod cdr;
 pub mod files;
 pub mod frame;
+pub mod goal;
 pub mod map;
 pub mod ros;
 pub mod snapshot;

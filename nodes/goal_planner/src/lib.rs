@@ -28,6 +28,6 @@ pub use export::{
 };
 pub use grid::{CellState, Grid, GridStats, Observations, OccupancyLayer};
 pub use params::{GoalPlannerNodeParams, GridParams, PlannerParams};
-pub use planner::{path_length_m, GoalPlan, GoalPlanner, Pose2D, Reachability, Target, TargetKind, TargetObject};
+pub use planner::{path_length_m, GoalKind, GoalPlan, GoalPlanner, Pose2D, Reachability, Target, TargetObject};
 pub use render::{draw_text, instance_rgb, render_map, render_top_down, MapPicture, PictureOptions, RenderMark};
 pub use request::{plan_instance, GoalRequest};

@@ -2,7 +2,7 @@
 //!
 //! | kind   | name                   | type                                    |
 //! |--------|------------------------|-----------------------------------------|
-//! | sub    | `/o3dsim/goal_request` | `std_msgs/msg/String`: a phrase ("the sofa"), or JSON `{"instance_id": 3, "kind": "go_near"}` (`kind` optional, default `go_to`; `go_to`, `go_near`, `left_of`, `right_of`, `in_front_of`, `behind`, `face`) |
+//! | sub    | `/o3dsim/goal_request` | `std_msgs/msg/String`: a phrase ("the sofa"), or JSON `{"instance_id": 3, "kind": "go_near"}` (`kind` optional, default `go_to`; `go_to`, `go_near`, `go_left_of`, `go_right_of`, `go_in_front_of`, `go_behind`, `face`; the short `left_of` ... `behind` are read too) |
 //! | sub    | `/tf`, `/tf_static`    | `tf2_msgs/msg/TFMessage` (robot pose `map_frame` → `robot_frame`) |
 //! | pub    | `/goal_pose`           | `geometry_msgs/msg/PoseStamped` (`nav2_mode` topic/both) |
 //! | action | `navigate_to_pose`     | `nav2_msgs/action/NavigateToPose` client (`nav2_mode` action/both) |
@@ -20,7 +20,7 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use clip_query::models::{MapQueryEngine, TextModels};
-use goal_planner::{GoalPlanner, GoalPlannerNodeParams, GoalRequest, Grid, Pose2D, TargetKind};
+use goal_planner::{GoalKind, GoalPlanner, GoalPlannerNodeParams, GoalRequest, Grid, Pose2D};
 use o3dsim_kit::map_follow::MapFollower;
 use o3dsim_kit::nav2::{GoalSender, Nav2Options, Nav2Outcome, PendingGoal};
 use o3dsim_kit::node::NodeCtx;
@@ -46,7 +46,7 @@ impl Planning {
             GoalRequest::Phrase(p) => {
                 let outcome = self.query.query(&p, 0).map_err(|e| e.to_string())?;
                 info!(query = %p, "{}", outcome.message);
-                (outcome.best().map(|b| b.id).ok_or(outcome.message)?, TargetKind::GoTo)
+                (outcome.best().map(|b| b.id).ok_or(outcome.message)?, GoalKind::GoTo)
             }
         };
         goal_planner::plan_instance(&self.planner, &self.query.map, id, kind, start)

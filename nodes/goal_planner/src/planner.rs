@@ -10,51 +10,15 @@
 //! path lengths are exact along the returned cell path (resolution per straight step,
 //! √2·resolution per diagonal step), in metres.
 
-use std::fmt;
-use std::str::FromStr;
 use std::sync::Arc;
 
-use o3dsim_msgs::{Header, Point, Pose, PoseStamped, Quaternion};
+pub use o3dsim_msgs::goal::{GoalKind, Pose2D};
+use o3dsim_msgs::PoseStamped;
 use serde::{Deserialize, Serialize};
 use tracing::{debug, warn};
 
 use crate::search::{astar, Components};
 use crate::{CellState, Grid, PlanError, PlannerParams};
-
-/// A planar pose in the `map` frame (REP 103: yaw counter-clockwise from +x).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Pose2D {
-    /// x, m.
-    pub x_m: f64,
-    /// y, m.
-    pub y_m: f64,
-    /// Heading about +z, rad.
-    pub yaw_rad: f64,
-}
-
-impl Pose2D {
-    /// A pose from its parts.
-    pub fn new(x_m: f64, y_m: f64, yaw_rad: f64) -> Self {
-        Self { x_m, y_m, yaw_rad }
-    }
-    /// The planar part of a 3D pose (yaw of the quaternion; e.g. from TF map→base_link).
-    pub fn from_pose(pose: &Pose) -> Self {
-        let q = pose.orientation;
-        let yaw_rad = (2.0 * (q.w * q.z + q.x * q.y)).atan2(1.0 - 2.0 * (q.y * q.y + q.z * q.z));
-        Self { x_m: pose.position.x, y_m: pose.position.y, yaw_rad }
-    }
-    /// As a 3D pose at z = 0.
-    pub fn to_pose(&self) -> Pose {
-        Pose { position: Point { x: self.x_m, y: self.y_m, z: 0.0 }, orientation: Quaternion::from_yaw(self.yaw_rad) }
-    }
-    /// As a `PoseStamped` in `frame_id` (normally `map`), e.g. the Nav2 goal.
-    pub fn to_pose_stamped(&self, stamp_ns: i64, frame_id: &str) -> PoseStamped {
-        PoseStamped { header: Header::new(stamp_ns, frame_id), pose: self.to_pose() }
-    }
-    fn is_finite(&self) -> bool {
-        self.x_m.is_finite() && self.y_m.is_finite() && self.yaw_rad.is_finite()
-    }
-}
 
 /// An object of the map that a target refers to (plain data, borrowed from the map).
 #[derive(Debug, Clone, Copy)]
@@ -69,84 +33,11 @@ pub struct TargetObject<'a> {
     pub points_m: &'a [[f32; 3]],
 }
 
-/// The language primitives that end in a goal pose.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum TargetKind {
-    /// Reachable cell nearest the centroid (at `standoff_m` from the footprint), facing it.
-    GoTo,
-    /// As go_to with `near_standoff_m`.
-    GoNear,
-    /// Reachable cell nearest the midpoint of two objects, facing across the a–b line.
-    GoBetween,
-    /// Offset to the object's left as seen from the robot, facing the object.
-    LeftOf,
-    /// Offset to the object's right as seen from the robot, facing the object.
-    RightOf,
-    /// Offset towards the robot (the side the robot sees), facing the object.
-    InFrontOf,
-    /// Offset away from the robot (the far side), facing the object.
-    Behind,
-    /// Stay and rotate towards the object.
-    Face,
-}
-
-impl TargetKind {
-    /// Every kind, in declaration order.
-    pub const ALL: [TargetKind; 8] = [
-        Self::GoTo,
-        Self::GoNear,
-        Self::GoBetween,
-        Self::LeftOf,
-        Self::RightOf,
-        Self::InFrontOf,
-        Self::Behind,
-        Self::Face,
-    ];
-    /// The snake_case name used in programs and parameters.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Self::GoTo => "go_to",
-            Self::GoNear => "go_near",
-            Self::GoBetween => "go_between",
-            Self::LeftOf => "left_of",
-            Self::RightOf => "right_of",
-            Self::InFrontOf => "in_front_of",
-            Self::Behind => "behind",
-            Self::Face => "face",
-        }
-    }
-    /// Objects the kind needs (2 for go_between, else 1).
-    pub fn arity(&self) -> usize {
-        if *self == Self::GoBetween {
-            2
-        } else {
-            1
-        }
-    }
-}
-
-impl fmt::Display for TargetKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for TargetKind {
-    type Err = PlanError;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Self::ALL
-            .into_iter()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| PlanError::InvalidTarget(format!("unknown target kind '{s}'")))
-    }
-}
-
 /// A primitive with its object(s).
 #[derive(Debug, Clone, Copy)]
 pub struct Target<'a> {
     /// What to do.
-    pub kind: TargetKind,
+    pub kind: GoalKind,
     /// The object (go_between: the first one).
     pub object: TargetObject<'a>,
     /// The second object of go_between.
@@ -155,7 +46,7 @@ pub struct Target<'a> {
 
 impl<'a> Target<'a> {
     /// A target of `kind` on `objects` (exactly `kind.arity()` of them).
-    pub fn new(kind: TargetKind, objects: &[TargetObject<'a>]) -> Result<Self, PlanError> {
+    pub fn new(kind: GoalKind, objects: &[TargetObject<'a>]) -> Result<Self, PlanError> {
         if objects.len() != kind.arity() {
             return Err(PlanError::InvalidTarget(format!(
                 "{kind} needs {} object(s), got {}",
@@ -167,7 +58,7 @@ impl<'a> Target<'a> {
     }
     /// A go_to target.
     pub fn go_to(object: TargetObject<'a>) -> Self {
-        Self { kind: TargetKind::GoTo, object, other: None }
+        Self { kind: GoalKind::GoTo, object, other: None }
     }
     pub(crate) fn ids(&self) -> Vec<u32> {
         std::iter::once(self.object.id).chain(self.other.map(|o| o.id)).collect()
@@ -178,7 +69,7 @@ impl<'a> Target<'a> {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GoalPlan {
     /// The primitive.
-    pub kind: TargetKind,
+    pub kind: GoalKind,
     /// The instance id(s) of the target.
     pub instance_ids: Vec<u32>,
     /// Goal pose in `map` (face: the robot's position with the new yaw).
@@ -589,7 +480,7 @@ impl GoalPlanner {
 
     /// Plans `target` from `start` (see [`GoalPlanner::plan_from`]); face needs no search.
     pub fn plan(&self, start: Option<Pose2D>, target: &Target<'_>) -> Result<GoalPlan, PlanError> {
-        if target.kind == TargetKind::Face {
+        if target.kind == GoalKind::Face {
             return self.face(start.ok_or(PlanError::RobotPoseUnknown)?, target);
         }
         let reach = self.flood(start)?;
@@ -606,7 +497,7 @@ impl GoalPlanner {
             .map_or(start.yaw_rad, |d| d[1].atan2(d[0]));
         let cell = self.grid.cell_of(here[0], here[1]).unwrap_or([0, 0]);
         Ok(GoalPlan {
-            kind: TargetKind::Face,
+            kind: GoalKind::Face,
             instance_ids: target.ids(),
             goal: Pose2D::new(here[0], here[1], yaw_rad),
             target_xy_m: fp.centroid_xy_m,
@@ -625,7 +516,7 @@ impl GoalPlanner {
     /// the target, O(1) reachability test per cell), checks it is within `max_goal_distance_m`
     /// of the target region, and finds the path with A* (octile heuristic) from the start cell.
     pub fn plan_from(&self, reach: &Reachability, target: &Target<'_>) -> Result<GoalPlan, PlanError> {
-        if target.kind == TargetKind::Face {
+        if target.kind == GoalKind::Face {
             return self.face(reach.start_pose, target);
         }
         let start = Start {
@@ -683,24 +574,24 @@ impl GoalPlanner {
             [fp.centroid_xy_m[0] + dir[0] * s, fp.centroid_xy_m[1] + dir[1] * s]
         };
         let other = match (target.kind, target.other) {
-            (TargetKind::GoBetween, Some(o)) => Some(Footprint::new(g, &o)?),
-            (TargetKind::GoBetween, None) => {
+            (GoalKind::GoBetween, Some(o)) => Some(Footprint::new(g, &o)?),
+            (GoalKind::GoBetween, None) => {
                 return Err(PlanError::InvalidTarget("go_between needs two objects".into()));
             }
             _ => None,
         };
         let (target_xy, standoff_m, footprint_goal) = match target.kind {
-            TargetKind::GoTo => (fp.centroid_xy_m, p.standoff_m, true),
-            TargetKind::GoNear => (fp.centroid_xy_m, p.near_standoff_m, true),
-            TargetKind::GoBetween => {
+            GoalKind::GoTo => (fp.centroid_xy_m, p.standoff_m, true),
+            GoalKind::GoNear => (fp.centroid_xy_m, p.near_standoff_m, true),
+            GoalKind::GoBetween => {
                 let o = other.as_ref().map_or(fp.centroid_xy_m, |o| o.centroid_xy_m);
                 ([(fp.centroid_xy_m[0] + o[0]) / 2.0, (fp.centroid_xy_m[1] + o[1]) / 2.0], 0.0, false)
             }
-            TargetKind::LeftOf => (offset_point([-view[1], view[0]]), 0.0, false),
-            TargetKind::RightOf => (offset_point([view[1], -view[0]]), 0.0, false),
-            TargetKind::InFrontOf => (offset_point([-view[0], -view[1]]), 0.0, false),
-            TargetKind::Behind => (offset_point(view), 0.0, false),
-            TargetKind::Face => return self.face(start.pose, target),
+            GoalKind::GoLeftOf => (offset_point([-view[1], view[0]]), 0.0, false),
+            GoalKind::GoRightOf => (offset_point([view[1], -view[0]]), 0.0, false),
+            GoalKind::GoInFrontOf => (offset_point([-view[0], -view[1]]), 0.0, false),
+            GoalKind::GoBehind => (offset_point(view), 0.0, false),
+            GoalKind::Face => return self.face(start.pose, target),
         };
         let pick = |standoff: f64| {
             self.nearest_cell(target_xy, None, |i| {
@@ -747,7 +638,7 @@ impl GoalPlanner {
         }
         let travel = unit([goal_xy[0] - start_xy[0], goal_xy[1] - start_xy[1]]);
         let yaw_rad = match (target.kind, other.as_ref()) {
-            (TargetKind::GoBetween, Some(o)) => {
+            (GoalKind::GoBetween, Some(o)) => {
                 let ab = [o.centroid_xy_m[0] - fp.centroid_xy_m[0], o.centroid_xy_m[1] - fp.centroid_xy_m[1]];
                 match unit([-ab[1], ab[0]]) {
                     Some(n) => {

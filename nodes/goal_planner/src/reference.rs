@@ -7,7 +7,7 @@
 
 use crate::planner::Start;
 use crate::search::{backtrack, dijkstra, COST_DIAGONAL, COST_STRAIGHT};
-use crate::{GoalPlan, GoalPlanner, PlanError, Pose2D, Target, TargetKind};
+use crate::{GoalKind, GoalPlan, GoalPlanner, PlanError, Pose2D, Target};
 
 /// Costs of a full flood from one start over the whole grid.
 #[derive(Debug, Clone)]
@@ -56,7 +56,7 @@ pub fn flood(planner: &GoalPlanner, start: Option<Pose2D>) -> Result<Flood, Plan
 
 /// Plans `target` on an existing flood (goal on the flood's reachable cells, path backtracked).
 pub fn plan_from(planner: &GoalPlanner, flood: &Flood, target: &Target<'_>) -> Result<GoalPlan, PlanError> {
-    if target.kind == TargetKind::Face {
+    if target.kind == GoalKind::Face {
         return planner.face(flood.start.pose, target);
     }
     let (_, pw) = planner.padded_mask();
@@ -72,7 +72,7 @@ pub fn plan_from(planner: &GoalPlanner, flood: &Flood, target: &Target<'_>) -> R
 /// Floods from `start` and plans `target`: what [`GoalPlanner::plan`] computed before the
 /// component labels and A*.
 pub fn plan(planner: &GoalPlanner, start: Option<Pose2D>, target: &Target<'_>) -> Result<GoalPlan, PlanError> {
-    if target.kind == TargetKind::Face {
+    if target.kind == GoalKind::Face {
         return planner.face(start.ok_or(PlanError::RobotPoseUnknown)?, target);
     }
     let f = flood(planner, start)?;

@@ -4,7 +4,7 @@
 
 use o3dsim_msgs::map::Map;
 
-use crate::{GoalPlan, GoalPlanner, Pose2D, Target, TargetKind, TargetObject};
+use crate::{GoalKind, GoalPlan, GoalPlanner, Pose2D, Target, TargetObject};
 
 /// What a goal request asks for.
 #[derive(Debug, Clone, PartialEq)]
@@ -14,7 +14,7 @@ pub enum GoalRequest {
         /// The instance.
         id: u32,
         /// The primitive.
-        kind: TargetKind,
+        kind: GoalKind,
     },
     /// Words naming an object, for the text query to rank.
     Phrase(String),
@@ -39,8 +39,8 @@ impl GoalRequest {
         }
         let r: JsonRequest = serde_json::from_str(text).map_err(|e| format!("bad JSON goal request: {e}"))?;
         let kind = match r.kind.as_deref() {
-            None => TargetKind::GoTo,
-            Some(k) => k.parse::<TargetKind>().map_err(|e| e.to_string())?,
+            None => GoalKind::GoTo,
+            Some(k) => k.parse::<GoalKind>().map_err(|e| e.to_string())?,
         };
         Ok(GoalRequest::Instance { id: r.instance_id, kind })
     }
@@ -52,11 +52,11 @@ pub fn plan_instance(
     planner: &GoalPlanner,
     map: &Map,
     id: u32,
-    kind: TargetKind,
+    kind: GoalKind,
     start: Pose2D,
 ) -> Result<GoalPlan, String> {
     let inst = map.instance(id).ok_or_else(|| format!("the map has no instance #{id}"))?;
-    if kind == TargetKind::GoBetween {
+    if kind == GoalKind::GoBetween {
         return Err("go_between needs two instances; use the llm_bridge node".into());
     }
     let target = Target::new(kind, &[TargetObject::from_instance(inst)]).map_err(|e| e.to_string())?;
@@ -72,11 +72,11 @@ mod tests {
         assert_eq!(GoalRequest::parse("  the sofa "), Ok(GoalRequest::Phrase("the sofa".into())));
         assert_eq!(
             GoalRequest::parse(r#"{"instance_id": 3, "kind": "go_near"}"#),
-            Ok(GoalRequest::Instance { id: 3, kind: TargetKind::GoNear })
+            Ok(GoalRequest::Instance { id: 3, kind: GoalKind::GoNear })
         );
         assert_eq!(
             GoalRequest::parse(r#"{"instance_id": 4}"#),
-            Ok(GoalRequest::Instance { id: 4, kind: TargetKind::GoTo })
+            Ok(GoalRequest::Instance { id: 4, kind: GoalKind::GoTo })
         );
         assert!(GoalRequest::parse(r#"{"instance_id": "x"}"#).unwrap_err().contains("bad JSON"));
         assert!(GoalRequest::parse(r#"{"instance_id": 1, "kind": "fly"}"#).is_err());

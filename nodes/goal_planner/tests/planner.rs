@@ -348,37 +348,37 @@ fn language_primitives() {
     assert!(reach.is_reachable(planner.grid().index(reach.start_cell())));
     assert!(!reach.is_reachable(planner.grid().index(planner.grid().cell_of(3.0, 3.0).unwrap())));
     assert!(reach.reachable_cells() > 100 * 100);
-    let go = |kind: TargetKind, objs: &[TargetObject<'_>]| {
+    let go = |kind: GoalKind, objs: &[TargetObject<'_>]| {
         planner.plan_from(&reach, &Target::new(kind, objs).unwrap()).unwrap()
     };
 
-    let left = go(TargetKind::LeftOf, &[chair_o]);
+    let left = go(GoalKind::GoLeftOf, &[chair_o]);
     assert!(left.goal.y_m > 3.4 && (left.goal.x_m - 3.0).abs() < 0.2, "{:?}", left.goal);
-    let right = go(TargetKind::RightOf, &[chair_o]);
+    let right = go(GoalKind::GoRightOf, &[chair_o]);
     assert!(right.goal.y_m < 2.6 && (right.goal.x_m - 3.0).abs() < 0.2, "{:?}", right.goal);
-    let front = go(TargetKind::InFrontOf, &[chair_o]);
+    let front = go(GoalKind::GoInFrontOf, &[chair_o]);
     assert!(front.goal.x_m < 2.6 && (front.goal.y_m - 3.0).abs() < 0.2, "{:?}", front.goal);
-    let behind = go(TargetKind::Behind, &[chair_o]);
+    let behind = go(GoalKind::GoBehind, &[chair_o]);
     assert!(behind.goal.x_m > 3.4 && behind.goal.x_m < 4.2, "{:?}", behind.goal);
     for p in [&left, &right, &front, &behind] {
         let want = (3.0 - p.goal.y_m).atan2(3.0 - p.goal.x_m);
         assert!((p.goal.yaw_rad - want).abs() < 1e-5, "faces the chair");
     }
-    let between = go(TargetKind::GoBetween, &[chair_o, sofa_o]);
+    let between = go(GoalKind::GoBetween, &[chair_o, sofa_o]);
     assert!(between.goal_to_target_m < 0.1, "{:?}", between);
     assert!((between.target_xy_m[0] - 3.75).abs() < 1e-6);
     assert!(between.goal.yaw_rad.sin().abs() > 0.99, "faces across the chair-sofa line");
-    let near = go(TargetKind::GoNear, &[chair_o]);
+    let near = go(GoalKind::GoNear, &[chair_o]);
     assert!(near.goal_to_footprint_m >= 0.5 - 1e-9 && near.goal_to_footprint_m < 0.6, "{}", near.goal_to_footprint_m);
-    let goto = go(TargetKind::GoTo, &[chair_o]);
+    let goto = go(GoalKind::GoTo, &[chair_o]);
     assert!(goto.goal_to_footprint_m < near.goal_to_footprint_m);
     let face =
-        planner.plan(Some(Pose2D::new(1.0, 1.0, 0.0)), &Target::new(TargetKind::Face, &[chair_o]).unwrap()).unwrap();
+        planner.plan(Some(Pose2D::new(1.0, 1.0, 0.0)), &Target::new(GoalKind::Face, &[chair_o]).unwrap()).unwrap();
     assert_eq!((face.goal.x_m, face.goal.y_m), (1.0, 1.0));
     assert!((face.goal.yaw_rad - std::f64::consts::FRAC_PI_4).abs() < 1e-5);
     assert_eq!(face.path_length_m, 0.0);
-    assert!(Target::new(TargetKind::GoBetween, &[chair_o]).is_err());
-    assert_eq!("in_front_of".parse::<TargetKind>().unwrap(), TargetKind::InFrontOf);
+    assert!(Target::new(GoalKind::GoBetween, &[chair_o]).is_err());
+    assert_eq!("in_front_of".parse::<GoalKind>().unwrap(), GoalKind::GoInFrontOf);
     let json = serde_norway::to_string(&goto).unwrap();
     assert!(json.contains("go_to"));
 }
@@ -531,8 +531,8 @@ fn fast_planner_matches_reference_on_random_grids() {
             );
             let (pa, pb) = (random_object_points(&mut rng, g), random_object_points(&mut rng, g));
             let (a, b) = (object(1, "a", &pa), object(2, "b", &pb));
-            let kind = TargetKind::ALL[rng.range(0, 8) as usize];
-            let objs: Vec<TargetObject<'_>> = if kind == TargetKind::GoBetween { vec![a, b] } else { vec![a] };
+            let kind = GoalKind::ALL[rng.range(0, 8) as usize];
+            let objs: Vec<TargetObject<'_>> = if kind == GoalKind::GoBetween { vec![a, b] } else { vec![a] };
             let target = Target::new(kind, &objs).unwrap();
             let want = reference::plan(&planner, Some(start), &target);
             let got = planner.plan(Some(start), &target);
@@ -553,7 +553,7 @@ fn fast_planner_matches_reference_on_random_grids() {
                         p.path_length_m,
                         w.path_length_m
                     );
-                    if kind != TargetKind::Face {
+                    if kind != GoalKind::Face {
                         assert_valid_path(g, p);
                         let (s, e) = (p.start_cell, p.goal_cell);
                         let (dc, dr) = (s[0].abs_diff(e[0]), s[1].abs_diff(e[1]));
@@ -564,8 +564,7 @@ fn fast_planner_matches_reference_on_random_grids() {
                         if p.warnings.iter().any(|w| w.contains("robot at")) {
                             moved_starts += 1;
                         }
-                        if kind == TargetKind::GoNear || (kind == TargetKind::GoTo && planner.params().standoff_m > 0.0)
-                        {
+                        if kind == GoalKind::GoNear || (kind == GoalKind::GoTo && planner.params().standoff_m > 0.0) {
                             standoffs += 1;
                         }
                     }
@@ -634,7 +633,7 @@ fn relaxed_standoff_matches_reference() {
     let grid = Grid::from_cells(w, h, RES, [0.0, 0.0], cells, 0.0).unwrap();
     let planner = GoalPlanner::new(grid, PlannerParams::default()).unwrap();
     let pts = [[0.8f32, 0.8, 0.5]];
-    let target = Target::new(TargetKind::GoNear, &[object(3, "cup", &pts)]).unwrap();
+    let target = Target::new(GoalKind::GoNear, &[object(3, "cup", &pts)]).unwrap();
     let start = Some(Pose2D::new(0.6, 0.6, 0.0));
     let got = planner.plan(start, &target).unwrap();
     let want = reference::plan(&planner, start, &target).unwrap();
@@ -646,7 +645,7 @@ fn relaxed_standoff_matches_reference() {
     // Outside the closet the standoff holds (and the closet interior is another component).
     let outside = Some(Pose2D::new(0.2, 0.2, 0.0));
     assert!(planner.flood(outside).unwrap().reachable_cells() < 30 * 30 - 100);
-    let far = Target::new(TargetKind::GoNear, &[object(4, "cup", &[[1.3f32, 0.2, 0.5]])]).unwrap();
+    let far = Target::new(GoalKind::GoNear, &[object(4, "cup", &[[1.3f32, 0.2, 0.5]])]).unwrap();
     let p = planner.plan(outside, &far).unwrap();
     assert!(p.warnings.is_empty() && p.goal_to_footprint_m >= 0.5, "{p:?}");
     assert_eq!(p.goal, reference::plan(&planner, outside, &far).unwrap().goal);

@@ -21,7 +21,7 @@ use dds_common::*;
 use goal_planner::{GoalPlanner, GoalPlannerNodeParams, Grid};
 use llm_bridge::{
     CancelToken, ExecConfig, GridGoals, NavError, NavGoal, NavOutcome, Navigator, Resolver, RuleParser, StepContext,
-    Viewer,
+    Viewpoint,
 };
 use o3dsim_msgs::map::Map;
 use o3dsim_msgs::{CommandStatus, PoseStamped, StringMsg};
@@ -47,7 +47,7 @@ impl Navigator for Arrive {
 }
 
 /// One command through parse → resolve → plan; `Ok` when it produced a goal.
-fn run(map: &Map, planner: &GoalPlanner, text: &str, viewer: &Viewer) -> bool {
+fn run(map: &Map, planner: &GoalPlanner, text: &str, viewer: &Viewpoint) -> bool {
     let (objects, _) = llm_bridge::scene_objects(map);
     let goals = GridGoals { planner: Some(planner), map, geometric: Default::default() };
     let cfg = ExecConfig { step_timeout_s: 5.0, update_viewer: true };
@@ -67,7 +67,7 @@ fn run(map: &Map, planner: &GoalPlanner, text: &str, viewer: &Viewer) -> bool {
 }
 
 /// In-process timings (baseline, prepared) in ms per command.
-fn in_process(map: &Map, commands: &[String], n: usize, viewer: &Viewer) -> (Vec<f64>, Vec<f64>) {
+fn in_process(map: &Map, commands: &[String], n: usize, viewer: &Viewpoint) -> (Vec<f64>, Vec<f64>) {
     let gp = GoalPlannerNodeParams::default();
     let (mut base, mut ours) = (Vec::new(), Vec::new());
     let prepared = GoalPlanner::new(Grid::from_map(map, &gp.grid).expect("grid"), gp.planner.clone()).expect("planner");
@@ -170,7 +170,7 @@ fn main() {
     );
     for (k, (name, path, cmds, start)) in cases.iter().enumerate() {
         let map = Map::load(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-        let viewer = Viewer { position: [start[0], start[1], 0.0], yaw_rad: start[2] };
+        let viewer = Viewpoint { position: [start[0], start[1], 0.0], yaw_rad: start[2] };
         let (mut base, mut ours) = in_process(&map, cmds, n.min(50), &viewer);
         let mut dds = over_dds(path, cmds, n, *start, domain(40 + k as u16));
         let ((b50, b99), (o50, o99), (d50, d99)) = (stats(&mut base), stats(&mut ours), stats(&mut dds));

@@ -2,7 +2,7 @@
 //!
 //! `cargo run --release -p llm_bridge --example parse_bench`
 
-use llm_bridge::{InstanceResolver, Reference, Resolver, RuleParser, SceneObject, Step, Viewer};
+use llm_bridge::{InstanceResolver, Reference, Resolver, RuleParser, SceneObject, Step, Viewpoint};
 use std::time::Instant;
 
 const COMMANDS: &[&str] = &[
@@ -62,7 +62,7 @@ fn main() {
         objects.push(object(i, labels[i as usize % labels.len()], (i % 20) as f64 * 0.7, (i / 20) as f64 * 0.9));
     }
     let resolver = Resolver::default();
-    let viewer = Viewer { position: [-1.0, 4.0, 1.0], yaw_rad: 0.0 };
+    let viewer = Viewpoint { position: [-1.0, 4.0, 1.0], yaw_rad: 0.0 };
     let t = Instant::now();
     let m = 2000;
     for _ in 0..m {

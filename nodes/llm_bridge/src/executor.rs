@@ -3,9 +3,9 @@
 //! timeout and status events. No ROS here: the node implements [`Navigator`] over Nav2.
 
 use crate::backend::{CommandError, CommandParser};
-use crate::program::{PrimitiveKind, Program, Reference, Step};
+use crate::program::{GoalKind, Program, Reference, Step};
 use crate::resolve::{anchor_frame, InstanceResolver, ResolveError, SideConvention};
-use crate::scene::{SceneObject, Viewer};
+use crate::scene::{SceneObject, Viewpoint};
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -14,18 +14,18 @@ use thiserror::Error;
 
 /// A goal pose in the map frame: the goal planner's pose type (one 2D pose type for the
 /// planner, the executor and the node).
-pub type Pose2d = goal_planner::Pose2D;
+pub use o3dsim_msgs::goal::Pose2D;
 
 /// What a goal planner gets: the primitive, its resolved objects (one, or two for
 /// `go_between`), and where the robot is.
 #[derive(Debug, Clone)]
 pub struct Target {
     /// The primitive.
-    pub primitive: PrimitiveKind,
+    pub primitive: GoalKind,
     /// The resolved instances, in the step's argument order.
     pub objects: Vec<SceneObject>,
     /// The robot's pose when the step starts.
-    pub viewer: Viewer,
+    pub viewer: Viewpoint,
 }
 
 /// Why no goal pose could be computed.
@@ -42,7 +42,7 @@ pub enum GoalError {
 /// Turns a target into a goal pose; the real one (occupancy grid, region labels + A*) is in `goal_planner`.
 pub trait GoalPlanner {
     /// The pose to drive to for `target`.
-    fn goal_for(&self, target: &Target) -> Result<Pose2d, GoalError>;
+    fn goal_for(&self, target: &Target) -> Result<Pose2D, GoalError>;
 }
 
 /// Geometry-only goals, ignoring obstacles: a standoff from the box towards the robot, the
@@ -82,17 +82,17 @@ fn facing(from: [f64; 2], to: [f64; 2]) -> f64 {
 
 impl GeometricGoalPlanner {
     /// Pose `gap_m` beyond the box edge along `dir` from the centre, facing the object.
-    fn offset_pose(o: &SceneObject, dir: [f64; 2], gap_m: f64) -> Pose2d {
+    fn offset_pose(o: &SceneObject, dir: [f64; 2], gap_m: f64) -> Pose2D {
         let s = o.size_m();
         let extent = dir[0].abs() * s[0] / 2.0 + dir[1].abs() * s[1] / 2.0;
         let c = [o.center[0], o.center[1]];
         let p = [c[0] + dir[0] * (extent + gap_m), c[1] + dir[1] * (extent + gap_m)];
-        Pose2d { x_m: p[0], y_m: p[1], yaw_rad: facing(p, c) }
+        Pose2D { x_m: p[0], y_m: p[1], yaw_rad: facing(p, c) }
     }
 }
 
 impl GoalPlanner for GeometricGoalPlanner {
-    fn goal_for(&self, target: &Target) -> Result<Pose2d, GoalError> {
+    fn goal_for(&self, target: &Target) -> Result<Pose2D, GoalError> {
         let v = target.viewer;
         let vp = [v.position[0], v.position[1]];
         let first = target.objects.first().ok_or_else(|| GoalError::BadTarget("no object".into()))?;
@@ -102,9 +102,9 @@ impl GoalPlanner for GeometricGoalPlanner {
             [-co, -s]
         });
         Ok(match target.primitive {
-            PrimitiveKind::GoTo => Self::offset_pose(first, toward_viewer, self.standoff_m),
-            PrimitiveKind::GoNear => Self::offset_pose(first, toward_viewer, self.near_m),
-            PrimitiveKind::GoBetween => {
+            GoalKind::GoTo => Self::offset_pose(first, toward_viewer, self.standoff_m),
+            GoalKind::GoNear => Self::offset_pose(first, toward_viewer, self.near_m),
+            GoalKind::GoBetween => {
                 let second =
                     target.objects.get(1).ok_or_else(|| GoalError::BadTarget("go_between needs two objects".into()))?;
                 let c2 = [second.center[0], second.center[1]];
@@ -113,18 +113,19 @@ impl GoalPlanner for GeometricGoalPlanner {
                     Some(d) => d[1].atan2(d[0]),
                     None => facing(c, c2) + std::f64::consts::FRAC_PI_2,
                 };
-                Pose2d { x_m: mid[0], y_m: mid[1], yaw_rad: yaw }
+                Pose2D { x_m: mid[0], y_m: mid[1], yaw_rad: yaw }
             }
-            PrimitiveKind::GoLeftOf | PrimitiveKind::GoRightOf | PrimitiveKind::GoInFrontOf => {
+            GoalKind::GoLeftOf | GoalKind::GoRightOf | GoalKind::GoInFrontOf | GoalKind::GoBehind => {
                 let (front, left) = anchor_frame(first, &v, self.side_convention);
                 let dir = match target.primitive {
-                    PrimitiveKind::GoLeftOf => left,
-                    PrimitiveKind::GoRightOf => [-left[0], -left[1]],
+                    GoalKind::GoLeftOf => left,
+                    GoalKind::GoRightOf => [-left[0], -left[1]],
+                    GoalKind::GoBehind => [-front[0], -front[1]],
                     _ => front,
                 };
                 Self::offset_pose(first, dir, self.side_offset_m)
             }
-            PrimitiveKind::Face => Pose2d { x_m: vp[0], y_m: vp[1], yaw_rad: facing(vp, c) },
+            GoalKind::Face => Pose2D { x_m: vp[0], y_m: vp[1], yaw_rad: facing(vp, c) },
         })
     }
 }
@@ -176,11 +177,11 @@ impl StepContext {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NavGoal {
     /// Where to go (map frame).
-    pub pose: Pose2d,
+    pub pose: Pose2D,
     /// 1-based step number.
     pub step: usize,
     /// The primitive it comes from.
-    pub primitive: PrimitiveKind,
+    pub primitive: GoalKind,
     /// The instances it is about.
     pub instance_ids: Vec<u32>,
 }
@@ -248,13 +249,13 @@ pub enum StatusEvent {
         /// Step count.
         of: usize,
         /// The primitive.
-        op: PrimitiveKind,
+        op: GoalKind,
         /// (id, label) of each resolved instance.
         instances: Vec<(u32, String)>,
         /// Why each instance was chosen.
         why: Vec<String>,
         /// Where the robot is sent.
-        goal: Pose2d,
+        goal: Pose2D,
     },
     /// Step `step` reached its goal.
     StepSucceeded {
@@ -297,7 +298,7 @@ pub struct ExecReport {
     /// Steps completed.
     pub steps_done: usize,
     /// The viewer pose after the last step.
-    pub final_viewer: Viewer,
+    pub final_viewer: Viewpoint,
 }
 
 /// Why a command stopped.
@@ -362,7 +363,7 @@ fn references_deep<'a>(r: &'a Reference, out: &mut Vec<&'a Reference>) {
 pub fn execute(
     program: &Program,
     objects: &[SceneObject],
-    viewer: &Viewer,
+    viewer: &Viewpoint,
     resolver: &dyn InstanceResolver,
     planner: &dyn GoalPlanner,
     navigator: &mut dyn Navigator,
@@ -475,7 +476,7 @@ pub fn execute(
         }
         on_event(&StatusEvent::StepSucceeded { step: k, of: n });
         if config.update_viewer {
-            viewer = Viewer { position: [pose.x_m, pose.y_m, viewer.position[2]], yaw_rad: pose.yaw_rad };
+            viewer = Viewpoint { position: [pose.x_m, pose.y_m, viewer.position[2]], yaw_rad: pose.yaw_rad };
         }
     }
     on_event(&StatusEvent::Succeeded { steps: n });
@@ -489,7 +490,7 @@ pub fn run_command(
     text: &str,
     parser: &dyn CommandParser,
     objects: &[SceneObject],
-    viewer: &Viewer,
+    viewer: &Viewpoint,
     resolver: &dyn InstanceResolver,
     planner: &dyn GoalPlanner,
     navigator: &mut dyn Navigator,
@@ -511,6 +512,6 @@ pub fn run_command(
 }
 
 /// Convenience for tests and the CLI: the step kinds of a program.
-pub fn step_kinds(program: &[Step]) -> Vec<PrimitiveKind> {
+pub fn step_kinds(program: &[Step]) -> Vec<GoalKind> {
     program.iter().map(Step::kind).collect()
 }

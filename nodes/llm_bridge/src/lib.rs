@@ -25,7 +25,7 @@ pub mod service;
 pub use backend::{Backend, BackendKind, CommandError, CommandParser};
 pub use executor::{
     execute, run_command, CancelToken, ExecConfig, ExecError, ExecReport, GeometricGoalPlanner, GoalError, GoalPlanner,
-    NavError, NavGoal, NavOutcome, Navigator, Pose2d, StatusEvent, StepContext, Target,
+    NavError, NavGoal, NavOutcome, Navigator, Pose2D, StatusEvent, StepContext, Target,
 };
 pub use llm::{LlmClient, LlmConfig, LlmError};
 pub use map_goals::{scene_object, scene_objects, GridGoals};
@@ -33,14 +33,14 @@ pub use matcher::{normalize_phrase, LabelMatcher, Matcher};
 pub use params::{BridgeParams, NODE_PARAMETERS};
 pub use parser::{ParseError, RuleParser};
 pub use program::{
-    program_from_json, validate, Ordinal, OrdinalFrom, PrimitiveKind, Program, ProgramError, ProgramLimits, Reference,
+    program_from_json, validate, GoalKind, Ordinal, OrdinalFrom, Program, ProgramError, ProgramLimits, Reference,
     Relation, Step,
 };
 pub use query_matcher::QueryMatcher;
 pub use resolve::{
     AmbiguityPolicy, InstanceResolver, ResolveError, Resolved, Resolver, ResolverConfig, SideConvention,
 };
-pub use scene::{load_scene, Scene, SceneError, SceneObject, Viewer};
+pub use scene::{load_scene, viewer_at_centroid, Scene, SceneError, SceneObject, Viewpoint};
 #[cfg(feature = "models")]
 pub use service::resolver_for;
 pub use service::{CommandEngine, CommandRunner, GoalSource, StampClock, StatusBuilder};

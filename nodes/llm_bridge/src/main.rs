@@ -34,7 +34,7 @@ use clip_query::models::TextModels;
 use goal_planner::{GoalPlannerNodeParams, Grid};
 use llm_bridge::{
     BridgeParams, CommandEngine, CommandRunner, GoalSource, NavError, NavGoal, NavOutcome, Navigator, StepContext,
-    Viewer,
+    Viewpoint,
 };
 use o3dsim_kit::clock::Clock;
 use o3dsim_kit::map_follow::MapFollower;
@@ -130,7 +130,7 @@ fn main() -> anyhow::Result<()> {
                 let e =
                     engine.clone().ok_or_else(|| "no map yet: map_server serves none (or give map_path)".to_string());
                 // Egocentric words and the start need the robot pose: never plan from a guess.
-                let viewer = robot.pose().map(|[x, y, yaw]| Viewer { position: [x, y, 0.0], yaw_rad: yaw }).map_err(|e| {
+                let viewer = robot.pose().map(|[x, y, yaw]| Viewpoint { position: [x, y, 0.0], yaw_rad: yaw }).map_err(|e| {
                     format!("robot pose unknown ({e}): nothing sent; is TF {map_frame} -> {robot_frame} published? (use_tf_start: false uses start_pose)")
                 });
                 // Statuses of the command it cancels go out before the new one's.

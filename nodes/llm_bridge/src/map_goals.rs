@@ -2,11 +2,10 @@
 //! goals from goal_planner's occupancy-grid planner behind the executor's [`GoalPlanner`] trait.
 //! Shared by the `llm_bridge` node and `o3dsim eval`, so both resolve and plan the same way.
 
-use goal_planner::{Pose2D, TargetKind, TargetObject};
+use goal_planner::TargetObject;
 use o3dsim_msgs::map::{Map, MapInstance};
 
-use crate::executor::{GeometricGoalPlanner, GoalError, GoalPlanner, Pose2d, Target};
-use crate::program::PrimitiveKind;
+use crate::executor::{GeometricGoalPlanner, GoalError, GoalPlanner, Pose2D, Target};
 use crate::scene::SceneObject;
 
 /// A map instance as the resolver's scene object: its box, centre and (when it has an oriented
@@ -33,19 +32,6 @@ pub fn scene_objects(map: &Map) -> (Vec<SceneObject>, usize) {
     (objects, skipped)
 }
 
-/// The goal_planner target kind of a primitive.
-fn target_kind(p: PrimitiveKind) -> TargetKind {
-    match p {
-        PrimitiveKind::GoTo => TargetKind::GoTo,
-        PrimitiveKind::GoNear => TargetKind::GoNear,
-        PrimitiveKind::GoBetween => TargetKind::GoBetween,
-        PrimitiveKind::GoLeftOf => TargetKind::LeftOf,
-        PrimitiveKind::GoRightOf => TargetKind::RightOf,
-        PrimitiveKind::GoInFrontOf => TargetKind::InFrontOf,
-        PrimitiveKind::Face => TargetKind::Face,
-    }
-}
-
 /// Goals from goal_planner on the map's occupancy grid: the reachable free cell nearest the
 /// target in the viewer's region (region labels, path by A*). Without a grid (`planner: None`) it falls back to the
 /// obstacle-blind geometric planner.
@@ -59,7 +45,7 @@ pub struct GridGoals<'a> {
 }
 
 impl GoalPlanner for GridGoals<'_> {
-    fn goal_for(&self, target: &Target) -> Result<Pose2d, GoalError> {
+    fn goal_for(&self, target: &Target) -> Result<Pose2D, GoalError> {
         let Some(planner) = self.planner else {
             return self.geometric.goal_for(target);
         };
@@ -73,12 +59,11 @@ impl GoalPlanner for GridGoals<'_> {
             })
             .collect::<Result<_, _>>()?;
         let objs: Vec<TargetObject<'_>> = instances.iter().map(|i| TargetObject::from_instance(i)).collect();
-        let t = goal_planner::Target::new(target_kind(target.primitive), &objs)
-            .map_err(|e| GoalError::BadTarget(e.to_string()))?;
+        let t = goal_planner::Target::new(target.primitive, &objs).map_err(|e| GoalError::BadTarget(e.to_string()))?;
         let v = target.viewer;
         let plan = planner
             .plan(Some(Pose2D::new(v.position[0], v.position[1], v.yaw_rad)), &t)
             .map_err(|e| GoalError::Unreachable(e.to_string()))?;
-        Ok(Pose2d { x_m: plan.goal.x_m, y_m: plan.goal.y_m, yaw_rad: plan.goal.yaw_rad })
+        Ok(Pose2D { x_m: plan.goal.x_m, y_m: plan.goal.y_m, yaw_rad: plan.goal.yaw_rad })
     }
 }

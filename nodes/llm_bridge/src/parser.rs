@@ -228,6 +228,7 @@ enum Verb {
     GoLeft,
     GoRight,
     GoFront,
+    GoBehind,
     Face,
 }
 
@@ -288,6 +289,13 @@ const VERBS: &[(&[&str], Verb)] = &[
     (&["move", "in", "front", "of"], Verb::GoFront),
     (&["stand", "in", "front", "of"], Verb::GoFront),
     (&["stop", "in", "front", "of"], Verb::GoFront),
+    (&["go", "behind"], Verb::GoBehind),
+    (&["move", "behind"], Verb::GoBehind),
+    (&["stand", "behind"], Verb::GoBehind),
+    (&["stop", "behind"], Verb::GoBehind),
+    (&["wait", "behind"], Verb::GoBehind),
+    (&["park", "behind"], Verb::GoBehind),
+    (&["go", "around", "to", "the", "back", "of"], Verb::GoBehind),
     (&["face"], Verb::Face),
     (&["look", "at"], Verb::Face),
     (&["look", "towards"], Verb::Face),
@@ -316,6 +324,8 @@ const SIDE_GOALS: &[(&[&str], Verb)] = &[
     (&["right", "of"], Verb::GoRight),
     (&["the", "front", "of"], Verb::GoFront),
     (&["front", "of"], Verb::GoFront),
+    (&["the", "back", "of"], Verb::GoBehind),
+    (&["the", "far", "side", "of"], Verb::GoBehind),
     (&["the", "space", "between"], Verb::GoBetween),
     (&["the", "middle", "between"], Verb::GoBetween),
     (&["the", "spot", "between"], Verb::GoBetween),
@@ -511,6 +521,7 @@ fn single_target_step(verb: Verb, target: Reference) -> Option<Step> {
         Verb::GoLeft => Step::GoLeftOf { target },
         Verb::GoRight => Step::GoRightOf { target },
         Verb::GoFront => Step::GoInFrontOf { target },
+        Verb::GoBehind => Step::GoBehind { target },
         Verb::Face => Step::Face { target },
         Verb::GoBetween => return None,
     })
@@ -1143,6 +1154,9 @@ mod tests {
         assert!(matches!(p("go to the left of the sofa")[0], Step::GoLeftOf { .. }));
         assert!(matches!(p("go to the right of the sofa")[0], Step::GoRightOf { .. }));
         assert!(matches!(p("go in front of the tv")[0], Step::GoInFrontOf { .. }));
+        assert!(matches!(p("go behind the sofa")[0], Step::GoBehind { .. }));
+        assert!(matches!(p("stop behind the armchair")[0], Step::GoBehind { .. }));
+        assert!(matches!(p("go to the back of the sofa")[0], Step::GoBehind { .. }));
         assert!(matches!(p("approach the couch")[0], Step::GoNear { .. }));
         // The brief's own example, and its kin.
         assert!(matches!(p("stop between the sofa and the TV")[0], Step::GoBetween { .. }));

@@ -43,6 +43,11 @@ pub enum Step {
         /// Which instance.
         target: Reference,
     },
+    /// Drive to the far side of the instance (seen from the robot), facing it.
+    GoBehind {
+        /// Which instance.
+        target: Reference,
+    },
     /// Turn in place to face the instance.
     Face {
         /// Which instance.
@@ -50,29 +55,13 @@ pub enum Step {
     },
 }
 
-/// The primitive of a step without its arguments; what a goal planner switches on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum PrimitiveKind {
-    /// See [`Step::GoTo`].
-    GoTo,
-    /// See [`Step::GoNear`].
-    GoNear,
-    /// See [`Step::GoBetween`].
-    GoBetween,
-    /// See [`Step::GoLeftOf`].
-    GoLeftOf,
-    /// See [`Step::GoRightOf`].
-    GoRightOf,
-    /// See [`Step::GoInFrontOf`].
-    GoInFrontOf,
-    /// See [`Step::Face`].
-    Face,
-}
+/// The primitive of a step without its arguments; what a goal planner switches on (the one
+/// goal vocabulary of the workspace).
+pub use o3dsim_msgs::goal::GoalKind;
 
 /// The `op` names the JSON form accepts, for error messages and the LLM prompt.
 pub const KNOWN_OPS: &[&str] =
-    &["go_to", "go_near", "go_between", "go_left_of", "go_right_of", "go_in_front_of", "face"];
+    &["go_to", "go_near", "go_between", "go_left_of", "go_right_of", "go_in_front_of", "go_behind", "face"];
 
 /// The `rel` names the JSON form accepts.
 pub const KNOWN_RELATIONS: &[&str] = &[
@@ -92,15 +81,16 @@ pub const KNOWN_RELATIONS: &[&str] = &[
 
 impl Step {
     /// The primitive of this step.
-    pub fn kind(&self) -> PrimitiveKind {
+    pub fn kind(&self) -> GoalKind {
         match self {
-            Step::GoTo { .. } => PrimitiveKind::GoTo,
-            Step::GoNear { .. } => PrimitiveKind::GoNear,
-            Step::GoBetween { .. } => PrimitiveKind::GoBetween,
-            Step::GoLeftOf { .. } => PrimitiveKind::GoLeftOf,
-            Step::GoRightOf { .. } => PrimitiveKind::GoRightOf,
-            Step::GoInFrontOf { .. } => PrimitiveKind::GoInFrontOf,
-            Step::Face { .. } => PrimitiveKind::Face,
+            Step::GoTo { .. } => GoalKind::GoTo,
+            Step::GoNear { .. } => GoalKind::GoNear,
+            Step::GoBetween { .. } => GoalKind::GoBetween,
+            Step::GoLeftOf { .. } => GoalKind::GoLeftOf,
+            Step::GoRightOf { .. } => GoalKind::GoRightOf,
+            Step::GoInFrontOf { .. } => GoalKind::GoInFrontOf,
+            Step::GoBehind { .. } => GoalKind::GoBehind,
+            Step::Face { .. } => GoalKind::Face,
         }
     }
 
@@ -113,6 +103,7 @@ impl Step {
             | Step::GoLeftOf { target }
             | Step::GoRightOf { target }
             | Step::GoInFrontOf { target }
+            | Step::GoBehind { target }
             | Step::Face { target } => vec![target],
         }
     }

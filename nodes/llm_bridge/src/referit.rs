@@ -5,7 +5,7 @@ use crate::matcher::normalize_phrase;
 use crate::parser::RuleParser;
 use crate::program::Reference;
 use crate::resolve::{AmbiguityPolicy, InstanceResolver, ResolveError, Resolver};
-use crate::scene::{load_scene, Scene, SceneError, SceneObject, Viewer};
+use crate::scene::{load_scene, Scene, SceneError, SceneObject, Viewpoint};
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -335,7 +335,7 @@ fn anchors_mut(rel: &mut crate::program::Relation) -> Vec<&mut Reference> {
 pub fn ground_utterance(
     utterance: &str,
     objects: &[SceneObject],
-    viewer: &Viewer,
+    viewer: &Viewpoint,
     parser: &RuleParser,
     resolver: &Resolver,
 ) -> (Option<u32>, GroundStatus, String) {
@@ -349,7 +349,7 @@ pub fn ground_with_colors(
     utterance: &str,
     objects: &[SceneObject],
     colors: &HashMap<u32, [f64; 3]>,
-    viewer: &Viewer,
+    viewer: &Viewpoint,
     parser: &RuleParser,
     resolver: &Resolver,
 ) -> (Option<u32>, GroundStatus, String) {
@@ -509,7 +509,7 @@ fn negated_pick(
     phrase: &str,
     reference: &Reference,
     objects: &[SceneObject],
-    viewer: &Viewer,
+    viewer: &Viewpoint,
     parser: &RuleParser,
     resolver: &Resolver,
 ) -> Option<u32> {
@@ -692,9 +692,9 @@ fn speaker_view(
     reference: &Reference,
     facing: Option<&Reference>,
     objects: &[SceneObject],
-    viewer: &Viewer,
+    viewer: &Viewpoint,
     resolver: &Resolver,
-) -> Viewer {
+) -> Viewpoint {
     let targets = resolver.candidates(&reference.description, objects);
     if targets.is_empty() {
         return *viewer;
@@ -741,7 +741,7 @@ fn speaker_view(
         return *viewer;
     }
     let (ux, uy) = (dx / len, dy / len);
-    Viewer {
+    Viewpoint {
         position: [centre[0] - ux * SPEAKER_BACKOFF_M, centre[1] - uy * SPEAKER_BACKOFF_M, viewer.position[2]],
         yaw_rad: uy.atan2(ux),
     }
@@ -820,7 +820,7 @@ pub fn evaluate(
         };
         let (predicted_id, status, detail) = match scene {
             Ok(scene) => {
-                let viewer = Viewer::at_centroid(&scene.objects);
+                let viewer = crate::viewer_at_centroid(&scene.objects);
                 ground_with_colors(&case.utterance, &scene.objects, &scene.colors, &viewer, parser, resolver)
             }
             Err(e) => (None, GroundStatus::SceneError, e),

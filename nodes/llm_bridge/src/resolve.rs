@@ -3,7 +3,7 @@
 
 use crate::matcher::{LabelMatcher, Matcher};
 use crate::program::{OrdinalFrom, Reference, Relation};
-use crate::scene::{SceneObject, Viewer};
+use crate::scene::{SceneObject, Viewpoint};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -209,7 +209,7 @@ pub trait InstanceResolver {
         &self,
         reference: &Reference,
         objects: &[SceneObject],
-        viewer: &Viewer,
+        viewer: &Viewpoint,
     ) -> Result<Resolved, ResolveError>;
 
     /// True when at least one instance matches the description (ignoring relations); lets the
@@ -265,7 +265,7 @@ impl Resolver {
         &self,
         anchor: &Reference,
         objects: &[SceneObject],
-        viewer: &Viewer,
+        viewer: &Viewpoint,
     ) -> Result<Vec<usize>, ResolveError> {
         if anchor.ordinal.is_some() || !anchor.relations.is_empty() {
             let r = self.resolve(anchor, objects, viewer)?;
@@ -285,7 +285,7 @@ impl Resolver {
         t: &SceneObject,
         anchors: &[Vec<usize>],
         objects: &[SceneObject],
-        viewer: &Viewer,
+        viewer: &Viewpoint,
     ) -> (f64, bool) {
         let others = |set: &Vec<usize>| -> Vec<&SceneObject> {
             set.iter().map(|&i| &objects[i]).filter(|a| a.id != t.id).collect()
@@ -413,7 +413,7 @@ impl InstanceResolver for Resolver {
         &self,
         reference: &Reference,
         objects: &[SceneObject],
-        viewer: &Viewer,
+        viewer: &Viewpoint,
     ) -> Result<Resolved, ResolveError> {
         let cands = self.candidates(&reference.description, objects);
         if cands.is_empty() {
@@ -616,7 +616,7 @@ pub fn relation_words(relation: &Relation) -> &'static str {
 
 /// The anchor's (front, left) unit xy directions: from its front point when it has one, else
 /// egocentric (front = towards the viewer, left = the viewer's left).
-pub fn anchor_frame(a: &SceneObject, viewer: &Viewer, convention: SideConvention) -> ([f64; 2], [f64; 2]) {
+pub fn anchor_frame(a: &SceneObject, viewer: &Viewpoint, convention: SideConvention) -> ([f64; 2], [f64; 2]) {
     if let Some(d) = a.front_dir_xy() {
         let left = match convention {
             // Someone facing the front looks along -d; their left is -d turned +90°.

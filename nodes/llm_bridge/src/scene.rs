@@ -50,42 +50,14 @@ impl SceneObject {
     }
 }
 
-/// The pose egocentric words ("leftmost", "second from the left") are measured from.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Viewer {
-    /// Position in the map frame.
-    pub position: [f64; 3],
-    /// Heading about z; the viewer looks along +x of its frame, its left is +y.
-    pub yaw_rad: f64,
-}
+/// The pose egocentric words are measured from (the workspace's one viewpoint type).
+pub use o3dsim_msgs::goal::Viewpoint;
 
-impl Viewer {
-    /// A point in the viewer frame (x forward, y left), xy only.
-    pub fn to_viewer_xy(&self, p: [f64; 3]) -> [f64; 2] {
-        let dx = p[0] - self.position[0];
-        let dy = p[1] - self.position[1];
-        let (s, c) = self.yaw_rad.sin_cos();
-        [c * dx + s * dy, -s * dx + c * dy]
-    }
-
-    /// Bearing of a point from the viewer, positive to the left, in (-π, π].
-    pub fn bearing_rad(&self, p: [f64; 3]) -> f64 {
-        let v = self.to_viewer_xy(p);
-        v[1].atan2(v[0])
-    }
-
-    /// A viewer standing at the centroid of the objects looking along +x; the ReferIt3D default,
-    /// where no robot pose is given.
-    pub fn at_centroid(objects: &[SceneObject]) -> Viewer {
-        let n = objects.len().max(1) as f64;
-        let mut c = [0.0; 3];
-        for o in objects {
-            for (ck, ok) in c.iter_mut().zip(o.center) {
-                *ck += ok / n;
-            }
-        }
-        Viewer { position: c, yaw_rad: 0.0 }
-    }
+/// A viewer standing at the centroid of the objects looking along +x; the ReferIt3D default,
+/// where no robot pose is given.
+pub fn viewer_at_centroid(objects: &[SceneObject]) -> Viewpoint {
+    let centres: Vec<[f64; 3]> = objects.iter().map(|o| o.center).collect();
+    Viewpoint::at_centroid(&centres)
 }
 
 /// Why a scene file could not be read.

@@ -14,7 +14,7 @@ use tracing::{error, info, warn};
 use crate::executor::{run_command, CancelToken, ExecConfig, GeometricGoalPlanner, Navigator, StatusEvent};
 use crate::map_goals::GridGoals;
 use crate::resolve::Resolver;
-use crate::scene::{SceneObject, Viewer};
+use crate::scene::{SceneObject, Viewpoint};
 use crate::Backend;
 
 /// Where the bridge's goals come from (`goal_source`).
@@ -248,7 +248,7 @@ impl<N: Navigator + Send + 'static> CommandRunner<N> {
         &mut self,
         text: String,
         engine: Result<Arc<CommandEngine>, String>,
-        viewer: Result<Viewer, String>,
+        viewer: Result<Viewpoint, String>,
     ) -> u64 {
         let command_id = self.take_id();
         info!(command_id, text = %text, "command");

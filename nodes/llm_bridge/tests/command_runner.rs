@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use llm_bridge::{
     BridgeParams, CommandEngine, CommandRunner, GoalSource, NavError, NavGoal, NavOutcome, Navigator, StepContext,
-    Viewer,
+    Viewpoint,
 };
 use o3dsim_msgs::map::{Aabb3, Map, MapInstance, Obb3};
 use o3dsim_msgs::CommandStatus;
@@ -98,8 +98,8 @@ fn until_final(runner: &mut CommandRunner<SlowNavigator>, command_id: u64, seen:
     panic!("command {command_id} did not end; statuses: {seen:?}");
 }
 
-fn viewer() -> Result<Viewer, String> {
-    Ok(Viewer { position: [-2.0, 0.3, 0.0], yaw_rad: 0.0 })
+fn viewer() -> Result<Viewpoint, String> {
+    Ok(Viewpoint { position: [-2.0, 0.3, 0.0], yaw_rad: 0.0 })
 }
 
 fn runner(drive: Duration) -> (CommandRunner<SlowNavigator>, Arc<AtomicUsize>, Arc<std::sync::Mutex<Vec<u32>>>) {

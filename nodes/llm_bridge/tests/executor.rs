@@ -4,8 +4,8 @@ mod common;
 
 use common::{living_room, viewer};
 use llm_bridge::{
-    execute, run_command, CancelToken, ExecConfig, ExecError, GeometricGoalPlanner, GoalPlanner, NavError, NavGoal,
-    NavOutcome, Navigator, PrimitiveKind, Resolver, RuleParser, StatusEvent, StepContext, Target,
+    execute, run_command, CancelToken, ExecConfig, ExecError, GeometricGoalPlanner, GoalKind, GoalPlanner, NavError,
+    NavGoal, NavOutcome, Navigator, Resolver, RuleParser, StatusEvent, StepContext, Target,
 };
 use std::time::{Duration, Instant};
 
@@ -172,22 +172,28 @@ fn geometric_goals() {
     let find = |id: u32| objects.iter().find(|o| o.id == id).cloned().expect("object");
     let v = viewer();
     let between = planner
-        .goal_for(&Target { primitive: PrimitiveKind::GoBetween, objects: vec![find(10), find(11)], viewer: v })
+        .goal_for(&Target { primitive: GoalKind::GoBetween, objects: vec![find(10), find(11)], viewer: v })
         .expect("goal");
     assert!((between.x_m - 5.0).abs() < 1e-9 && (between.y_m - 2.0).abs() < 1e-9);
     // The sofa faces -x; seen facing its front, its left is +y: 1.0 (half width) + 0.5 beyond.
-    let left = planner
-        .goal_for(&Target { primitive: PrimitiveKind::GoLeftOf, objects: vec![find(10)], viewer: v })
-        .expect("goal");
+    let left =
+        planner.goal_for(&Target { primitive: GoalKind::GoLeftOf, objects: vec![find(10)], viewer: v }).expect("goal");
     assert!((left.x_m - 5.0).abs() < 1e-9 && (left.y_m - 1.5).abs() < 1e-9, "{left:?}");
     let front = planner
-        .goal_for(&Target { primitive: PrimitiveKind::GoInFrontOf, objects: vec![find(10)], viewer: v })
+        .goal_for(&Target { primitive: GoalKind::GoInFrontOf, objects: vec![find(10)], viewer: v })
         .expect("goal");
     assert!((front.x_m - 4.0).abs() < 1e-9 && front.yaw_rad.abs() < 1e-9, "{front:?}");
+    // Behind is the far side of the same box, facing back at it.
+    let behind =
+        planner.goal_for(&Target { primitive: GoalKind::GoBehind, objects: vec![find(10)], viewer: v }).expect("goal");
+    assert!(
+        (behind.x_m - 6.0).abs() < 1e-9 && (behind.yaw_rad.abs() - std::f64::consts::PI).abs() < 1e-9,
+        "{behind:?}"
+    );
     let face =
-        planner.goal_for(&Target { primitive: PrimitiveKind::Face, objects: vec![find(11)], viewer: v }).expect("goal");
+        planner.goal_for(&Target { primitive: GoalKind::Face, objects: vec![find(11)], viewer: v }).expect("goal");
     assert!(face.x_m.abs() < 1e-9 && (face.yaw_rad - (4.0f64).atan2(5.0)).abs() < 1e-9);
-    let bad = planner.goal_for(&Target { primitive: PrimitiveKind::GoBetween, objects: vec![find(10)], viewer: v });
+    let bad = planner.goal_for(&Target { primitive: GoalKind::GoBetween, objects: vec![find(10)], viewer: v });
     assert!(bad.is_err());
 }
 

@@ -120,7 +120,7 @@ fn ground_one_row() {
     let case = &cases[row];
     let scene = load_scene(&dir.join("scenes").join(format!("{}.json", case.scan_id))).expect("scene");
     let resolver = Resolver::with_policy(AmbiguityPolicy::BestGuess);
-    let viewer = llm_bridge::Viewer::at_centroid(&scene.objects);
+    let viewer = llm_bridge::viewer_at_centroid(&scene.objects);
     let out = llm_bridge::referit::ground_with_colors(
         &case.utterance,
         &scene.objects,

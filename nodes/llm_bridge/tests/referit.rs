@@ -3,7 +3,7 @@
 use llm_bridge::referit::{
     evaluate, ground_utterance, ground_with_colors, load_cases, split_accuracy, GroundStatus, SceneSource,
 };
-use llm_bridge::{load_scene, AmbiguityPolicy, Resolver, RuleParser, Viewer};
+use llm_bridge::{load_scene, AmbiguityPolicy, Resolver, RuleParser};
 use std::collections::HashMap;
 use std::path::PathBuf;
 
@@ -88,7 +88,7 @@ fn robot_policy_asks_on_real_scene() {
     let dir = data_dir();
     let scene = load_scene(&dir.join("scenes/scene0011_00.json")).expect("scene");
     assert_eq!(scene.scan_id, "scene0011_00");
-    let viewer = Viewer::at_centroid(&scene.objects);
+    let viewer = llm_bridge::viewer_at_centroid(&scene.objects);
     let ask = Resolver::with_policy(AmbiguityPolicy::Ask);
     let (id, status, detail) =
         ground_utterance("go to the chair", &scene.objects, &viewer, &RuleParser::default(), &ask);
@@ -124,7 +124,7 @@ fn obj(id: u32, label: &str, center: [f64; 3], size: [f64; 3]) -> llm_bridge::Sc
 }
 
 fn guess(utterance: &str, objects: &[llm_bridge::SceneObject], colors: &HashMap<u32, [f64; 3]>) -> Option<u32> {
-    let viewer = Viewer::at_centroid(objects);
+    let viewer = llm_bridge::viewer_at_centroid(objects);
     let resolver = Resolver::with_policy(AmbiguityPolicy::BestGuess);
     ground_with_colors(utterance, objects, colors, &viewer, &RuleParser::default(), &resolver).0
 }

@@ -7,9 +7,9 @@
 
 use std::time::Instant;
 
-use map_builder::synth::SynthScene;
 use map_builder::{Fusion, FusionParams, NnBackend};
 use o3dsim_msgs::frame::Intrinsics;
+use synth::fixture::BoxRoom;
 
 /// CPU time of this thread, ns (Linux schedstat), so timings survive a shared, busy machine.
 fn thread_cpu_ns() -> u64 {
@@ -43,7 +43,7 @@ struct Run {
     render_s: f64,
 }
 
-fn run(name: &'static str, backend: NnBackend, scene: &SynthScene, frames: usize, intr: Intrinsics) -> Run {
+fn run(name: &'static str, backend: NnBackend, scene: &BoxRoom, frames: usize, intr: Intrinsics) -> Run {
     let params = FusionParams { nn_backend: backend, ..Default::default() };
     let reset = reset_peak();
     let rss_before_mib = vm_kib("VmRSS:").unwrap_or(0) as f64 / 1024.0;
@@ -52,11 +52,12 @@ fn run(name: &'static str, backend: NnBackend, scene: &SynthScene, frames: usize
     let mut detections = 0;
     let mut render_s = 0.0;
     let mut cpu_ns = 0u64;
+    let mut perception = map_builder::FramePerception::exact_labels(scene.labels(), 100).expect("no model to load");
     for frame_index in 0..frames {
         let t = Instant::now();
         let frame =
-            scene.render(&intr, &SynthScene::orbit_pose(frame_index, frames), frame_index as i64 * 33_333_333, 0.004);
-        let dets = scene.gt_detections(&frame, 100);
+            scene.render(&intr, &BoxRoom::orbit_pose(frame_index, frames), frame_index as i64 * 33_333_333, 0.004);
+        let dets = perception.perceive(&frame);
         render_s += t.elapsed().as_secs_f64();
         detections += dets.len();
         let (t, c) = (Instant::now(), thread_cpu_ns());
@@ -106,7 +107,7 @@ fn main() {
     let frames = args.first().copied().unwrap_or(211).max(1);
     let objects = args.get(1).copied().unwrap_or(10);
     let intr = Intrinsics { width: 640, height: 480, fx: 525.0, fy: 525.0, cx: 319.5, cy: 239.5 };
-    let scene = SynthScene::living_room(objects);
+    let scene = BoxRoom::living_room(objects);
     println!(
         "fusion benchmark: {frames} frames 640x480, {} objects (+ floor, walls), GT masks as detections",
         scene.objects().count()

@@ -1324,9 +1324,9 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::synth::SynthScene;
     use o3dsim_msgs::frame::Intrinsics;
     use perception::types::Mask;
+    use synth::fixture::BoxRoom;
 
     fn intr() -> Intrinsics {
         Intrinsics { width: 160, height: 120, fx: 130.0, fy: 130.0, cx: 80.0, cy: 60.0 }
@@ -1440,14 +1440,18 @@ mod tests {
 
     #[test]
     fn floor_points_of_a_box_mask_are_dropped() {
-        let scene = SynthScene::living_room(3);
+        let scene = BoxRoom::living_room(3);
         let intr = intr();
         // From a corner: the whole table, and the floor around its feet, inside the image.
         let pose =
-            crate::synth::look_at(&nalgebra::Vector3::new(2.7, 2.2, 1.5), &nalgebra::Vector3::new(0.0, 0.0, 0.3));
+            synth::fixture::look_at(&nalgebra::Vector3::new(2.7, 2.2, 1.5), &nalgebra::Vector3::new(0.0, 0.0, 0.3));
         let frame = scene.render(&intr, &pose, 0, 0.0);
-        let table =
-            scene.gt_detections(&frame, 200).into_iter().find(|d| d.label == "table").expect("the table in view");
+        let table = crate::FramePerception::exact_labels(scene.labels(), 200)
+            .expect("no model")
+            .perceive(&frame)
+            .into_iter()
+            .find(|d| d.label == "table")
+            .expect("the table in view");
         let b = table.bbox_px;
         assert!(
             b[0] > 1.0 && b[1] > 1.0 && b[2] < intr.width as f32 - 2.0 && b[3] < intr.height as f32 - 2.0,
@@ -1469,15 +1473,19 @@ mod tests {
 
     #[test]
     fn rarely_detected_instances_are_dropped_at_the_end() {
-        let scene = SynthScene::living_room(2); // sofa, table
+        let scene = BoxRoom::living_room(2); // sofa, table
         let intr = intr();
         // The table is detected in 2 of 12 frames, yet in view in (nearly) all of them.
         let run = |rate: f32| {
             let params = FusionParams { obj_min_detection_rate: rate, refine_every_frames: 0, ..Default::default() };
             let mut f = Fusion::new(params).expect("params");
             for (i, frame) in scene.frames(12, intr, 0.0).enumerate() {
-                let dets: Vec<Detection> =
-                    scene.gt_detections(&frame, 50).into_iter().filter(|d| d.label != "table" || i < 2).collect();
+                let dets: Vec<Detection> = crate::FramePerception::exact_labels(scene.labels(), 50)
+                    .expect("no model")
+                    .perceive(&frame)
+                    .into_iter()
+                    .filter(|d| d.label != "table" || i < 2)
+                    .collect();
                 f.add_frame(&frame, &dets).expect("frame");
             }
             let table_rate = f.instances().iter().find(|i| i.label() == "table").map(|i| i.detection_rate());
@@ -1495,10 +1503,10 @@ mod tests {
 
     #[test]
     fn finished_snapshot_is_the_final_map_and_leaves_the_fusion_going() {
-        let scene = SynthScene::living_room(3);
+        let scene = BoxRoom::living_room(3);
         let mut f = Fusion::new(FusionParams::default()).expect("params");
         for frame in scene.frames(6, intr(), 0.0) {
-            let dets = scene.gt_detections(&frame, 50);
+            let dets = crate::FramePerception::exact_labels(scene.labels(), 50).expect("no model").perceive(&frame);
             f.add_frame(&frame, &dets).expect("frame");
         }
         let snap = f.finished_snapshot();

@@ -12,13 +12,14 @@
 //!
 //! [`build_map`] runs the whole thing over any frame source and any perception front end.
 
+pub mod frontend;
 pub mod fusion;
 pub mod geometry;
 pub mod keyframe;
 pub mod online;
 pub mod params;
-pub mod synth;
 
+pub use frontend::{FramePerception, LabelText, PerceptionChoice};
 pub use fusion::{build_map, try_build_map, FrameReport, Fusion, FusionError, FusionStats, Progress};
 pub use keyframe::KeyframeSelector;
 pub use online::{OnlineBuilder, OnlineParams};

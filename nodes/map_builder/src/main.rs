@@ -19,7 +19,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use anyhow::Context;
-use map_builder::{FusionParams, OnlineBuilder, OnlineParams};
+use map_builder::{FramePerception, FusionParams, LabelText, OnlineBuilder, OnlineParams, PerceptionChoice};
 use o3dsim_kit::frames::FrameSubscriber;
 use o3dsim_kit::node::NodeCtx;
 use o3dsim_kit::qos;
@@ -27,7 +27,7 @@ use o3dsim_kit::serve::Service;
 use o3dsim_msgs::files::MapsDir;
 use o3dsim_msgs::srv::{SaveMapRequest, SaveMapResponse};
 use o3dsim_msgs::{LabelTable, MapSnapshot, StringMsg};
-use perception::{DetectorKind, Perceiver, PerceptionParams};
+use perception::PerceptionParams;
 
 fn main() -> anyhow::Result<()> {
     o3dsim_kit::logging::init("info");
@@ -41,13 +41,12 @@ fn main() -> anyhow::Result<()> {
     } else {
         FusionParams::load(Path::new(&np.fusion_params_file))?
     };
-    let mut pparams = PerceptionParams::from_yaml_file(&np.perception_params_file)
+    let pparams = PerceptionParams::from_yaml_file(&np.perception_params_file)
         .with_context(|| format!("reading {}", np.perception_params_file.display()))?;
-    if np.ground_truth {
-        pparams.detector = DetectorKind::GroundTruth;
-    }
-    let perceiver = Perceiver::from_params(pparams).context("loading perception models")?;
-    let mut builder = OnlineBuilder::new(perceiver, fusion_params, np.ground_truth, np.label_wait_frames)?;
+    let choice = if np.ground_truth { PerceptionChoice::GroundTruth } else { PerceptionChoice::Networks };
+    let perception =
+        FramePerception::from_params(pparams, choice, LabelText::Encoder).context("loading perception models")?;
+    let mut builder = OnlineBuilder::new(perception, fusion_params, np.label_wait_frames)?;
 
     // Latched publishers (a simulator) need a transient-local reader for the history; volatile
     // ones (a bag's recorded QoS) only match a volatile reader: take both.

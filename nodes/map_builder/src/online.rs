@@ -3,16 +3,14 @@
 //! final map would be now" confined to the maps folder. The `map_builder` node feeds it from
 //! iceoryx2 and its topics and services.
 
-use std::collections::{HashMap, VecDeque};
+use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 
+use crate::{FramePerception, Fusion, FusionError, FusionParams, FusionStats, KeyframeSelector};
 use o3dsim_msgs::files::MapsDir;
 use o3dsim_msgs::frame::PosedFrame;
 use o3dsim_msgs::map::{Map, MapFileError};
 use o3dsim_msgs::srv::SaveMapResponse;
-use perception::Perceiver;
-
-use crate::{Fusion, FusionError, FusionParams, FusionStats, KeyframeSelector};
 
 /// The online node's own parameters (`params/map_builder.yaml`; the fusion's are
 /// [`FusionParams`], in the same block).
@@ -55,14 +53,10 @@ impl Default for OnlineParams {
 
 /// Perception + fusion of frames as they come (see the module doc).
 pub struct OnlineBuilder {
-    /// The detector and embedders (or ground truth).
-    perceiver: Perceiver,
+    /// The perceive step (networks or ground truth) and its label table.
+    perception: FramePerception,
     /// The map being built.
     fusion: Fusion,
-    /// Detections from the frames' instance ids and the label table.
-    ground_truth: bool,
-    /// Ground-truth instance id → label.
-    labels: HashMap<u32, String>,
     /// Ground-truth frames waiting for the label table.
     pending: VecDeque<PosedFrame>,
     /// Most frames held while waiting (oldest dropped beyond).
@@ -74,20 +68,18 @@ pub struct OnlineBuilder {
 }
 
 impl OnlineBuilder {
-    /// A builder with `perceiver` and the fusion of `params`; in `ground_truth` mode frames are
-    /// held (at most `label_wait_frames`) until [`OnlineBuilder::add_labels`] gives labels.
+    /// A builder with the perceive step `perception` and the fusion of `params`; when the
+    /// perception needs ground-truth labels, frames are held (at most `label_wait_frames`) until
+    /// [`OnlineBuilder::add_labels`] gives them.
     pub fn new(
-        perceiver: Perceiver,
+        perception: FramePerception,
         params: FusionParams,
-        ground_truth: bool,
         label_wait_frames: usize,
     ) -> Result<OnlineBuilder, FusionError> {
         let keyframes = KeyframeSelector::from_params(&params);
         Ok(OnlineBuilder {
-            perceiver,
+            perception,
             fusion: Fusion::new(params)?,
-            ground_truth,
-            labels: HashMap::new(),
             pending: VecDeque::new(),
             label_wait_frames,
             fused: 0,
@@ -108,8 +100,8 @@ impl OnlineBuilder {
     /// Adds ground-truth labels (a `/semantic/labels` table) and fuses the frames held for them.
     pub fn add_labels(&mut self, ids: Vec<u32>, labels: Vec<String>) {
         tracing::info!(labels = ids.len(), "label table received");
-        self.labels.extend(ids.into_iter().zip(labels));
-        if !self.labels.is_empty() {
+        self.perception.add_labels(ids, labels);
+        if self.perception.has_labels() {
             self.flush_pending();
         }
     }
@@ -120,16 +112,7 @@ impl OnlineBuilder {
             tracing::debug!(stamp_ns = f.stamp_ns, skipped = self.keyframes.skipped(), "not a keyframe");
             return;
         }
-        let (w, h) = (f.intrinsics.width, f.intrinsics.height);
-        let dets = match (&f.instance_ids, self.ground_truth) {
-            (Some(ids), true) => self.perceiver.perceive_ground_truth(ids, w, h, &self.labels),
-            (None, true) => Ok(Vec::new()),
-            (_, false) => self.perceiver.perceive(&f.color_rgb8, w, h, Some(&f.depth_m)),
-        };
-        let dets = dets.unwrap_or_else(|e| {
-            tracing::warn!(stamp_ns = f.stamp_ns, "perception failed: {e}");
-            Vec::new()
-        });
+        let dets = self.perception.perceive(f);
         match self.fusion.add_frame(f, &dets) {
             Ok(r) => tracing::debug!(
                 frame = r.frame_index,
@@ -147,7 +130,7 @@ impl OnlineBuilder {
     /// Returns whether the count of fused frames moved.
     pub fn take(&mut self, f: PosedFrame) -> bool {
         let before = self.fused;
-        if self.ground_truth && self.labels.is_empty() {
+        if self.perception.waits_for_labels() {
             if self.pending.len() >= self.label_wait_frames.max(1) {
                 tracing::warn!(
                     stamp_ns = self.pending.front().map(|p| p.stamp_ns),
@@ -173,7 +156,7 @@ impl OnlineBuilder {
         if self.pending.is_empty() {
             return;
         }
-        if self.labels.is_empty() {
+        if self.perception.waits_for_labels() {
             tracing::warn!(frames = self.pending.len(), "fusing frames without a ground-truth label table");
         }
         while let Some(f) = self.pending.pop_front() {

@@ -1,10 +1,15 @@
 //! Fusion behaviour on synthetic RGB-D scenes rendered by ray casting (no networks, no bags).
 
-use map_builder::synth::SynthScene;
-use map_builder::{build_map, Fusion, FusionParams};
+use map_builder::{build_map, FramePerception, Fusion, FusionParams};
 use o3dsim_msgs::frame::Intrinsics;
 use o3dsim_msgs::map::Map;
 use perception::types::{Detection, Mask};
+use synth::fixture::BoxRoom;
+
+/// Ground-truth detections of the room's frames (masks of at least `min_px` pixels).
+fn gt(scene: &BoxRoom, min_px: usize) -> FramePerception {
+    FramePerception::exact_labels(scene.labels(), min_px).expect("no model to load")
+}
 
 fn intr(w: u32, h: u32) -> Intrinsics {
     Intrinsics { width: w, height: h, fx: 0.8 * w as f64, fy: 0.8 * w as f64, cx: w as f64 / 2.0, cy: h as f64 / 2.0 }
@@ -23,17 +28,17 @@ fn split_detection(det: &Detection) -> [Detection; 2] {
 
 #[test]
 fn two_detections_of_one_frame_both_merge_into_the_same_instance() {
-    let scene = SynthScene::living_room(2); // sofa, table
+    let scene = BoxRoom::living_room(2); // sofa, table
     let intr = intr(320, 240);
-    let pose = SynthScene::orbit_pose(0, 8);
+    let pose = BoxRoom::orbit_pose(0, 8);
     let frame0 = scene.render(&intr, &pose, 0, 0.0);
     let frame1 = scene.render(&intr, &pose, 1, 0.0);
-    let dets0: Vec<Detection> = scene.gt_detections(&frame0, 100).into_iter().filter(|d| d.label == "table").collect();
+    let dets0: Vec<Detection> = gt(&scene, 100).perceive(&frame0).into_iter().filter(|d| d.label == "table").collect();
     assert_eq!(dets0.len(), 1, "table must be visible from pose 0");
     let mut fusion = Fusion::new(FusionParams::default()).unwrap();
     fusion.add_frame(&frame0, &dets0).unwrap();
     assert_eq!(fusion.instances().len(), 1);
-    let halves = split_detection(&scene.gt_detections(&frame1, 100).into_iter().find(|d| d.label == "table").unwrap());
+    let halves = split_detection(&gt(&scene, 100).perceive(&frame1).into_iter().find(|d| d.label == "table").unwrap());
     let report = fusion.add_frame(&frame1, &halves).unwrap();
     assert_eq!((report.merged, report.created), (2, 0), "{report:?}");
     let inst = &fusion.instances()[0];
@@ -45,7 +50,7 @@ fn two_detections_of_one_frame_both_merge_into_the_same_instance() {
 
 #[test]
 fn refinement_merges_duplicates_but_not_different_classes() {
-    let scene = SynthScene::living_room(3); // sofa, table, chair
+    let scene = BoxRoom::living_room(3); // sofa, table, chair
     let intr = intr(320, 240);
     // match_threshold 2.0 can never be passed: every detection starts its own instance.
     let params = FusionParams {
@@ -57,8 +62,8 @@ fn refinement_merges_duplicates_but_not_different_classes() {
     };
     let mut fusion = Fusion::new(params).unwrap();
     for i in 0..2 {
-        let frame = scene.render(&intr, &SynthScene::orbit_pose(0, 8), i, 0.0);
-        let dets = scene.gt_detections(&frame, 100);
+        let frame = scene.render(&intr, &BoxRoom::orbit_pose(0, 8), i, 0.0);
+        let dets = gt(&scene, 100).perceive(&frame);
         fusion.add_frame(&frame, &dets).unwrap();
     }
     let before = fusion.instances().len();
@@ -74,10 +79,10 @@ fn refinement_merges_duplicates_but_not_different_classes() {
 
 #[test]
 fn filter_drops_weak_instances_at_the_end() {
-    let scene = SynthScene::living_room(2);
+    let scene = BoxRoom::living_room(2);
     let intr = intr(320, 240);
-    let frame = scene.render(&intr, &SynthScene::orbit_pose(0, 8), 0, 0.0);
-    let dets = scene.gt_detections(&frame, 100);
+    let frame = scene.render(&intr, &BoxRoom::orbit_pose(0, 8), 0, 0.0);
+    let dets = gt(&scene, 100).perceive(&frame);
     let (map, stats) = build_map([frame.clone()], |_| dets.clone(), &FusionParams::default(), |_| {}).unwrap();
     // Seen once: every instance has 1 detection < obj_min_detections = 2.
     assert!(map.instances.is_empty());
@@ -87,12 +92,13 @@ fn filter_drops_weak_instances_at_the_end() {
 
 /// Builds the map of the synthetic living room from `n_views` views and checks it against the truth.
 fn check_accuracy(n_objects: usize, n_views: usize, depth_noise_m: f64) -> Map {
-    let scene = SynthScene::living_room(n_objects);
+    let scene = BoxRoom::living_room(n_objects);
     let intr = intr(320, 240);
     let mut frames = 0;
+    let mut perception = gt(&scene, 100);
     let (map, stats) = build_map(
         scene.frames(n_views, intr, depth_noise_m),
-        |f| scene.gt_detections(f, 100),
+        |f| perception.perceive(f),
         &FusionParams::default(),
         |_| frames += 1,
     )
@@ -141,14 +147,11 @@ fn synthetic_room_with_depth_noise_and_all_objects() {
 
 #[test]
 fn map_from_fusion_survives_a_file_round_trip_and_renders() {
-    let scene = SynthScene::living_room(4);
-    let (map, _) = build_map(
-        scene.frames(12, intr(240, 180), 0.0),
-        |f| scene.gt_detections(f, 60),
-        &FusionParams::default(),
-        |_| {},
-    )
-    .unwrap();
+    let scene = BoxRoom::living_room(4);
+    let mut perception = gt(&scene, 60);
+    let (map, _) =
+        build_map(scene.frames(12, intr(240, 180), 0.0), |f| perception.perceive(f), &FusionParams::default(), |_| {})
+            .unwrap();
     assert!(!map.instances.is_empty());
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("room.o3dsim");
@@ -174,10 +177,11 @@ fn map_from_fusion_survives_a_file_round_trip_and_renders() {
 /// orbit views: the map keeps every camera pose and the free space its rays crossed.
 #[test]
 fn the_map_keeps_the_trajectory_and_the_observed_free_space() {
-    let scene = SynthScene::living_room(10);
+    let scene = BoxRoom::living_room(10);
     let intr = intr(160, 120);
     let frames: Vec<_> = scene.frames(24, intr, 0.0).collect();
-    let perceive = |f: &o3dsim_msgs::frame::PosedFrame| scene.gt_detections(f, 50);
+    let mut perception = gt(&scene, 50);
+    let perceive = |f: &o3dsim_msgs::frame::PosedFrame| perception.perceive(f);
     let (map, stats) = build_map(frames.clone(), perceive, &FusionParams::default(), |_| {}).unwrap();
     assert_eq!(map.trajectory.len(), 24);
     for (k, (pose, frame)) in map.trajectory.iter().zip(&frames).enumerate() {
@@ -231,7 +235,7 @@ fn the_map_keeps_the_trajectory_and_the_observed_free_space() {
 
     // Switched off: no free space, the trajectory still kept.
     let off = FusionParams { free_space_resolution_m: 0.0, ..FusionParams::default() };
-    let (map, _) = build_map(frames, |f| scene.gt_detections(f, 50), &off, |_| {}).unwrap();
+    let (map, _) = build_map(frames, |f| gt(&scene, 50).perceive(f), &off, |_| {}).unwrap();
     assert!(map.free_space.is_none());
     assert_eq!(map.trajectory.len(), 24);
 }

@@ -3,31 +3,28 @@
 //! precision/recall, and optionally ReferIt3D selection accuracy.
 //!
 //! The `full` pipeline is the real one, in process: `rgbd_ingest::frames_from_bag` →
-//! perception's ground-truth mode (`detections_from_instance_ids` + the bag's label table) →
+//! perception in ground-truth or box mode (`map_builder::FramePerception`, the same perceive step
+//! as `map build` and the online node, with one-hot label text) →
 //! `map_builder::try_build_map` → `llm_bridge::run_command` (rule parser, resolver) with goals
 //! from `goal_planner` on the map's occupancy grid. The `oracle` pipeline reads the truth and
 //! must score 1.0: it checks the scenes and the scoring.
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use goal_planner::{GoalPlannerNodeParams, Grid};
 use llm_bridge::{
     AmbiguityPolicy, CancelToken, ExecConfig, NavError, NavGoal, NavOutcome, Navigator, Resolver, RuleParser,
-    SceneObject, StatusEvent, StepContext, Viewer,
+    SceneObject, StatusEvent, StepContext, Viewpoint,
 };
-use map_builder::{Detection, FusionParams};
+use map_builder::{FramePerception, FusionParams, LabelText, PerceptionChoice};
 use o3dsim_kit::bag::BagReader;
-use o3dsim_msgs::frame::PosedFrame;
 use o3dsim_msgs::map::Map;
-use o3dsim_msgs::LabelTable;
 use synth::eval::{
     evaluate_scene, EvalConfig, EvalReport, GoalOutcome, MapInstance, MapSummary, Pipeline, PipelineError,
     ReferenceAccuracy, SceneInput,
 };
 use synth::oracle::OraclePipeline;
-use synth::StartPose;
 
 /// Which pipeline to evaluate.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -141,11 +138,12 @@ pub struct EvalArgs {
 }
 
 impl EvalArgs {
-    /// The perception front end these arguments ask for.
-    pub fn perception_mode(&self) -> PerceptionMode {
+    /// The perception front end these arguments ask for (ground truth skips masks under
+    /// `min_mask_px`, the perception parameter [`FullPipeline`] sets).
+    pub fn perception_mode(&self) -> PerceptionChoice {
         match self.perception {
-            PerceptionArg::Gt => PerceptionMode::GroundTruth { min_mask_px: self.min_mask_px },
-            PerceptionArg::Box => PerceptionMode::Boxes(perception::BoxModeParams {
+            PerceptionArg::Gt => PerceptionChoice::GroundTruth,
+            PerceptionArg::Box => PerceptionChoice::Boxes(perception::BoxModeParams {
                 min_visible_px: self.min_mask_px,
                 miss_rate: self.box_miss_rate,
                 jitter_frac: self.box_jitter_frac,
@@ -162,24 +160,14 @@ impl EvalArgs {
     }
 }
 
-/// Perception of the full pipeline on synthetic scenes.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum PerceptionMode {
-    /// Exact masks from the instance-id image; ids under `min_mask_px` pixels are skipped.
-    GroundTruth {
-        /// Smallest mask, pixels.
-        min_mask_px: usize,
-    },
-    /// True boxes, masks from depth ([`perception::detections_from_instance_boxes`]).
-    Boxes(perception::BoxModeParams),
-}
-
 /// The real pipeline, in process.
 pub struct FullPipeline {
     fusion: FusionParams,
     planner: GoalPlannerNodeParams,
     policy: AmbiguityPolicy,
-    perception: PerceptionMode,
+    perception: PerceptionChoice,
+    /// Smallest ground-truth mask that becomes a detection, pixels.
+    min_mask_px: usize,
 }
 
 /// A built map with what commands need.
@@ -189,71 +177,23 @@ pub struct FullMap {
     objects: Vec<SceneObject>,
 }
 
-fn one_hot(vocabulary: &[String], label: &str) -> Option<Vec<f32>> {
-    let k = vocabulary.iter().position(|l| l == label)?;
-    let mut v = vec![0f32; vocabulary.len()];
-    v[k] = 1.0;
-    Some(v)
-}
-
-fn read_labels(reader: &BagReader) -> Result<HashMap<u32, String>> {
-    let mut labels = HashMap::new();
-    for (_, t) in reader.read_topic::<LabelTable>("/semantic/labels")? {
-        for (id, l) in t.ids.iter().zip(&t.labels) {
-            labels.insert(*id, l.trim().to_lowercase());
-        }
-    }
-    if labels.is_empty() {
-        bail!("{}: no /semantic/labels label table; ground-truth perception needs one", reader.path().display());
-    }
-    Ok(labels)
-}
-
 impl Pipeline for FullPipeline {
     type Map = FullMap;
 
     fn name(&self) -> String {
         match self.perception {
-            PerceptionMode::GroundTruth { .. } => "full".into(),
-            PerceptionMode::Boxes(_) => "full_box".into(),
+            PerceptionChoice::Boxes(_) => "full_box".into(),
+            _ => "full".into(),
         }
     }
 
     fn build(&self, scene: SceneInput<'_>) -> Result<FullMap, PipelineError> {
         let reader = BagReader::open(scene.bag)?;
-        let labels = read_labels(&reader).map_err(|e| -> PipelineError { e.into() })?;
-        let mut vocabulary: Vec<String> = labels.values().cloned().collect();
-        vocabulary.sort();
-        vocabulary.dedup();
-        let frames = rgbd_ingest::frames_from_bag(&reader, &rgbd_ingest::SyncConfig::default());
-        let perceive = |f: &PosedFrame| -> Vec<Detection> {
-            let Some(ids) = f.instance_ids.as_ref() else {
-                tracing::warn!(stamp = f.stamp_ns, "frame without instance ids");
-                return Vec::new();
-            };
-            let (w, h) = (f.intrinsics.width, f.intrinsics.height);
-            let dets = match &self.perception {
-                PerceptionMode::GroundTruth { min_mask_px } => {
-                    perception::detections_from_instance_ids(ids, w, h, &labels, *min_mask_px, None)
-                }
-                PerceptionMode::Boxes(p) => {
-                    perception::detections_from_instance_boxes(ids, w, h, &labels, &f.depth_m, f.stamp_ns as u64, p)
-                }
-            };
-            match dets {
-                Ok(mut dets) => {
-                    for d in &mut dets {
-                        d.text = one_hot(&vocabulary, &d.label);
-                    }
-                    dets
-                }
-                Err(e) => {
-                    tracing::warn!(error = %e, "ground-truth detections failed");
-                    Vec::new()
-                }
-            }
-        };
-        let (map, stats) = map_builder::try_build_map(frames, perceive, &self.fusion, |_| {})?;
+        // Exact closed-set labels: one-hot label text, so fusion is scored without a text model.
+        let params = perception::PerceptionParams { min_mask_px: self.min_mask_px, ..Default::default() };
+        let mut front = FramePerception::from_params(params, self.perception, LabelText::OneHot)?;
+        let (map, stats, _) = crate::pipeline::build_map_from_reader(&reader, &mut front, &self.fusion, None, |_| {})
+            .map_err(|e| -> PipelineError { format!("{e:#}").into() })?;
         tracing::info!(instances = map.instances.len(), frames = stats.frames, "map built");
         let planner = match Grid::from_map(&map, &self.planner.grid)
             .and_then(|g| goal_planner::GoalPlanner::new(g, self.planner.planner.clone()))
@@ -285,8 +225,8 @@ impl Pipeline for FullPipeline {
         }
     }
 
-    fn command(&self, map: &FullMap, text: &str, start: &StartPose) -> Result<Vec<GoalOutcome>, PipelineError> {
-        let viewer = Viewer { position: start.position, yaw_rad: start.yaw_rad };
+    fn command(&self, map: &FullMap, text: &str, start: &Viewpoint) -> Result<Vec<GoalOutcome>, PipelineError> {
+        let viewer = *start;
         let parser = RuleParser::default();
         let resolver = Resolver::with_policy(self.policy);
         let goals = llm_bridge::GridGoals {
@@ -427,7 +367,13 @@ pub fn run(args: EvalArgs) -> Result<()> {
                     PolicyArg::BestGuess => AmbiguityPolicy::BestGuess,
                     PolicyArg::Ask => AmbiguityPolicy::Ask,
                 };
-                let p = FullPipeline { fusion, planner, policy, perception: args.perception_mode() };
+                let p = FullPipeline {
+                    fusion,
+                    planner,
+                    policy,
+                    perception: args.perception_mode(),
+                    min_mask_px: args.min_mask_px,
+                };
                 evaluate_scene(&p, dir, &cfg)?
             }
         };

@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clip_query::{ClipQueryNodeParams, EmbeddingSpace, Encoder, QueryOutcome};
 use goal_planner::{
-    GoalPlan, GoalPlanner, GoalPlannerNodeParams, Grid, MapPicture, OccupancyLayer, PictureOptions, Pose2D, RenderMark,
-    Target, TargetKind, TargetObject,
+    GoalKind, GoalPlan, GoalPlanner, GoalPlannerNodeParams, Grid, MapPicture, OccupancyLayer, PictureOptions, Pose2D,
+    RenderMark, Target, TargetObject,
 };
 use o3dsim_msgs::map::Map;
 
@@ -23,7 +23,8 @@ pub struct GoalArgs {
     pub map: PathBuf,
     /// What to go to, e.g. "the sofa".
     pub phrase: String,
-    /// Primitive: go_to, go_near, go_between, left_of, right_of, in_front_of, behind, face.
+    /// Primitive: go_to, go_near, go_between, go_left_of, go_right_of, go_in_front_of, go_behind, face
+    /// (`left_of`, `right_of`, `in_front_of`, `behind` are read too).
     #[arg(long, default_value = "go_to")]
     pub kind: String,
     /// Second object phrase (go_between only), e.g. --and "the tv".
@@ -176,7 +177,7 @@ pub(crate) fn instance_marks(map: &Map) -> Vec<RenderMark> {
 
 pub fn run(args: GoalArgs) -> Result<()> {
     let map = Map::load(&args.map).with_context(|| format!("loading map {}", args.map.display()))?;
-    let kind: TargetKind = args.kind.parse()?;
+    let kind: GoalKind = args.kind.parse()?;
     let gp = match read_params(&args.planner_params, "params/goal_planner.yaml")? {
         Some(t) => GoalPlannerNodeParams::from_ros_yaml(&t, "goal_planner").context("goal_planner params")?,
         None => GoalPlannerNodeParams::default(),
@@ -207,7 +208,7 @@ pub fn run(args: GoalArgs) -> Result<()> {
     }
 
     let mut phrases = vec![args.phrase.as_str()];
-    if kind == TargetKind::GoBetween {
+    if kind == GoalKind::GoBetween {
         phrases.push(args.and_phrase.as_deref().context("go_between needs --and \"<second object>\"")?);
     }
     let outcomes: Vec<QueryOutcome> =

@@ -4,10 +4,10 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use map_builder::synth::SynthScene;
 use map_builder::FusionParams;
 use o3dsim_msgs::frame::Intrinsics;
 use o3dsim_msgs::map::{Map, ModelInfo};
+use synth::fixture::BoxRoom;
 
 /// Subcommands of `o3dsim map`.
 #[derive(Debug, clap::Subcommand)]
@@ -244,10 +244,11 @@ fn synth(output: &Path, frames: usize, objects: usize, width: u32, params: Optio
     let height = width * 3 / 4;
     let f = 0.82 * width as f64;
     let intr = Intrinsics { width, height, fx: f, fy: f, cx: width as f64 / 2.0, cy: height as f64 / 2.0 };
-    let scene = SynthScene::living_room(objects);
+    let scene = BoxRoom::living_room(objects);
+    let mut perception = map_builder::FramePerception::exact_labels(scene.labels(), 100)?;
     let (mut map, stats) = map_builder::build_map(
         scene.frames(frames, intr, 0.003),
-        |fr| scene.gt_detections(fr, 100),
+        |fr| perception.perceive(fr),
         &params,
         |p| {
             tracing::info!(frame = p.report.frame_index, instances = p.report.instances, "fused");

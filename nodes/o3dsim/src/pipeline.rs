@@ -6,6 +6,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use map_builder::{FramePerception, LabelText, PerceptionChoice};
 use map_builder::{FusionParams, FusionStats, Progress};
 use o3dsim_kit::bag::BagReader;
 use o3dsim_msgs::map::Map;
@@ -125,59 +126,83 @@ impl<I: Iterator> Iterator for Timed<'_, I> {
 pub fn build_map_from_bag(
     bag_path: &Path,
     cfg: &BuildConfig,
-    mut progress: impl FnMut(&Progress),
+    progress: impl FnMut(&Progress),
 ) -> anyhow::Result<(Map, FusionStats, StageTimes)> {
     let wall = std::time::Instant::now();
     let bag = BagReader::open(bag_path)?;
     let labels = label_table(&bag)?;
     let ground_truth = cfg.ground_truth.unwrap_or(!labels.is_empty());
-    if ground_truth && labels.is_empty() {
-        anyhow::bail!("{}: ground-truth mode needs a /semantic/labels label table", bag_path.display());
+    let choice = if ground_truth { PerceptionChoice::GroundTruth } else { PerceptionChoice::Networks };
+    let pparams = PerceptionParams::from_yaml_file(&cfg.perception_params)
+        .with_context(|| format!("reading {}", cfg.perception_params.display()))?;
+    let mut perception =
+        FramePerception::from_params(pparams, choice, LabelText::Encoder).context("loading the perception models")?;
+    if ground_truth {
+        let (ids, names): (Vec<u32>, Vec<String>) = labels.into_iter().unzip();
+        perception.add_labels(ids, names);
     }
-    let perceiver = perceiver(&cfg.perception_params, ground_truth)?;
     let params = match &cfg.map_params {
         Some(p) => FusionParams::load(p).with_context(|| format!("reading {}", p.display()))?,
         None => FusionParams::default(),
     };
-    let mut failures = 0usize;
+    let (mut map, stats, mut times) = build_map_from_reader(&bag, &mut perception, &params, cfg.max_frames, progress)?;
+    map.header.created.source = bag_path.display().to_string();
+    map.header.created.tool = concat!("o3dsim ", env!("CARGO_PKG_VERSION")).into();
+    let pp = perception.perceiver().params();
+    if !ground_truth {
+        if let Some(p) = pp.resolve(&pp.centernet.model_path) {
+            map.header.models.push(
+                map_builder::model_info_from_file("detector", "centernet_mobilenetv3_coco80", &p)
+                    .with_context(|| format!("hashing {}", p.display()))?,
+            );
+        }
+    }
+    if let Some(enc) = perception.perceiver().text_encoder() {
+        map.header.models.push(o3dsim_msgs::map::ModelInfo {
+            role: "text".into(),
+            name: enc.space().to_string(),
+            sha256: None,
+        });
+    }
+    map_builder::stamp_embedding_models(&mut map);
+    times.wall_ms = wall.elapsed().as_secs_f64() * 1e3;
+    Ok((map, stats, times))
+}
+
+/// The one bag → map front end: the bag's label table into `perception` (unless it has one), its posed frames
+/// (keyframes only, at most `max_frames`) through `perception` and O3D-SIM fusion. The CLI's
+/// `map build` and `o3dsim eval` both call it; the online node runs the same
+/// [`FramePerception`] on frames from iceoryx2. Fails when nothing could be fused, naming what
+/// the bag lacks.
+pub fn build_map_from_reader(
+    bag: &BagReader,
+    perception: &mut FramePerception,
+    params: &FusionParams,
+    max_frames: Option<usize>,
+    mut progress: impl FnMut(&Progress),
+) -> anyhow::Result<(Map, FusionStats, StageTimes)> {
+    let wall = std::time::Instant::now();
+    let bag_path = bag.path();
+    if perception.waits_for_labels() {
+        let (ids, names): (Vec<u32>, Vec<String>) = label_table(bag)?.into_iter().unzip();
+        perception.add_labels(ids, names);
+    }
+    if perception.waits_for_labels() {
+        anyhow::bail!("{}: ground-truth mode needs a /semantic/labels label table", bag_path.display());
+    }
     let sync = SyncConfig::default();
-    let mut frame_iter = rgbd_ingest::frames_from_bag(&bag, &sync);
+    let mut frame_iter = rgbd_ingest::frames_from_bag(bag, &sync);
     let read_ms = std::cell::Cell::new(0.0);
-    let mut keyframes = map_builder::KeyframeSelector::from_params(&params);
+    let mut keyframes = map_builder::KeyframeSelector::from_params(params);
     let keyframe_filter = |r: &Result<o3dsim_msgs::frame::PosedFrame, _>| match r {
         Ok(f) => keyframes.keep(&f.world_from_camera),
         Err(_) => true,
     };
     let frames = Timed {
-        inner: frame_iter.by_ref().filter(keyframe_filter).take(cfg.max_frames.unwrap_or(usize::MAX)),
+        inner: frame_iter.by_ref().filter(keyframe_filter).take(max_frames.unwrap_or(usize::MAX)),
         ms: &read_ms,
     };
-    let mut roles = perception::RoleTimings::default();
-    let perceive = |f: &o3dsim_msgs::frame::PosedFrame| {
-        let (w, h) = (f.intrinsics.width, f.intrinsics.height);
-        let t0 = std::time::Instant::now();
-        let result = match (&f.instance_ids, ground_truth) {
-            (Some(ids), true) => perceiver.perceive_ground_truth(ids, w, h, &labels),
-            (None, true) => Ok(Vec::new()),
-            (_, false) => perceiver.perceive_timed(&f.color_rgb8, w, h, Some(&f.depth_m)).map(|(d, t)| {
-                // The frame's total is measured below, around ground truth too.
-                roles += perception::RoleTimings { total_ms: 0.0, ..t };
-                d
-            }),
-        };
-        let ms = t0.elapsed().as_secs_f64() * 1e3;
-        roles.total_ms += ms;
-        if ground_truth {
-            // Masks from the id image and the (cached) label embeddings.
-            roles.text_ms += ms;
-        }
-        result.unwrap_or_else(|e| {
-            failures += 1;
-            tracing::warn!(stamp_ns = f.stamp_ns, "perception failed on a frame: {e}");
-            Vec::new()
-        })
-    };
-    let (mut map, stats) = map_builder::try_build_map(frames, perceive, &params, |p| progress(p))
+    let (map, stats) = map_builder::try_build_map(frames, |f| perception.perceive(f), params, |p| progress(p))
         .with_context(|| format!("building a map from {}", bag_path.display()))?;
     if stats.frames == 0 {
         // An empty map with exit 0 would look like success: say what the bag lacks.
@@ -189,33 +214,17 @@ pub fn build_map_from_bag(
             rgbd_ingest::bag::no_frames_reason(frame_iter.stats(), &sync, &topics)
         );
     }
-    map.header.created.source = bag_path.display().to_string();
-    map.header.created.tool = concat!("o3dsim ", env!("CARGO_PKG_VERSION")).into();
-    let pp = perceiver.params();
-    if !ground_truth {
-        if let Some(p) = pp.resolve(&pp.centernet.model_path) {
-            map.header.models.push(
-                map_builder::model_info_from_file("detector", "centernet_mobilenetv3_coco80", &p)
-                    .with_context(|| format!("hashing {}", p.display()))?,
-            );
-        }
-    }
-    if let Some(enc) = perceiver.text_encoder() {
-        map.header.models.push(o3dsim_msgs::map::ModelInfo {
-            role: "text".into(),
-            name: enc.space().to_string(),
-            sha256: None,
-        });
-    }
-    map_builder::stamp_embedding_models(&mut map);
-    if failures > 0 {
-        tracing::warn!(failures, "frames whose perception failed were fused without detections");
+    if perception.failures() > 0 {
+        tracing::warn!(
+            failures = perception.failures(),
+            "frames whose perception failed were fused without detections"
+        );
     }
     let times = StageTimes {
         frames: stats.frames,
         frames_skipped: keyframes.skipped(),
         read_decode_ms: read_ms.get(),
-        perception: roles,
+        perception: perception.timings(),
         fusion_ms: stats.total_ms(),
         wall_ms: wall.elapsed().as_secs_f64() * 1e3,
     };

@@ -19,7 +19,7 @@ use std::time::Instant;
 
 use crate::floorplan::FloorPlan;
 use crate::queries::{Query, QueryKind, QuerySet};
-use crate::truth::{SceneTruth, StartPose};
+use crate::truth::{SceneTruth, Viewpoint};
 use crate::SynthError;
 
 /// Error type pipelines report; anything convertible (anyhow, thiserror types) fits.
@@ -86,7 +86,7 @@ pub trait Pipeline {
     /// The map's instances for the mapping metrics.
     fn summarize(&self, map: &Self::Map) -> MapSummary;
     /// Runs one command from the start pose; one outcome per step it executed.
-    fn command(&self, map: &Self::Map, text: &str, start: &StartPose) -> Result<Vec<GoalOutcome>, PipelineError>;
+    fn command(&self, map: &Self::Map, text: &str, start: &Viewpoint) -> Result<Vec<GoalOutcome>, PipelineError>;
 }
 
 /// Thresholds of the scoring.
@@ -837,7 +837,7 @@ mod tests {
             room_xy_m: [[0.0, 0.0], [6.0, 5.0]],
             wall_height_m: 2.5,
             doorways: vec![],
-            start: StartPose { position: [1.0, 1.0, 1.2], yaw_rad: 0.0 },
+            start: Viewpoint { position: [1.0, 1.0, 1.2], yaw_rad: 0.0 },
             obstacles_xy_m: vec![
                 [[2.0, 2.0], [2.5, 2.5]],
                 [[4.0, 3.0], [5.0, 4.0]],

@@ -14,6 +14,7 @@
 pub mod config;
 pub mod demo;
 pub mod eval;
+pub mod fixture;
 pub mod floorplan;
 pub mod layout;
 pub mod oracle;
@@ -27,7 +28,7 @@ pub use config::SynthConfig;
 pub use demo::{ensure_demo, DEMO_SEED};
 pub use eval::{evaluate_scene, EvalReport, GoalOutcome, MapInstance, MapSummary, Pipeline, SceneReport};
 pub use queries::{generate_queries, Query, QueryKind, QuerySet, QueryStep};
-pub use truth::{SceneTruth, StartPose, TruthObject};
+pub use truth::{SceneTruth, TruthObject, Viewpoint};
 pub use writer::{generate_scene, SceneOutput};
 
 use std::path::PathBuf;

@@ -14,7 +14,7 @@ use std::collections::{BTreeMap, HashMap, HashSet};
 use crate::eval::{GoalOutcome, MapInstance, MapSummary, Pipeline, PipelineError, SceneInput};
 use crate::floorplan::FloorPlan;
 use crate::queries::QuerySet;
-use crate::truth::{SceneTruth, StartPose};
+use crate::truth::{SceneTruth, Viewpoint};
 use crate::writer::{CAMERA_FRAME, TOPIC_CAMERA_INFO, TOPIC_DEPTH, TOPIC_INSTANCE_IDS, TOPIC_LABELS, TOPIC_TF};
 use crate::SynthError;
 
@@ -248,7 +248,7 @@ impl Pipeline for OraclePipeline {
         map.summary.clone()
     }
 
-    fn command(&self, map: &OracleMap, text: &str, _start: &StartPose) -> Result<Vec<GoalOutcome>, PipelineError> {
+    fn command(&self, map: &OracleMap, text: &str, _start: &Viewpoint) -> Result<Vec<GoalOutcome>, PipelineError> {
         let q = map
             .queries
             .queries

@@ -3,7 +3,7 @@
 //! A query is emitted only when its answer is unambiguous with a margin (the runner-up is clearly
 //! worse), so any reasonable reading of the words picks the same object. Egocentric words
 //! ("from the left") are measured from the robot's start pose with the convention of
-//! `llm_bridge::scene::Viewer` (bearing positive to the left); ordinal queries are emitted only
+//! `llm_bridge::scene::Viewpoint` (bearing positive to the left); ordinal queries are emitted only
 //! when the order by bearing and the order by lateral offset agree.
 
 use rand::{Rng, SeedableRng};
@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use crate::truth::{SceneTruth, StartPose, TruthObject};
+use crate::truth::{SceneTruth, TruthObject, Viewpoint};
 use crate::SynthError;
 
 /// What a query exercises (the breakdown rows of the report).
@@ -90,7 +90,7 @@ pub struct QuerySet {
     /// Generator seed.
     pub seed: u64,
     /// The viewpoint of egocentric words.
-    pub start: StartPose,
+    pub start: Viewpoint,
     /// The queries.
     pub queries: Vec<Query>,
 }
@@ -119,7 +119,7 @@ pub const SYNONYMS: &[(&str, &str)] = &[
 ];
 
 /// Position of a point in the start viewer's frame (x forward, y left), m.
-pub fn viewer_xy(start: &StartPose, p: [f64; 3]) -> [f64; 2] {
+pub fn viewer_xy(start: &Viewpoint, p: [f64; 3]) -> [f64; 2] {
     let dx = p[0] - start.position[0];
     let dy = p[1] - start.position[1];
     let (s, c) = start.yaw_rad.sin_cos();
@@ -127,7 +127,7 @@ pub fn viewer_xy(start: &StartPose, p: [f64; 3]) -> [f64; 2] {
 }
 
 /// Bearing of a point from the start, positive to the left, rad.
-pub fn bearing_rad(start: &StartPose, p: [f64; 3]) -> f64 {
+pub fn bearing_rad(start: &Viewpoint, p: [f64; 3]) -> f64 {
     let v = viewer_xy(start, p);
     v[1].atan2(v[0])
 }

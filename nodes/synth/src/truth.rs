@@ -2,7 +2,7 @@
 //!
 //! The object list uses the field names of the ReferIt3D scene files (`id`, `label`, `center`,
 //! `aabb_min`, `aabb_max`, `front_point`, `yaw_rad`), so `llm_bridge::scene::load_scene` reads a
-//! `scene.json` as it is, and `start` has the fields of its `Viewer`.
+//! `scene.json` as it is, and `start` has the fields of its `Viewpoint`.
 
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -90,13 +90,7 @@ impl TruthObject {
 }
 
 /// The robot's start: where egocentric words ("from the left") are measured from.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct StartPose {
-    /// Position of the camera in the map frame (floor x, y and the camera height), m.
-    pub position: [f64; 3],
-    /// Heading about z; the robot looks along +x of its frame, its left is +y.
-    pub yaw_rad: f64,
-}
+pub use o3dsim_msgs::goal::Viewpoint;
 
 /// Everything `scene.json` holds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -114,7 +108,7 @@ pub struct SceneTruth {
     /// Wall openings.
     pub doorways: Vec<Doorway>,
     /// Robot start.
-    pub start: StartPose,
+    pub start: Viewpoint,
     /// Floor footprints of every obstacle (walls and furniture), for reachability checks.
     pub obstacles_xy_m: Vec<[[f64; 2]; 2]>,
     /// Furniture objects.
@@ -166,7 +160,7 @@ impl SceneTruth {
             room_xy_m: [[0.0, 0.0], [w, d]],
             wall_height_m: layout.wall_height_m,
             doorways: layout.doorways.clone(),
-            start: StartPose { position: [sx, sy, camera_height_m], yaw_rad: syaw },
+            start: Viewpoint { position: [sx, sy, camera_height_m], yaw_rad: syaw },
             obstacles_xy_m: layout.obstacles_xy_m(),
             objects,
             num_frames,

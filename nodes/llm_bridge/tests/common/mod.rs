@@ -1,7 +1,7 @@
 //! A small synthetic living room shared by the integration tests.
 #![allow(dead_code)]
 
-use llm_bridge::{SceneObject, Viewer};
+use llm_bridge::{SceneObject, Viewpoint};
 
 /// An object with a box of `size` centred at `center`.
 pub fn obj(id: u32, label: &str, center: [f64; 3], size: [f64; 3]) -> SceneObject {
@@ -16,9 +16,9 @@ pub fn obj(id: u32, label: &str, center: [f64; 3], size: [f64; 3]) -> SceneObjec
     }
 }
 
-/// Viewer at the origin looking along +x (its left is +y).
-pub fn viewer() -> Viewer {
-    Viewer { position: [0.0, 0.0, 1.2], yaw_rad: 0.0 }
+/// Viewpoint at the origin looking along +x (its left is +y).
+pub fn viewer() -> Viewpoint {
+    Viewpoint { position: [0.0, 0.0, 1.2], yaw_rad: 0.0 }
 }
 
 /// Four chairs in a row across the view (#1 leftmost ... #4 rightmost), a sofa facing the
