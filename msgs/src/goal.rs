@@ -179,6 +179,11 @@ impl Viewpoint {
         Viewpoint { position: c, yaw_rad: 0.0 }
     }
 
+    /// A viewer on the floor at planar pose `p` (the robot's pose as every query side uses it).
+    pub fn at_floor(p: Pose2D) -> Viewpoint {
+        Viewpoint { position: [p.x_m, p.y_m, 0.0], yaw_rad: p.yaw_rad }
+    }
+
     /// The planar pose of the viewer.
     pub fn pose_2d(&self) -> Pose2D {
         Pose2D::new(self.position[0], self.position[1], self.yaw_rad)

@@ -3,6 +3,9 @@
 //! Fixtures come from `msgs/scripts/make_fixtures.py`: for each message a `.cdr` file and the
 //! values as `.json`. Rust must decode the bytes to the values and encode back to the same bytes.
 
+#[path = "../../nodes/o3dsim/tests/figures/mod.rs"]
+mod figures;
+
 use o3dsim_msgs::*;
 use std::path::PathBuf;
 
@@ -56,6 +59,22 @@ fn own_messages_match_rosbags() {
 #[test]
 fn vision_messages_match_rosbags() {
     check::<Detection3DArray>();
+}
+
+/// The README's count of message types checked against rosbags: one fixture per type, each one
+/// checked by the tests above (their `check::<T>()` calls, counted in this file's source).
+#[test]
+fn fixture_count_is_the_readme_figure() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
+    let fixtures = std::fs::read_dir(&dir)
+        .expect("tests/fixtures")
+        .filter_map(Result::ok)
+        .filter(|e| e.path().extension().is_some_and(|x| x == "cdr"))
+        .count();
+    let source = include_str!("cdr_fixtures.rs");
+    let checked = source.lines().filter(|l| l.trim_start().starts_with("check::<")).count();
+    assert_eq!(checked, fixtures, "every fixture checked once: {checked} checks, {fixtures} fixtures");
+    figures::check_all(&[("cdr.message_types", fixtures.to_string())]);
 }
 
 #[test]

@@ -2,8 +2,9 @@
 types more than one peer uses, and their QoS helpers, on Cyclone DDS (PyPI `cyclonedds`).
 
 The types are written by hand from the ROS 2 (Jazzy) .msg definitions (builtin_interfaces,
-std_msgs, geometry_msgs, tf2_msgs, rosgraph_msgs, sensor_msgs, unique_identifier_msgs) in the rmw
-naming `pkg::msg::dds_::Name_`; nothing is taken from o3dsim's Rust types. Types only one peer
+std_msgs, geometry_msgs, tf2_msgs, rosgraph_msgs, sensor_msgs, unique_identifier_msgs) and from
+this repository's msgs/ros/o3dsim_msgs/msg/CommandStatus.msg, in the rmw naming
+`pkg::msg::dds_::Name_`; nothing is taken from o3dsim's Rust types. Types only one peer
 uses, and layouts that differ between peers (Jazzy vs Humble results, the request header of the
 cyclone service mapping), stay in that peer.
 
@@ -17,6 +18,9 @@ standard library until a peer calls `loopback_only("name.py")` first:
 which exits unless run inside `shared/tools/netns-lo`, points Cyclone DDS at loopback, then
 imports cyclonedds and defines the names below (the cyclonedds classes peers use, re-exported).
 """
+import dataclasses
+import hashlib
+import math
 import os
 import sys
 import time
@@ -78,6 +82,47 @@ def call_until_reply(writer, reader, deadline, retry_s, request, accept):
     return None, n
 
 
+def as_bytes(v):
+    """A uint8/int8 sequence as bytes, whichever way the binding delivered it."""
+    if isinstance(v, (bytes, bytearray, memoryview)):
+        return bytes(v)
+    return bytes((x + 256) % 256 for x in v)
+
+
+def bytes_summary(b, signed=False):
+    """{"len", "sha256"} of a byte field, with its `values` when short (as int8 with `signed`)."""
+    out = {"len": len(b), "sha256": hashlib.sha256(b).hexdigest()}
+    if len(b) <= 64:
+        out["values"] = [x - 256 if signed and x > 127 else x for x in b]
+    return out
+
+
+def finite(v):
+    """JSON has no NaN/inf: they are written as strings."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return repr(v)
+    return v
+
+
+def to_json(v, signed_data=()):
+    """A decoded message as JSON-ready values, every field; a `data` byte field summarised by
+    `bytes_summary` (int8 values for the struct types in `signed_data`)."""
+    if dataclasses.is_dataclass(v):
+        out = {}
+        for f in dataclasses.fields(v):
+            x = getattr(v, f.name)
+            if f.name == "data" and not isinstance(x, str):
+                out[f.name] = bytes_summary(as_bytes(x), signed=isinstance(v, signed_data))
+            else:
+                out[f.name] = to_json(x, signed_data)
+        return out
+    if isinstance(v, (bytes, bytearray)):
+        return bytes_summary(bytes(v))
+    if isinstance(v, (list, tuple)):
+        return [to_json(x, signed_data) for x in v]
+    return finite(v)
+
+
 def _dds_names():
     from dataclasses import dataclass
 
@@ -114,6 +159,10 @@ def _dds_names():
     @dataclass
     class Clock(IdlStruct, typename="rosgraph_msgs::msg::dds_::Clock_"):
         clock: Time
+
+    @dataclass
+    class String(IdlStruct, typename="std_msgs::msg::dds_::String_"):
+        data: str
 
     # --- geometry_msgs, tf2_msgs --------------------------------------------------------------
     @dataclass
@@ -192,6 +241,21 @@ def _dds_names():
         binning_x: uint32
         binning_y: uint32
         roi: RegionOfInterest
+
+    # --- o3dsim_msgs, from msgs/ros/o3dsim_msgs/msg/CommandStatus.msg ----------------------------
+    @dataclass
+    class CommandStatus(IdlStruct, typename="o3dsim_msgs::msg::dds_::CommandStatus_"):
+        header: Header
+        command_id: uint64
+        command: str
+        state: uint8
+        program: str
+        step: uint32
+        num_steps: uint32
+        instance_id: int64
+        instance_label: str
+        goal: PoseStamped
+        message: str
 
     def time_from_ns(ns):
         """builtin_interfaces/Time of nanoseconds since the epoch."""

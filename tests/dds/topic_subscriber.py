@@ -18,16 +18,19 @@ its `fields` announce) and `rgb` ([r, g, b] from the packed rgb/rgba field); an 
 data gets `counts` per cell value. With `--flat`, each message is instead printed as one line per
 leaf field, `TOPIC<TAB>N<TAB>PATH<TAB>VALUE` (N: the message's index on its topic, PATH dotted
 with list indices, VALUE as JSON with strings unquoted), for readers without a JSON parser.
-Exits 0 once every reader has COUNT (default `--count`) messages, 1 on timeout.
+With `--save-data DIR`, the bytes of each message's `data` field are also written to
+DIR/<topic, '/' as '_'>.<N>.bin and the summary names that `file` (to decode a MapSnapshot's map).
+Exits 0 once every reader has COUNT (default `--count`) messages, 1 on timeout. With
+`--until-signal` it goes on reading after that, until SIGTERM or SIGINT (or the timeout), then
+exits 0 if every reader had COUNT messages by then, else 1.
 
 Run inside `shared/tools/netns-lo` only.
-Usage: topic_subscriber.py [--domain N] [--timeout-s 30] [--count 1] --sub /o3dsim/map=nav_msgs/msg/OccupancyGrid:latched ...
+Usage: topic_subscriber.py [--domain N] [--timeout-s 30] [--count 1] [--save-data DIR] [--until-signal] --sub /o3dsim/map=nav_msgs/msg/OccupancyGrid:latched ...
 """
 import argparse
-import dataclasses
-import hashlib
 import json
-import math
+import os
+import signal
 import struct
 import sys
 import time
@@ -36,17 +39,14 @@ from dataclasses import dataclass
 import ros_idl
 
 ros_idl.loopback_only("topic_subscriber.py")
-from ros_idl import (CameraInfo, Clock, DataReader, DomainParticipant, Duration, Header, IdlStruct, Image,  # noqa: E402
-                     Point, Pose, PoseStamped, TFMessage, Time, Topic, Vector3, array, float32, float64, int8,
-                     int32, int64, latched_qos, reliable_qos, sensor_qos, sequence, uint8, uint32, uint64)
+from ros_idl import (CameraInfo, Clock, CommandStatus, DataReader, DomainParticipant, Duration, Header,  # noqa: E402
+                     IdlStruct, Image, Point, Pose, PoseStamped, String, TFMessage, Time, Topic, Vector3, array,
+                     as_bytes, finite, float32, float64, int8, int32, latched_qos, reliable_qos, sensor_qos,
+                     sequence, uint8, uint32, uint64)
 
 
-# std_msgs (builtin_interfaces, rosgraph_msgs, tf2_msgs and the common geometry_msgs and sensor_msgs: ros_idl.py)
-@dataclass
-class String(IdlStruct, typename="std_msgs::msg::dds_::String_"):
-    data: str
-
-
+# std_msgs (String, builtin_interfaces, rosgraph_msgs, tf2_msgs, the common geometry_msgs and
+# sensor_msgs and o3dsim_msgs/CommandStatus: ros_idl.py)
 @dataclass
 class ColorRGBA(IdlStruct, typename="std_msgs::msg::dds_::ColorRGBA_"):
     r: float32
@@ -213,21 +213,6 @@ class MapSnapshot(IdlStruct, typename="o3dsim_msgs::msg::dds_::MapSnapshot_"):
     data: sequence[uint8]
 
 
-@dataclass
-class CommandStatus(IdlStruct, typename="o3dsim_msgs::msg::dds_::CommandStatus_"):
-    header: Header
-    command_id: uint64
-    command: str
-    state: uint8
-    program: str
-    step: uint32
-    num_steps: uint32
-    instance_id: int64
-    instance_label: str
-    goal: PoseStamped
-    message: str
-
-
 TYPES = {
     "std_msgs/msg/String": String,
     "rosgraph_msgs/msg/Clock": Clock,
@@ -249,42 +234,9 @@ TYPES = {
 POINT_FIELD_FORMATS = {1: "b", 2: "B", 3: "h", 4: "H", 5: "i", 6: "I", 7: "f", 8: "d"}
 
 
-def as_bytes(v):
-    """A uint8/int8 sequence as bytes, whichever way the binding delivered it."""
-    if isinstance(v, (bytes, bytearray, memoryview)):
-        return bytes(v)
-    return bytes((x + 256) % 256 for x in v)
-
-
-def bytes_summary(b, signed=False):
-    out = {"len": len(b), "sha256": hashlib.sha256(b).hexdigest()}
-    if len(b) <= 64:
-        out["values"] = [x - 256 if signed and x > 127 else x for x in b]
-    return out
-
-
-def finite(v):
-    """JSON has no NaN/inf: they are written as strings."""
-    if isinstance(v, float) and not math.isfinite(v):
-        return repr(v)
-    return v
-
-
 def to_json(v):
-    if dataclasses.is_dataclass(v):
-        out = {}
-        for f in dataclasses.fields(v):
-            x = getattr(v, f.name)
-            if f.name == "data" and not isinstance(x, str):
-                out[f.name] = bytes_summary(as_bytes(x), signed=isinstance(v, OccupancyGrid))
-            else:
-                out[f.name] = to_json(x)
-        return out
-    if isinstance(v, (bytes, bytearray)):
-        return bytes_summary(bytes(v))
-    if isinstance(v, (list, tuple)):
-        return [to_json(x) for x in v]
-    return finite(v)
+    """Every field as JSON-ready values; an OccupancyGrid's data as int8."""
+    return ros_idl.to_json(v, signed_data=(OccupancyGrid,))
 
 
 def cloud_points(m):
@@ -373,7 +325,14 @@ def main():
     ap.add_argument("--sub", action="append", required=True,
                     help="/topic=pkg/msg/Type[:latched|reliable|sensor[:count]]")
     ap.add_argument("--flat", action="store_true", help="one TOPIC<TAB>N<TAB>PATH<TAB>VALUE line per field")
+    ap.add_argument("--save-data", metavar="DIR", help="write each message's data bytes to DIR/<topic>.<N>.bin")
+    ap.add_argument("--until-signal", action="store_true",
+                    help="keep reading after COUNT messages until SIGTERM/SIGINT (or the timeout)")
     a = ap.parse_args()
+    stop = []
+    if a.until_signal:
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, lambda *_: stop.append(True))
 
     dp = DomainParticipant(a.domain)
     readers = []
@@ -386,22 +345,34 @@ def main():
             "reader": DataReader(dp, Topic(dp, "rt" + topic, cls), qos=qos_for(kind)),
         })
     deadline = time.time() + a.timeout_s
-    while time.time() < deadline and any(r["got"] < r["want"] for r in readers):
+
+    def more():
+        if a.until_signal:
+            return not stop
+        return any(r["got"] < r["want"] for r in readers)
+
+    while time.time() < deadline and more():
         for r in readers:
             if not r["matched"] and len(r["reader"].get_matched_publications()) > 0:
                 r["matched"] = True
                 print(f"MATCHED {r['topic']}", flush=True)
-            if r["got"] >= r["want"]:
+            if r["got"] >= r["want"] and not a.until_signal:
                 continue
             for m in r["reader"].take(N=10):
-                if not isinstance(m, r["cls"]) or r["got"] >= r["want"]:
+                if not isinstance(m, r["cls"]) or (r["got"] >= r["want"] and not a.until_signal):
                     continue
+                out = describe(m)
+                if a.save_data and isinstance(out.get("data"), dict):
+                    path = os.path.join(a.save_data, f"{r['topic'].strip('/').replace('/', '_')}.{r['got']}.bin")
+                    with open(path, "wb") as f:
+                        f.write(as_bytes(m.data))
+                    out["data"]["file"] = path
                 if a.flat:
-                    for path, value in flat_lines("", describe(m)):
+                    for path, value in flat_lines("", out):
                         print(f"{r['topic']}\t{r['got']}\t{path}\t{value}")
                     sys.stdout.flush()
                 else:
-                    print(json.dumps({"topic": r["topic"], "type": r["type"], "msg": describe(m)}), flush=True)
+                    print(json.dumps({"topic": r["topic"], "type": r["type"], "msg": out}), flush=True)
                 r["got"] += 1
         time.sleep(0.005)
     missing = [f"{r['topic']} ({r['got']} of {r['want']}, writer {'matched' if r['matched'] else 'not matched'})"

@@ -19,8 +19,9 @@ use std::path::Path;
 use std::time::Duration;
 
 use anyhow::Context as _;
-use clip_query::models::{MapQueryEngine, TextModels};
-use goal_planner::{GoalKind, GoalPlanner, GoalPlannerNodeParams, GoalRequest, Grid, Pose2D};
+use clip_query::models::TextModels;
+use goal_planner::{GoalPlanner, GoalPlannerNodeParams, Grid, MapGoals, Pose2D};
+use grounding::{LabelMatcher, PhraseGrounder, ResolverConfig};
 use o3dsim_kit::map_follow::MapFollower;
 use o3dsim_kit::nav2::{GoalSender, Nav2Options, Nav2Outcome, PendingGoal};
 use o3dsim_kit::node::NodeCtx;
@@ -30,41 +31,20 @@ use o3dsim_msgs::snapshot::MapVersion;
 use o3dsim_msgs::StringMsg;
 use tracing::{info, warn};
 
-/// One served map version: its planner and its phrase ranking.
-struct Planning {
-    /// Grid + planner.
-    planner: GoalPlanner,
-    /// The map and its text query.
-    query: MapQueryEngine,
-}
-
-impl Planning {
-    /// The plan for one request from `start`.
-    fn plan(&self, request: &str, start: Pose2D) -> Result<goal_planner::GoalPlan, String> {
-        let (id, kind) = match GoalRequest::parse(request)? {
-            GoalRequest::Instance { id, kind } => (id, kind),
-            GoalRequest::Phrase(p) => {
-                let outcome = self.query.query(&p, 0).map_err(|e| e.to_string())?;
-                info!(query = %p, "{}", outcome.message);
-                (outcome.best().map(|b| b.id).ok_or(outcome.message)?, GoalKind::GoTo)
-            }
-        };
-        goal_planner::plan_instance(&self.planner, &self.query.map, id, kind, start)
-    }
-}
-
 fn main() -> anyhow::Result<()> {
     o3dsim_kit::logging::init("info");
     let (mut ctx, params, _rest) = NodeCtx::from_env_typed::<GoalPlannerNodeParams>("goal_planner", &[])?;
     let map_path: String = ctx.param("map_path", String::new())?;
     let mut models = TextModels::new("", &ctx.param("minilm_model_dir", String::new())?);
     let nav2 = Nav2Options::from_ctx(&ctx, "topic", 10.0)?;
-    let mut planning_of = |v: &MapVersion| -> anyhow::Result<Planning> {
+    let mut planning_of = |v: &MapVersion| -> anyhow::Result<(u64, MapGoals)> {
         let grid = Grid::from_map(&v.map, &params.grid).with_context(|| format!("occupancy grid of {}", v.source))?;
         info!(version = v.version, source = %v.source, cells = ?(grid.width_cells(), grid.height_cells()), "grid built");
         let planner = GoalPlanner::new(grid, params.planner.clone()).context("planner parameters")?;
-        let query = MapQueryEngine::new(v.version, v.map.clone(), None, &mut models, Default::default())?;
-        Ok(Planning { planner, query })
+        let resolver =
+            grounding::resolver_for(&v.map, &LabelMatcher::default(), &ResolverConfig::default(), "auto", &mut models)
+                .map_err(anyhow::Error::msg)?;
+        Ok((v.version, MapGoals::new((*v.map).clone(), planner, PhraseGrounder::new(resolver))))
     };
     // The served map (map_server's /o3dsim/map_snapshot), or map_path until one is served.
     let mut planning = match map_path.as_str() {
@@ -72,8 +52,8 @@ fn main() -> anyhow::Result<()> {
         p => Some(planning_of(&o3dsim_kit::map_follow::version_from_file(Path::new(p)).context("map_path")?)?),
     };
     let mut follower = MapFollower::new(&mut ctx)?;
-    if let Some(p) = &planning {
-        follower.set_version(p.query.version);
+    if let Some((version, _)) = &planning {
+        follower.set_version(*version);
     }
     let fixed_start = (!params.use_tf_start).then_some(params.start_pose);
     let mut robot = RobotPose::new(&params.map_frame, &params.robot_frame, fixed_start);
@@ -96,7 +76,7 @@ fn main() -> anyhow::Result<()> {
                 let plan = match (robot.pose(), &planning) {
                     (Err(e), _) => Err(format!("robot pose unknown ({e}) (use_tf_start: false plans from start_pose)")),
                     (_, None) => Err("no map yet (map_server serves none; or give map_path)".into()),
-                    (Ok([x, y, yaw]), Some(p)) => p.plan(&msg.data, Pose2D::new(x, y, yaw)),
+                    (Ok([x, y, yaw]), Some((_, goals))) => goals.plan(&msg.data, Pose2D::new(x, y, yaw)),
                 };
                 match plan {
                     Err(why) => warn!(request = %msg.data, "no goal published: {why}"),

@@ -1,7 +1,8 @@
-//! The goal_planner node's requests on `/o3dsim/goal_request`: a phrase ("the sofa") ranked by
-//! the caller's text query, or JSON `{"instance_id": 3, "kind": "go_near"}`; and the plan of
-//! a named instance.
+//! The goal_planner node's requests on `/o3dsim/goal_request`: a phrase ("the sofa", "the
+//! second chair from the left") grounded by the same parser and resolver as the llm_bridge's
+//! commands, or JSON `{"instance_id": 3, "kind": "go_near"}`; and the plan of a named instance.
 
+use grounding::{PhraseGrounder, SceneObject, Viewpoint};
 use o3dsim_msgs::map::Map;
 
 use crate::{GoalKind, GoalPlan, GoalPlanner, Pose2D, Target, TargetObject};
@@ -61,6 +62,42 @@ pub fn plan_instance(
     }
     let target = Target::new(kind, &[TargetObject::from_instance(inst)]).map_err(|e| e.to_string())?;
     planner.plan(Some(start), &target).map_err(|e| format!("{} #{}: {e}", inst.label, inst.id))
+}
+
+/// One map's goals for requests: its planner, its instances as scene objects and the phrase
+/// grounder (one per served map version).
+pub struct MapGoals {
+    /// The map.
+    pub map: Map,
+    /// Grid + planner of the map.
+    pub planner: GoalPlanner,
+    objects: Vec<SceneObject>,
+    grounder: PhraseGrounder,
+}
+
+impl MapGoals {
+    /// Goals on `map` with `planner`, phrases grounded by `grounder` (its resolver built for this
+    /// map, e.g. by `grounding::resolver_for`).
+    pub fn new(map: Map, planner: GoalPlanner, grounder: PhraseGrounder) -> Self {
+        let (objects, _) = grounding::scene_objects(&map);
+        Self { map, planner, objects, grounder }
+    }
+
+    /// The instance a phrase names, egocentric words seen from `start`.
+    pub fn ground(&self, phrase: &str, start: Pose2D) -> Result<u32, String> {
+        let r = self.grounder.ground(phrase, &self.objects, &Viewpoint::at_floor(start)).map_err(|e| e.to_string())?;
+        tracing::info!(phrase, instance = r.id, "{}", r.why);
+        Ok(r.id)
+    }
+
+    /// The plan for one request text from `start` (a phrase goes to its instance).
+    pub fn plan(&self, request: &str, start: Pose2D) -> Result<GoalPlan, String> {
+        let (id, kind) = match GoalRequest::parse(request)? {
+            GoalRequest::Instance { id, kind } => (id, kind),
+            GoalRequest::Phrase(p) => (self.ground(&p, start)?, GoalKind::GoTo),
+        };
+        plan_instance(&self.planner, &self.map, id, kind, start)
+    }
 }
 
 #[cfg(test)]

@@ -143,6 +143,8 @@ fn main() {
         [3.0, 3.0, 0.0],
     )];
     let demo = repo_root().join("bags/demo/demo.o3dsim");
+    // The README's command → goal figure is the demo row: a run without it says so, loudly.
+    let mut skipped = Vec::new();
     if demo.is_file() {
         let cmds = strs(&[
             "go to the sofa",
@@ -152,7 +154,14 @@ fn main() {
         ]);
         cases.push(("demo room (bags/demo)".into(), demo, cmds, [3.70, 0.95, std::f64::consts::FRAC_PI_2]));
     } else {
-        println!("(no bags/demo/demo.o3dsim: run ./scripts/demo.sh first to bench the demo map)");
+        skipped.push(format!(
+            "SKIPPED the demo room row (the README's command → goal figure): {} is absent; run ./scripts/demo.sh \
+             first",
+            demo.display()
+        ));
+    }
+    for s in &skipped {
+        eprintln!("{s}");
     }
     for spec in std::env::var("O3DSIM_BENCH_MAPS").unwrap_or_default().split(',').filter(|s| !s.is_empty()) {
         let (path, cmds) = spec.split_once('=').expect("O3DSIM_BENCH_MAPS entries are path=cmd1;cmd2");
@@ -185,5 +194,8 @@ fn main() {
             d50,
             d99
         );
+    }
+    for s in &skipped {
+        println!("{s}");
     }
 }

@@ -12,23 +12,23 @@ pub mod backend;
 pub mod executor;
 pub mod llm;
 pub mod map_goals;
-pub mod matcher;
 pub mod params;
-pub mod parser;
-pub mod program;
-pub mod query_matcher;
 pub mod referit;
-pub mod resolve;
-pub mod scene;
 pub mod service;
+
+/// The command language and resolver live in the `grounding` crate (shared with goal_planner
+/// and the CLI); their modules are re-exported here under their old paths.
+pub use grounding::{matcher, parser, program, query_matcher, resolve, scene};
 
 pub use backend::{Backend, BackendKind, CommandError, CommandParser};
 pub use executor::{
     execute, run_command, CancelToken, ExecConfig, ExecError, ExecReport, GeometricGoalPlanner, GoalError, GoalPlanner,
     NavError, NavGoal, NavOutcome, Navigator, Pose2D, StatusEvent, StepContext, Target,
 };
+pub use grounding::{scene_object, scene_objects};
+pub use grounding::{GroundError, PhraseGrounder};
 pub use llm::{LlmClient, LlmConfig, LlmError};
-pub use map_goals::{scene_object, scene_objects, GridGoals};
+pub use map_goals::GridGoals;
 pub use matcher::{normalize_phrase, LabelMatcher, Matcher};
 pub use params::{BridgeParams, NODE_PARAMETERS};
 pub use parser::{ParseError, RuleParser};

@@ -331,9 +331,7 @@ impl<N: Navigator + Send + 'static> CommandRunner<N> {
     }
 }
 
-/// The instance resolver of `map`: labels only (`query_space: labels`), or labels and then the
-/// text query in the space clip_query's one rule picks for the map (`auto`; labels alone when
-/// no encoder fits the map's embeddings).
+/// The instance resolver of `map` under the bridge's parameters ([`grounding::resolver_for`]).
 #[cfg(feature = "models")]
 pub fn resolver_for(
     map: &Map,
@@ -341,23 +339,5 @@ pub fn resolver_for(
     query_space: &str,
     models: &mut clip_query::models::TextModels,
 ) -> Result<Resolver, String> {
-    match query_space {
-        "labels" => return Ok(params.resolver()),
-        "auto" => {}
-        other => return Err(format!("query_space {other:?} is not auto or labels")),
-    }
-    match models.choose(map, None).map_err(|e| e.to_string())? {
-        (space, Some(encoder)) => {
-            info!(space = space.name(), "instances matched by label, then by text query against the map");
-            let matcher = crate::QueryMatcher::new(
-                params.matcher.clone(),
-                Box::new(encoder),
-                map,
-                space,
-                clip_query::QueryParams::default(),
-            );
-            Ok(Resolver::new(Box::new(matcher), params.resolver.clone()))
-        }
-        (_, None) => Ok(params.resolver()),
-    }
+    grounding::resolver_for(map, &params.matcher, &params.resolver, query_space, models)
 }

@@ -1,4 +1,8 @@
-//! ReferIt3D grounding on the real development files in `../shared/data/referit3d`.
+//! ReferIt3D grounding on the real development files in `../shared/data/referit3d`; the
+//! accuracy tests also check the README's figures of what they measure.
+
+#[path = "../../o3dsim/tests/figures/mod.rs"]
+mod figures;
 
 use llm_bridge::referit::{
     evaluate, ground_utterance, ground_with_colors, load_cases, split_accuracy, GroundStatus, SceneSource,
@@ -48,6 +52,11 @@ fn sr3d_accuracy_floor() {
     }
     // Every template parses: no parse errors at all.
     assert!(results.iter().all(|r| r.status != GroundStatus::ParseError), "a Sr3D template did not parse");
+    // The floors hold; the README says what was measured.
+    figures::check_all(&[
+        ("referit.sr3d.accuracy", format!("{:.3}", summary.accuracy())),
+        ("referit.sr3d.utterances", cases.len().to_string()),
+    ]);
 }
 
 #[test]
@@ -81,6 +90,11 @@ fn nr3d_accuracy_floor() {
         let acc = summary.group_accuracy(group).unwrap_or(0.0);
         assert!(acc >= floor, "Nr3D '{group}' accuracy {acc:.3} < {floor}");
     }
+    // The floors hold; the README says what was measured.
+    figures::check_all(&[
+        ("referit.nr3d.accuracy", format!("{:.3}", summary.accuracy())),
+        ("referit.nr3d.utterances", cases.len().to_string()),
+    ]);
 }
 
 #[test]

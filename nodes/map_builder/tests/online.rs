@@ -2,8 +2,15 @@
 //! (`o3dsim bag play`'s function) → `rgbd_ingest` → iceoryx2 → `map_builder`, saved through the
 //! `~/save_map` service, the `~/save` topic and SIGTERM; the map must equal what
 //! `o3dsim map build` makes of the same bag offline (instances, labels, centroids).
+//! `/o3dsim/map_update` is read meanwhile by an independent peer, the Cyclone DDS subscriber
+//! `tests/dds/topic_subscriber.py` (MapSnapshot written from its .msg): every update's bytes hash
+//! to its sha256 field and decode to a map of its instance count, frames never go back, and the
+//! last update is the offline map.
 //! Opens DDS: `../shared/tools/netns-lo cargo test -p map_builder --features cli --test online`.
 //! Needs the workspace binaries (`cargo build --workspace --bins`: `o3dsim`, `rgbd_ingest`).
+
+#[path = "../../map_server/tests/cyclone_peer/mod.rs"]
+mod cyclone_peer;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -13,6 +20,7 @@ use o3dsim_kit::node::{NodeCtx, Ros};
 use o3dsim_kit::params::RosArgs;
 use o3dsim_kit::play::{play, PlayOptions};
 use o3dsim_msgs::map::{Map, MapInstance};
+use o3dsim_msgs::snapshot::sha256_hex;
 use o3dsim_msgs::srv::{SaveMapRequest, SaveMapResponse};
 use o3dsim_msgs::StringMsg;
 use ros2_client::{Name, ServiceMapping, ServiceTypeName};
@@ -167,6 +175,36 @@ fn assert_same_map(online: &Map, offline: &Map, what: &str) {
     assert!(off > 0 && on.abs_diff(off) * 50 <= off, "{what}: {on} free cells online vs {off} offline");
 }
 
+/// Checks the `/o3dsim/map_update` messages the Cyclone peer heard (data saved to files) and
+/// returns their maps, in order: version 0 and source `map_builder` (map_server numbers the
+/// versions), frame `map`, a wall-clock stamp that never goes back, the bytes received hashing
+/// to the sha256 field and decoding to a valid map of `num_instances` instances.
+fn heard_updates(heard: &[cyclone_peer::Heard]) -> Vec<Map> {
+    let mut maps = Vec::new();
+    let mut last_stamp = (0, 0);
+    for (n, h) in heard.iter().enumerate() {
+        let m = &h.msg;
+        assert_eq!((h.topic.as_str(), h.ty.as_str()), ("/o3dsim/map_update", "o3dsim_msgs/msg/MapSnapshot"));
+        assert_eq!(m["version"].as_u64(), Some(0), "update {n}: {}", m["version"]);
+        assert_eq!(m["source"].as_str(), Some("map_builder"), "update {n}");
+        assert_eq!(m["header"]["frame_id"].as_str(), Some("map"), "update {n}");
+        let stamp = (m["header"]["stamp"]["sec"].as_i64(), m["header"]["stamp"]["nanosec"].as_i64());
+        let stamp = (stamp.0.expect("stamp.sec"), stamp.1.expect("stamp.nanosec"));
+        assert!(stamp.0 > 1_600_000_000 && stamp >= last_stamp, "update {n}: stamp {stamp:?} after {last_stamp:?}");
+        last_stamp = stamp;
+        let file = m["data"]["file"].as_str().unwrap_or_else(|| panic!("update {n}: no data file in {}", m["data"]));
+        let bytes = std::fs::read(file).unwrap_or_else(|e| panic!("update {n}: {file}: {e}"));
+        let sha = sha256_hex(&bytes);
+        assert_eq!(m["data"]["len"].as_u64(), Some(bytes.len() as u64), "update {n}: data length");
+        assert_eq!(m["data"]["sha256"].as_str(), Some(sha.as_str()), "update {n}: the bytes the peer hashed");
+        assert_eq!(m["sha256"].as_str(), Some(sha.as_str()), "update {n}: sha256 field vs the bytes received");
+        let map = Map::from_bytes(&bytes, Path::new(file)).unwrap_or_else(|e| panic!("update {n}: not a map: {e}"));
+        assert_eq!(m["num_instances"].as_u64(), Some(map.instances.len() as u64), "update {n}: num_instances");
+        maps.push(map);
+    }
+    maps
+}
+
 #[test]
 fn online_map_equals_offline_map_of_the_same_bag() {
     o3dsim_kit::testing::require_netns();
@@ -244,6 +282,25 @@ fn online_map_equals_offline_map_of_the_same_bag() {
     let empty = Map::load(&probe).expect("probe map");
     assert_eq!((empty.instances.len(), empty.header.created.frames), (0, 0));
 
+    // The independent peer on /o3dsim/map_update, a late joiner: the probe's update (latched)
+    // first, then every update while the bag plays.
+    let data_dir = dir.path().join("map_update");
+    std::fs::create_dir(&data_dir).expect("peer data folder");
+    let peer_args: Vec<String> = [
+        "--sub",
+        "/o3dsim/map_update=o3dsim_msgs/msg/MapSnapshot:latched",
+        "--save-data",
+        &data_dir.display().to_string(),
+    ]
+    .map(String::from)
+    .to_vec();
+    let updates = cyclone_peer::Listening::start(dir.path(), "map_update", domain, 300, &peer_args);
+    let end = Instant::now() + Duration::from_secs(30);
+    while updates.heard_so_far().is_empty() {
+        assert!(Instant::now() < end, "the Cyclone peer heard no /o3dsim/map_update (the probe's, latched)");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+
     let mut ingest = spawn(
         &workspace_bin("rgbd_ingest"),
         "rgbd_ingest",
@@ -311,6 +368,22 @@ fn online_map_equals_offline_map_of_the_same_bag() {
         std::thread::sleep(Duration::from_millis(500));
     }
     assert_same_map(&Map::load(&topic_path).expect("map saved on ~/save"), &offline, "~/save");
+
+    // What the peer heard on /o3dsim/map_update: the probe's empty map first, updates every
+    // publish_every_frames (10) while playing, frames never going back, the offline map last.
+    let heard = updates.stop();
+    let maps = heard_updates(&heard);
+    let frames: Vec<u64> = maps.iter().map(|m| m.header.created.frames).collect();
+    eprintln!("/o3dsim/map_update heard by the Cyclone peer: frames {frames:?}");
+    assert_eq!(frames.first(), Some(&0), "the probe's update first: {frames:?}");
+    assert_eq!(maps[0].instances.len(), 0);
+    assert!(frames.windows(2).all(|w| w[0] <= w[1]), "frames went back: {frames:?}");
+    assert!(
+        frames.iter().any(|f| *f > 0 && (*f as usize) < FRAMES && f % 10 == 0),
+        "no update while playing: {frames:?}"
+    );
+    assert_eq!(frames.last(), Some(&(FRAMES as u64)), "{frames:?}");
+    assert_same_map(maps.last().expect("updates"), &offline, "the last /o3dsim/map_update");
 
     // SIGTERM: a clean exit that writes the final map to map_path.
     let status = ingest.terminate(Duration::from_secs(10));

@@ -12,12 +12,13 @@
 
 #[path = "cyclone_client/mod.rs"]
 mod cyclone_client;
+#[path = "cyclone_peer/mod.rs"]
+mod cyclone_peer;
 #[path = "dds_common.rs"]
 mod dds_common;
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::process::Command;
 
 use dds_common::*;
 use goal_planner::{Grid, GridParams, OccupancyLayer};
@@ -40,26 +41,18 @@ const TOPICS: [(&str, &str); 6] = [
 /// [`TOPICS`]; the first message of each, by topic. Panics (with the script's output) when the
 /// script fails, e.g. a topic without a matching writer or message before the timeout.
 fn subscribe_all(domain: u16, timeout_s: u32) -> BTreeMap<String, Value> {
-    let script = repo_root().join("tests/dds/topic_subscriber.py");
-    let mut cmd = Command::new("python3");
-    cmd.arg(&script).args(["--domain", &domain.to_string(), "--timeout-s", &timeout_s.to_string()]);
+    let mut args = vec!["--timeout-s".to_string(), timeout_s.to_string()];
     for (topic, ty) in TOPICS {
-        cmd.arg("--sub").arg(format!("{topic}={ty}:latched"));
+        args.extend(["--sub".to_string(), format!("{topic}={ty}:latched")]);
     }
-    let out = cmd.output().expect("python3 tests/dds/topic_subscriber.py (pip install cyclonedds)");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "topic_subscriber.py failed ({}):\n{stderr}", out.status);
     let mut got = BTreeMap::new();
-    for line in stdout.lines().filter(|l| l.starts_with('{')) {
-        let v: Value = serde_json::from_str(line).unwrap_or_else(|e| panic!("topic_subscriber.py line: {e}"));
-        let topic = v["topic"].as_str().expect("topic in a line").to_string();
-        let ty = TOPICS.iter().find(|(t, _)| *t == topic).map(|(_, ty)| *ty);
-        assert_eq!(v["type"].as_str(), ty, "{topic}");
-        got.insert(topic, v["msg"].clone());
+    for h in cyclone_peer::run("topic_subscriber.py", domain, &args) {
+        let ty = TOPICS.iter().find(|(t, _)| *t == h.topic).map(|(_, ty)| *ty);
+        assert_eq!(Some(h.ty.as_str()), ty, "{}", h.topic);
+        got.insert(h.topic, h.msg);
     }
     for (topic, _) in TOPICS {
-        assert!(got.contains_key(topic), "no message on {topic}; stderr:\n{stderr}");
+        assert!(got.contains_key(topic), "no message on {topic}");
     }
     got
 }

@@ -232,12 +232,34 @@ pub fn run(args: GoalArgs) -> Result<()> {
     };
     let planner = GoalPlanner::new(grid, gp.planner.clone())?;
 
-    let chosen: Option<Vec<&o3dsim_msgs::map::MapInstance>> =
-        outcomes.iter().map(|o| o.best().and_then(|b| map.instance(b.id))).collect();
-    let plan: Option<Result<GoalPlan, goal_planner::PlanError>> = chosen.as_ref().map(|insts| {
+    // The instance of each phrase: the one parser and resolver of every query side (the same
+    // instance the llm_bridge and the goal_planner node pick for these words); the ranking
+    // above is shown for its scores.
+    let path_str = |p: &Option<PathBuf>| p.as_ref().map(|p| p.display().to_string()).unwrap_or_default();
+    let mut models = clip_query::models::TextModels::new(&path_str(&clip_path), &path_str(&minilm_dir));
+    let resolver = grounding::resolver_for(
+        &map,
+        &grounding::LabelMatcher::default(),
+        &grounding::ResolverConfig::default(),
+        "auto",
+        &mut models,
+    )
+    .map_err(anyhow::Error::msg)?;
+    let grounder = grounding::PhraseGrounder::new(resolver);
+    let (objects, _) = grounding::scene_objects(&map);
+    let viewer = grounding::Viewpoint::at_floor(start);
+    let chosen: Result<Vec<&o3dsim_msgs::map::MapInstance>, String> = phrases
+        .iter()
+        .map(|p| {
+            let r = grounder.ground(p, &objects, &viewer).map_err(|e| e.to_string())?;
+            map.instance(r.id).ok_or_else(|| format!("the map has no instance #{}", r.id))
+        })
+        .collect();
+    let plan: Option<Result<GoalPlan, goal_planner::PlanError>> = chosen.as_ref().ok().map(|insts| {
         let objs: Vec<TargetObject<'_>> = insts.iter().map(|i| TargetObject::from_instance(i)).collect();
         Target::new(kind, &objs).and_then(|t| planner.plan(Some(start), &t))
     });
+    let no_match = chosen.as_ref().err().cloned().unwrap_or_default();
 
     if let Some(png) = &args.png {
         let ok_plan = plan.as_ref().and_then(|p| p.as_ref().ok());
@@ -263,7 +285,7 @@ pub fn run(args: GoalArgs) -> Result<()> {
             _ => serde_json::Value::Null,
         };
         let error = match &plan {
-            None => Some(outcomes.iter().find(|o| !o.matched).map(|o| o.message.clone()).unwrap_or_default()),
+            None => Some(no_match.clone()),
             Some(Err(e)) => Some(e.to_string()),
             Some(Ok(_)) => None,
         };
@@ -332,7 +354,7 @@ pub fn run(args: GoalArgs) -> Result<()> {
         }
     }
     match plan {
-        None => bail!("{}", outcomes.iter().find(|o| !o.matched).map(|o| o.message.clone()).unwrap_or_default()),
+        None => bail!("{no_match}"),
         Some(Err(e)) => Err(e).context("no goal published"),
         Some(Ok(_)) => Ok(()),
     }

@@ -1,8 +1,10 @@
 //! Box-mode perception on a cluttered synthetic room (issue 15): the true 2D boxes and labels,
 //! masks from depth inside each box as a detector without SAM makes them, then the real fusion.
 //! Floors a little below what it measures; when the measurement moves up, move them up too.
+//! What it measures is also the README's clutter figure.
 
 mod common;
+mod figures;
 
 use common::*;
 use serde_json::Value;
@@ -41,4 +43,11 @@ fn box_mode_on_one_clutter_seed_keeps_its_instance_accuracy() {
     assert!(recall >= RECALL_FLOOR, "recall fell to {recall:.3}");
     assert!(merged <= MERGED_CEILING, "merged rose to {merged:.3}");
     assert!(split <= SPLIT_CEILING, "split rose to {split:.3}");
+    // The floors hold; the README says what was measured.
+    figures::check_all(&[
+        ("clutter.precision", format!("{precision:.3}")),
+        ("clutter.recall", format!("{recall:.3}")),
+        ("clutter.merged", format!("{merged:.3}")),
+        ("clutter.split", format!("{split:.3}")),
+    ]);
 }

@@ -5,9 +5,11 @@
 //! get a reachable goal within 1 m of the object's footprint, and no start is moved more than
 //! 0.1 m. `o3dsim goal` without `--start` starts from the last pose; `o3dsim map render`
 //! draws the picture. Needs the ONNX Runtime library (`ORT_DYLIB_PATH`) and the MiniLM model
-//! (`O3DSIM_MINILM_DIR`), both set up by `scripts/test.sh`.
+//! (`O3DSIM_MINILM_DIR`), both set up by `scripts/test.sh`. What it counts is also the README's
+//! free-space figures.
 
 mod common;
+mod figures;
 
 use common::*;
 use goal_planner::Grid;
@@ -141,6 +143,18 @@ fn livingroom1_every_trajectory_pose_gets_goals_for_the_chair_and_the_tv() {
     }
     println!("{} of {n} queries from every 10th pose get a goal, the start moved at most 0.1 m", n - failures.len());
     assert!(failures.is_empty(), "{} of {n} failed:\n{}", failures.len(), failures.join("\n"));
+    figures::check_all(&[
+        ("free_space.grid_before", format!("{}x{}", before.width_cells(), before.height_cells())),
+        ("free_space.grid_after", format!("{}x{}", grid.width_cells(), grid.height_cells())),
+        ("free_space.free_before", b.cells_free.to_string()),
+        ("free_space.free_after", a.cells_free.to_string()),
+        ("free_space.free_by_rays", a.cells_ray_free.to_string()),
+        ("free_space.free_by_trajectory", a.cells_trajectory_free.to_string()),
+        ("free_space.unknown_before", b.cells_unknown.to_string()),
+        ("free_space.unknown_after", a.cells_unknown.to_string()),
+        ("free_space.traversable_poses", format!("{traversable}/{}", map.trajectory.len())),
+        ("free_space.goals", format!("{}/{n}", n - failures.len())),
+    ]);
 
     // Without --start: the last trajectory pose, not (0, 0).
     let answer = goal(&map_path, "the chair", None);

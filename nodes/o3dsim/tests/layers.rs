@@ -48,7 +48,7 @@ fn crates_depend_only_downwards_and_node_libraries_not_on_ros_glue() {
             problems.push(format!("{name} is a workspace member missing from ARCHITECTURE.md's layer table"));
             continue;
         };
-        let node_library = (2..=4).contains(&layer) && name != "synth";
+        let node_library = (2..=5).contains(&layer) && name != "synth";
         for d in p["dependencies"].as_array().into_iter().flatten() {
             let dep = d["name"].as_str().unwrap_or_default();
             let normal = d["kind"].is_null();

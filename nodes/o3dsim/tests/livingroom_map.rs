@@ -4,9 +4,10 @@
 //! instance of each, the chair of a plausible size and where the detector sees it from two views
 //! about 90° apart.
 //! Needs the ONNX Runtime library (`ORT_DYLIB_PATH`) and the MiniLM model (`O3DSIM_MINILM_DIR`),
-//! both set up by `scripts/test.sh`.
+//! both set up by `scripts/test.sh`. The instance counts are also the README's figures.
 
 mod common;
+mod figures;
 
 use common::*;
 use o3dsim_kit::bag::BagReader;
@@ -115,4 +116,23 @@ fn livingroom1_map_has_one_chair_and_one_tv() {
     let (wide, thin) = (tv_size[0].max(tv_size[1]), tv_size[0].min(tv_size[1]));
     assert!((0.4..=1.5).contains(&wide) && thin < 0.2, "tv box {tv_size:?} m is not TV-shaped");
     assert!(vec3(&tv["centroid"])[2] > c[2] + 0.3, "tv centroid {:?} not above the chair's {c:?}", tv["centroid"]);
+
+    // The checks hold; the README says what was counted.
+    let labels: Vec<String> = info["instances"]
+        .as_array()
+        .expect("instances array")
+        .iter()
+        .map(|i| i["label"].as_str().unwrap_or("?").to_string())
+        .collect();
+    let of = |label: &str| labels.iter().filter(|l| *l == label).count().to_string();
+    figures::check_all(&[
+        ("livingroom1.instances", labels.len().to_string()),
+        ("livingroom1.chairs", of("chair")),
+        (
+            "livingroom1.chair_detections",
+            chairs.first().map_or(0, |c| c["detections"].as_u64().unwrap_or(0)).to_string(),
+        ),
+        ("livingroom1.tvs", of("tv")),
+        ("livingroom1.vases", of("vase")),
+    ]);
 }

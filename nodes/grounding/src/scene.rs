@@ -2,6 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+
+use o3dsim_msgs::map::{Map, MapInstance};
 use thiserror::Error;
 
 /// One object instance of the map (z up, metres, map frame).
@@ -138,4 +140,28 @@ pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
         })
         .unwrap_or_default();
     Ok(Scene { scan_id, objects: file.objects, colors })
+}
+
+/// A map instance as the resolver's scene object: its box, centre and (when it has an oriented
+/// box) yaw; map instances have no intrinsic front.
+pub fn scene_object(i: &MapInstance) -> SceneObject {
+    let f = |v: [f32; 3]| v.map(f64::from);
+    let has_obb = i.obb.half_extents_m.iter().any(|h| *h > 0.0);
+    SceneObject {
+        id: i.id,
+        label: i.label.clone(),
+        center: f(i.aabb.center_m()),
+        aabb_min: f(i.aabb.min_m),
+        aabb_max: f(i.aabb.max_m),
+        front_point: None,
+        yaw_rad: has_obb.then_some(f64::from(i.obb.yaw_rad)),
+    }
+}
+
+/// The map's instances with finite, non-inverted boxes (the rest cannot be reasoned about) and
+/// how many were left out.
+pub fn scene_objects(map: &Map) -> (Vec<SceneObject>, usize) {
+    let objects: Vec<SceneObject> = map.instances.iter().map(scene_object).filter(SceneObject::is_valid).collect();
+    let skipped = map.instances.len() - objects.len();
+    (objects, skipped)
 }
