@@ -89,62 +89,6 @@ fn parse_start(s: &str) -> Result<Pose2D> {
     }
 }
 
-fn open_clip(path: &Option<PathBuf>) -> Result<Encoder> {
-    let p = path.as_ref().context("no CLIP text tower configured (--clip-text-model or clip_text_model_path)")?;
-    let enc = perception::ClipTextEncoder::open(p, 77, 2)
-        .with_context(|| format!("opening CLIP text tower {}", p.display()))?;
-    Ok(Encoder(Box::new(enc)))
-}
-
-fn open_text(map: &Map, clip: &Option<PathBuf>, minilm: &Option<PathBuf>) -> Result<Encoder> {
-    let model = clip_query::map_model(map, EmbeddingSpace::Text).unwrap_or("").to_lowercase();
-    if model.contains("clip") || model.contains("vit") {
-        return open_clip(clip);
-    }
-    if !(model.is_empty() || model.contains("minilm")) {
-        bail!("the map's text embeddings come from '{model}', for which no encoder is available here");
-    }
-    let enc = match minilm {
-        Some(d) => perception::MiniLmEncoder::open(d),
-        None => perception::MiniLmEncoder::open_default(),
-    }
-    .context("opening MiniLM")?;
-    Ok(Encoder(Box::new(enc)))
-}
-
-/// Picks the space and encoder; in `auto`, falls back to the lexical label match with a warning.
-fn choose(
-    map: &Map,
-    requested: Option<EmbeddingSpace>,
-    clip: &Option<PathBuf>,
-    minilm: &Option<PathBuf>,
-    warnings: &mut Vec<String>,
-) -> Result<(EmbeddingSpace, Option<Encoder>)> {
-    let has_clip = clip_query::map_has_space(map, EmbeddingSpace::Clip);
-    let has_text = clip_query::map_has_space(map, EmbeddingSpace::Text);
-    match requested {
-        Some(EmbeddingSpace::Clip) => Ok((EmbeddingSpace::Clip, Some(open_clip(clip)?))),
-        Some(EmbeddingSpace::Text) => Ok((EmbeddingSpace::Text, Some(open_text(map, clip, minilm)?))),
-        Some(EmbeddingSpace::Lexical) => Ok((EmbeddingSpace::Lexical, None)),
-        None => {
-            if has_clip && clip.is_some() {
-                match open_clip(clip) {
-                    Ok(e) => return Ok((EmbeddingSpace::Clip, Some(e))),
-                    Err(e) => warnings.push(format!("clip space unavailable: {e:#}")),
-                }
-            }
-            if has_text {
-                match open_text(map, clip, minilm) {
-                    Ok(e) => return Ok((EmbeddingSpace::Text, Some(e))),
-                    Err(e) => warnings.push(format!("text space unavailable: {e:#}")),
-                }
-            }
-            warnings.push("no text encoder available: falling back to the lexical label match (no synonyms)".into());
-            Ok((EmbeddingSpace::Lexical, None))
-        }
-    }
-}
-
 fn run_query(
     phrase: &str,
     map: &Map,
@@ -198,7 +142,13 @@ pub fn run(args: GoalArgs) -> Result<()> {
         .clone()
         .or_else(|| (!qp.minilm_model_dir.is_empty()).then(|| PathBuf::from(&qp.minilm_model_dir)));
     let mut warnings = Vec::new();
-    let (space, encoder) = choose(&map, qp.space()?, &clip_path, &minilm_dir, &mut warnings)?;
+    // The one space and encoder rule of every query side (clip_query::models).
+    let path_str = |p: &Option<PathBuf>| p.as_ref().map(|p| p.display().to_string()).unwrap_or_default();
+    let mut models = clip_query::models::TextModels::new(&path_str(&clip_path), &path_str(&minilm_dir));
+    let (space, encoder) = models.choose(&map, qp.space()?)?;
+    if encoder.is_none() {
+        warnings.push("no text encoder fits the map: the lexical label match (no synonyms)".into());
+    }
     if let Some(t) = args.threshold {
         match space {
             EmbeddingSpace::Clip => qp.query.clip_threshold = t,
@@ -235,8 +185,6 @@ pub fn run(args: GoalArgs) -> Result<()> {
     // The instance of each phrase: the one parser and resolver of every query side (the same
     // instance the llm_bridge and the goal_planner node pick for these words); the ranking
     // above is shown for its scores.
-    let path_str = |p: &Option<PathBuf>| p.as_ref().map(|p| p.display().to_string()).unwrap_or_default();
-    let mut models = clip_query::models::TextModels::new(&path_str(&clip_path), &path_str(&minilm_dir));
     let resolver = grounding::resolver_for(
         &map,
         &grounding::LabelMatcher::default(),
@@ -329,7 +277,12 @@ pub fn run(args: GoalArgs) -> Result<()> {
                 .iter()
                 .map(|id| map.instance(*id).map_or(format!("#{id}"), |i| format!("{} #{}", i.label, i.id)))
                 .collect();
-            let score = outcomes.first().and_then(|o| o.best()).map_or(0.0, |b| b.score);
+            // The text score of the instance the resolver picked (its rank may not be first:
+            // ordinals and relations choose among the matches).
+            let score = outcomes
+                .first()
+                .and_then(|o| o.ranked.iter().find(|r| p.instance_ids.first() == Some(&r.id)))
+                .map_or(0.0, |r| r.score);
             println!("instance: {} (score {score:.3})", names.join(" and "));
             println!(
                 "goal ({}): x={:.3} y={:.3} yaw={:.3} rad ({:.1} deg) in map; {:.2} m from the object",
