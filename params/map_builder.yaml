@@ -18,7 +18,7 @@ map_builder:
     voxel_size_m: 0.025          # voxel size of instance clouds, m (paper: 0.025)
     min_depth_m: 0.1             # ignore depth closer than this, m
     max_depth_m: 6.0             # ignore depth farther than this, m
-    min_mask_area_px: 100        # ignore detections with a smaller mask, pixels
+    min_mask_area_px: 100        # ignore detections with a smaller mask, pixels at 640x480 (scaled by pixel count: 25 at 320x240, 300 at 1280x720), so one object at one range is kept or dropped at any resolution
     mask_sample_spacing_frac: 0.5  # sample mask pixels no denser than half a voxel at the median depth (0 = every pixel, as the paper)
     min_score: 0.0               # ignore detections scoring lower (the detector already thresholds)
     part_box_containment_min: 0.6  # drop a detector box lying this much inside a larger same-label box of its frame (a part; ground truth exempt; 0 = off)

@@ -492,7 +492,7 @@ impl Fusion {
         }
         let w = intr.width as usize;
         let extent = MaskExtent::of(&det.mask.bits, w);
-        if extent.count < p.min_mask_area_px {
+        if extent.count < p.min_mask_area_for(intr.width, intr.height) {
             return Err(SkipReason::Mask);
         }
         if extent.count == 0 {

@@ -44,7 +44,9 @@ pub struct FusionParams {
     pub min_depth_m: f32,
     /// Depth above this is ignored, m.
     pub max_depth_m: f32,
-    /// Detections with a smaller mask are ignored, pixels.
+    /// Detections with a smaller mask are ignored, pixels of a 640x480 image; other
+    /// resolutions scale it by their pixel count ([`FusionParams::min_mask_area_for`]), so the
+    /// same object at the same range passes or fails alike at any resolution.
     pub min_mask_area_px: usize,
     /// Mask pixels are sampled with the largest stride whose spacing at the mask's median depth
     /// stays within this fraction of a voxel (0 = every pixel, as the paper).
@@ -204,6 +206,17 @@ pub enum ParamsError {
 }
 
 impl FusionParams {
+    /// The smallest mask kept in a `width` x `height` image: `min_mask_area_px` scaled from
+    /// 640x480 by pixel count (at least 1 pixel when the parameter is on).
+    pub fn min_mask_area_for(&self, width: u32, height: u32) -> usize {
+        const REFERENCE_PX: f64 = 640.0 * 480.0;
+        if self.min_mask_area_px == 0 {
+            return 0;
+        }
+        let scaled = self.min_mask_area_px as f64 * (f64::from(width) * f64::from(height)) / REFERENCE_PX;
+        (scaled.round() as usize).max(1)
+    }
+
     /// Parses the `map_builder: ros__parameters:` block of a ROS 2 params YAML; missing keys keep
     /// their defaults, unknown keys are logged and ignored (the file may hold other nodes' keys).
     pub fn from_ros_yaml(text: &str, path_for_errors: &str) -> Result<Self, ParamsError> {
@@ -328,6 +341,17 @@ impl FusionParams {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_mask_area_gate_scales_with_the_image() {
+        let p = FusionParams::default();
+        assert_eq!(p.min_mask_area_for(640, 480), 100);
+        assert_eq!(p.min_mask_area_for(320, 240), 25);
+        assert_eq!(p.min_mask_area_for(1280, 720), 300);
+        assert_eq!(p.min_mask_area_for(4, 4), 1, "on stays on");
+        let off = FusionParams { min_mask_area_px: 0, ..p };
+        assert_eq!(off.min_mask_area_for(1280, 720), 0);
+    }
 
     #[test]
     fn shipped_params_file_matches_defaults() {

@@ -25,18 +25,18 @@ fn full_pipeline_on_two_seeds_stays_at_its_measured_success() {
         "eval seeds 1,2: {successes}/{n} successes, {selections}/{n} selections, instance precision {precision:.3}, \
          recall {recall:.3}"
     );
-    // Measured (2026-12-17): 72/85 successes (0.847), 75/85 selections (0.882), precision 1.000,
-    // recall 0.944; later the same day 74/85 (0.871) and 77/85 (0.906). Floors: two answers, or
-    // 0.02, below the first measurement.
+    // Measured (2026-12-17, session 6, after the resolution-scaled mask gate and the round-robot
+    // floor plan): 85/85 successes, 85/85 selections, precision 1.000, recall 1.000 (before:
+    // 74/85, 77/85, recall 0.944). Floors: two answers, or 0.02, below the measurement.
     assert_eq!(n, 85, "the query sets of seeds 1 and 2 changed");
-    assert!(successes >= 70, "success fell to {successes}/{n}");
-    assert!(selections >= 73, "selection fell to {selections}/{n}");
+    assert!(successes >= 83, "success fell to {successes}/{n}");
+    assert!(selections >= 83, "selection fell to {selections}/{n}");
     assert!(precision >= 0.98, "instance precision fell to {precision:.3}");
-    assert!(recall >= 0.92, "instance recall fell to {recall:.3}");
+    assert!(recall >= 0.98, "instance recall fell to {recall:.3}");
     // Per scene too: neither seed carries the other.
     for scene in report["scenes"].as_array().expect("scenes") {
         let rate = scene["overall"]["success_rate"].as_f64().expect("success_rate");
-        assert!(rate >= 0.78, "{}: success {rate:.3}", scene["dir"]);
+        assert!(rate >= 0.95, "{}: success {rate:.3}", scene["dir"]);
     }
     // The floors hold; the README says what was measured.
     figures::check_all(&[
@@ -70,10 +70,11 @@ fn demo_room_eval_is_what_the_readme_says() {
     let precision = report["mean_precision"].as_f64().expect("mean_precision");
     let recall = report["mean_recall"].as_f64().expect("mean_recall");
     println!("eval demo: {successes}/{n} successes, {selections}/{n} selections, precision {precision:.3}, recall {recall:.3}, {totals}");
-    // Measured (2026-12-17): 36/43 successes, 39/43 selections, precision 1.000, recall 0.944.
+    // Measured (2026-12-17, session 6): 43/43 successes and selections, precision and recall
+    // 1.000 (before: 36/43, 39/43, recall 0.944). Floors one answer below.
     assert_eq!(n, 43, "the demo room's query set changed");
-    assert!(successes >= 34 && selections >= 37, "demo eval fell to {successes} / {selections} of {n}");
-    assert!(precision >= 0.98 && recall >= 0.92, "demo instance precision {precision:.3}, recall {recall:.3}");
+    assert!(successes >= 42 && selections >= 42, "demo eval fell to {successes} / {selections} of {n}");
+    assert!(precision >= 0.98 && recall >= 0.98, "demo instance precision {precision:.3}, recall {recall:.3}");
     // The floors hold; the README says what was measured.
     figures::check_all(&[
         ("eval.demo.queries", n.to_string()),

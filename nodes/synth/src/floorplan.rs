@@ -18,7 +18,7 @@ pub struct FloorPlan {
 }
 
 impl FloorPlan {
-    /// Rasterises `truth` at `cell_m` with obstacles grown by `robot_radius_m`; cells connected to
+    /// Rasterises `truth` at `cell_m` with obstacles grown by a disk of `robot_radius_m`; cells connected to
     /// the start cell (4-neighbours) are reachable. A start inside an obstacle reaches nothing.
     pub fn new(truth: &SceneTruth, cell_m: f64, robot_radius_m: f64) -> Self {
         let cell_m = cell_m.max(0.01);
@@ -33,9 +33,16 @@ impl FloorPlan {
             let r0 = ((lo[1] - robot_radius_m - origin[1]) / cell_m).floor().max(0.0) as usize;
             let c1 = (((hi[0] + robot_radius_m - origin[0]) / cell_m).ceil().max(0.0) as usize).min(cols);
             let r1 = (((hi[1] + robot_radius_m - origin[1]) / cell_m).ceil().max(0.0) as usize).min(rows);
+            // A round robot of this radius: a cell is blocked when any of it lies within the
+            // radius of the box (the box grown by a disk, not by a square: corners are round).
             for r in r0..r1 {
                 for c in c0..c1 {
-                    blocked[r * cols + c] = true;
+                    let (cx0, cy0) = (origin[0] + c as f64 * cell_m, origin[1] + r as f64 * cell_m);
+                    let dx = (lo[0] - (cx0 + cell_m)).max(cx0 - hi[0]).max(0.0);
+                    let dy = (lo[1] - (cy0 + cell_m)).max(cy0 - hi[1]).max(0.0);
+                    if dx.hypot(dy) <= robot_radius_m {
+                        blocked[r * cols + c] = true;
+                    }
                 }
             }
         }

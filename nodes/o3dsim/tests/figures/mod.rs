@@ -56,9 +56,34 @@ pub fn figure(key: &str) -> String {
     all[0].clone()
 }
 
+/// Rewrites every tag of `key` in README.md to `value` (`O3DSIM_UPDATE_README=1`).
+fn rewrite(key: &str, value: &str) {
+    let p = repo_root().join("README.md");
+    let text = readme();
+    let open = format!("{OPEN}{key} -->");
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text.as_str();
+    while let Some(i) = rest.find(&open) {
+        out.push_str(&rest[..i + open.len()]);
+        rest = &rest[i + open.len()..];
+        let stop = rest.find(|c: char| c.is_whitespace() || ";()<|".contains(c)).unwrap_or(rest.len());
+        let old = rest[..stop].trim_end_matches([',', '.']);
+        out.push_str(value);
+        rest = &rest[old.len()..];
+    }
+    out.push_str(rest);
+    std::fs::write(&p, out).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+}
+
 /// Asserts the README prints each `(key, measured)` as measured (all mismatches reported at
-/// once) and prints the measurements.
+/// once) and prints the measurements. With `O3DSIM_UPDATE_README=1` the README's tags are
+/// rewritten to the measurement instead (run the figure tests with `--test-threads=1` then).
 pub fn check_all(measured: &[(&str, String)]) {
+    if std::env::var("O3DSIM_UPDATE_README").is_ok_and(|v| v == "1") {
+        for (key, value) in measured {
+            rewrite(key, value);
+        }
+    }
     let mut wrong = Vec::new();
     for (key, value) in measured {
         let written = figure(key);
