@@ -12,6 +12,7 @@ pub mod map;
 pub mod ros;
 pub mod snapshot;
 pub mod srv;
+pub mod vector;
 pub mod viz;
 
 pub use cdr::{decode, encode, CdrError};

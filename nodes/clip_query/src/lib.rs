@@ -311,14 +311,6 @@ fn lexical_hit(query_words: &[String], label: &str) -> bool {
     !lw.is_empty() && lw.iter().all(|w| query_words.contains(w))
 }
 
-fn normalized(v: &[f32]) -> Option<Vec<f32>> {
-    if v.iter().any(|x| !x.is_finite()) {
-        return None;
-    }
-    let n = v.iter().map(|x| x * x).sum::<f32>().sqrt();
-    (n > 1e-12).then(|| v.iter().map(|x| x / n).collect())
-}
-
 /// Embeds `text` with `encoder` (prompted for `clip`) and ranks `candidates` in `space`.
 pub fn query(
     text: &str,
@@ -363,7 +355,7 @@ pub fn rank(
         Some((_, c)) => c.as_slice(),
         None => candidates,
     };
-    let q = normalized(query_embedding).ok_or_else(|| {
+    let q = o3dsim_msgs::vector::unit(query_embedding).ok_or_else(|| {
         QueryError::BadQueryEmbedding(format!("zero or non-finite vector of dimension {}", query_embedding.len()))
     })?;
     let qw = words(text);

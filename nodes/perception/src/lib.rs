@@ -29,5 +29,5 @@ pub use gt::{
 };
 pub use overlay::{draw_overlay, summarize, DetectionSummary, FrameSummary};
 pub use pipeline::{Perceiver, RoleTimings};
-pub use text::{cosine, CachedTextEncoder, ClipTextEncoder, ClipTokenizer, MiniLmEncoder, TextEncoder};
+pub use text::{CachedTextEncoder, ClipTextEncoder, ClipTokenizer, MiniLmEncoder, TextEncoder};
 pub use types::{Detection, Mask};

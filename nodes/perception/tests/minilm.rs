@@ -2,7 +2,8 @@
 
 mod common;
 
-use perception::text::{cosine, MiniLmEncoder, TextEncoder};
+use o3dsim_msgs::vector::cosine;
+use perception::text::{MiniLmEncoder, TextEncoder};
 
 #[test]
 fn minilm_matches_reference_and_ranks_sensibly() {
@@ -26,7 +27,8 @@ fn minilm_matches_reference_and_ranks_sensibly() {
     assert!(single[0].iter().zip(&got[0]).all(|(a, b)| (a - b).abs() < 1e-5));
 
     let e = enc.embed(&["a chair", "a seat", "a refrigerator"]).unwrap();
-    let (near, far) = (cosine(&e[0], &e[1]), cosine(&e[0], &e[2]));
+    let cos = |a: &[f32], b: &[f32]| cosine(a, b).expect("embeddings of one length");
+    let (near, far) = (cos(&e[0], &e[1]), cos(&e[0], &e[2]));
     assert!(near > far, "cos(chair, seat) = {near} <= cos(chair, refrigerator) = {far}");
     assert!(enc.embed(&[]).unwrap().is_empty());
 }
