@@ -12,7 +12,12 @@ perception:
     min_mask_px: 50              # detections (and ground-truth ids) with smaller masks are dropped
     depth_band_m: 0.35           # without SAM: keep box pixels within this depth of the box's median depth
     embed_mask_crops: false      # false: embed box crops (paper's run script); true: masked crops on black
-    intra_threads: 1             # ONNX Runtime threads per session (1: no spinning thread pool on a shared 2-core box); 0 = runtime default
+    intra_threads: 1             # ONNX Runtime intra-op threads per session; 1: the second core decodes the next frame (prefetch); 2 lost on this shared 2-core box (detector 95 vs 78 ms/frame); 0 = one per core
+    inter_threads: 0             # ONNX Runtime inter-op threads; 0 = sequential node execution (CenterNet is one chain, nothing to overlap)
+    ort_spinning: false          # idle ORT pool threads sleep instead of spinning (spinning steals the core that decode and fusion run on)
+    graph_optimization: all      # disable | basic | extended | all (ORT's default; NCHWc layouts on the CPU)
+    execution_provider: cpu      # cpu | cuda | tensorrt; a provider missing from the loaded library falls back to the CPU with a warning
+    device_id: 0                 # GPU index for cuda and tensorrt
     keep_labels: []              # only these labels are kept; empty = all
 
     tagger:                      # RAM-style multi-label tagger, prompts Grounding DINO

@@ -237,10 +237,12 @@ impl BagFile {
 }
 
 /// A rosbag2 bag: one MCAP file, or a rosbag2 folder of them (see [`bag_files`]), memory-mapped
-/// (or in memory), read within [`ReadLimits`]; a folder's files read as one bag.
+/// (or in memory), read within [`ReadLimits`]; a folder's files read as one bag. Clones are
+/// cheap and share the mapped files (a reader can go to a worker thread).
+#[derive(Clone)]
 pub struct BagReader {
     path: PathBuf,
-    files: Vec<BagFile>,
+    files: std::sync::Arc<[BagFile]>,
     limits: ReadLimits,
 }
 
@@ -251,7 +253,7 @@ impl BagReader {
     pub fn open(path: impl AsRef<Path>) -> Result<Self, BagError> {
         let path = path.as_ref().to_owned();
         let files = bag_files(&path)?.into_iter().map(BagFile::open).collect::<Result<Vec<_>, _>>()?;
-        Ok(Self { path, files, limits: ReadLimits::default() })
+        Ok(Self { path, files: files.into(), limits: ReadLimits::default() })
     }
 
     /// A reader over a bag already in memory, for fuzzing and tests: reads exactly as
@@ -259,7 +261,7 @@ impl BagReader {
     pub fn from_bytes(path: impl Into<PathBuf>, bytes: Vec<u8>) -> Result<Self, BagError> {
         let path = path.into();
         let file = BagFile::checked(path.clone(), BagBytes::Owned(bytes))?;
-        Ok(Self { path, files: vec![file], limits: ReadLimits::default() })
+        Ok(Self { path, files: vec![file].into(), limits: ReadLimits::default() })
     }
 
     /// The same reader with other limits (the defaults suit every valid bag).
@@ -296,7 +298,12 @@ impl BagReader {
         let streams: Vec<_> = self
             .files
             .iter()
-            .map(|f| std::iter::once(()).flat_map(move |()| scan::Scan::new(f.bytes.bytes(), f.path.clone(), limits)))
+            .map(|f| {
+                std::iter::once(()).flat_map(move |()| match &f.bytes {
+                    BagBytes::Mapped(map) => scan::Scan::over_map(map, f.path.clone(), limits),
+                    BagBytes::Owned(bytes) => scan::Scan::new(bytes, f.path.clone(), limits),
+                })
+            })
             .collect();
         MergeByTime::new(streams, |m: &RawMessage| m.log_time_ns)
     }

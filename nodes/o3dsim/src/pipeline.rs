@@ -191,7 +191,9 @@ pub fn build_map_from_reader(
         anyhow::bail!("{}: ground-truth mode needs a /semantic/labels label table", bag_path.display());
     }
     let sync = SyncConfig::default();
-    let mut frame_iter = rgbd_ingest::frames_from_bag(bag, &sync);
+    // Read and decode up to two frames ahead on a worker thread while this one perceives and
+    // fuses (bounded queue: memory stays flat).
+    let mut frame_iter = rgbd_ingest::frames_from_bag_prefetched(bag, &sync, 2);
     let read_ms = std::cell::Cell::new(0.0);
     let mut keyframes = map_builder::KeyframeSelector::from_params(params);
     let keyframe_filter = |r: &Result<o3dsim_msgs::frame::PosedFrame, _>| match r {

@@ -1,7 +1,8 @@
 //! Per-role timing of the perception pipeline at 640x480 over livingroom1 frames, with the
 //! configuration of `params/perception.yaml` (CenterNet, depth-refined box masks, MiniLM).
 //!
-//! `cargo bench -p perception --bench perception` (env `O3DSIM_BENCH_FRAMES`, default 40).
+//! `cargo bench -p perception --bench perception` (env `O3DSIM_BENCH_FRAMES`, default 40;
+//! `O3DSIM_BENCH_PARAMS`: another parameter file, to compare thread settings side by side).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -16,7 +17,9 @@ fn main() {
         std::process::exit(1);
     }
     let n: usize = std::env::var("O3DSIM_BENCH_FRAMES").ok().and_then(|v| v.parse().ok()).unwrap_or(40);
-    let params = match PerceptionParams::from_yaml_file(&root.join("params/perception.yaml")) {
+    let params = match PerceptionParams::from_yaml_file(
+        &std::env::var_os("O3DSIM_BENCH_PARAMS").map_or_else(|| root.join("params/perception.yaml"), PathBuf::from),
+    ) {
         Ok(p) => p,
         Err(e) => {
             eprintln!("{e}");
@@ -80,6 +83,41 @@ fn main() {
     println!("dinov2      {:8.2} ms/frame (off unless configured)", sum.dinov2_ms / k);
     println!("text        {:8.2} ms/frame (MiniLM, label cache)", sum.text_ms / k);
     println!("total       {:8.2} ms/frame", sum.total_ms / k);
+
+    // CenterNet input (512x512 NHWC f32), the former way (triangle resize to an RgbImage, then a
+    // per-pixel copy) against the direct one-pass resize into the tensor, same frames back to back.
+    let side = 512usize;
+    let reps = loaded.len().max(1);
+    let t0 = Instant::now();
+    for (rgb, _) in &loaded {
+        let resized = image::imageops::resize(rgb, side as u32, side as u32, image::imageops::FilterType::Triangle);
+        let mut input = ndarray::Array4::<f32>::zeros((1, side, side, 3));
+        for (x, y, p) in resized.enumerate_pixels() {
+            for c in 0..3 {
+                input[[0, y as usize, x as usize, c]] = f32::from(p.0[c]);
+            }
+        }
+        std::hint::black_box(&input);
+    }
+    let before = t0.elapsed().as_secs_f64() * 1000.0 / reps as f64;
+    let t0 = Instant::now();
+    for (rgb, _) in &loaded {
+        let mut input = vec![0f32; side * side * 3];
+        let _ = perception::preprocess::resize_rgb8_to_hwc_f32(
+            rgb.as_raw(),
+            rgb.width() as usize,
+            rgb.height() as usize,
+            side,
+            side,
+            &mut input,
+        );
+        std::hint::black_box(&input);
+    }
+    let after = t0.elapsed().as_secs_f64() * 1000.0 / reps as f64;
+    println!(
+        "centernet input {before:8.2} ms/frame via RgbImage, {after:8.2} ms/frame direct (x{:.2})",
+        before / after
+    );
 
     // MiniLM uncached: one short query at a time, and a batch of 8.
     if let Some(enc) = perceiver.text_encoder() {

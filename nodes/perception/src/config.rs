@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{PerceptionError, Result};
+use crate::runtime::{ExecutionProviderKind, GraphOptimization, SessionOptions};
 
 /// Which detector produces the boxes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -137,6 +138,16 @@ pub struct PerceptionParams {
     pub embed_mask_crops: bool,
     /// ONNX Runtime intra-op threads per session; 0 = runtime default.
     pub intra_threads: usize,
+    /// ONNX Runtime inter-op threads (parallel execution of independent graph nodes); 0 = sequential.
+    pub inter_threads: usize,
+    /// Whether idle ONNX Runtime pool threads spin before sleeping.
+    pub ort_spinning: bool,
+    /// ONNX Runtime graph optimisation level.
+    pub graph_optimization: GraphOptimization,
+    /// Execution provider asked for (`cpu`, `cuda`, `tensorrt`); the CPU when the library lacks it.
+    pub execution_provider: ExecutionProviderKind,
+    /// GPU index for the CUDA and TensorRT providers.
+    pub device_id: i32,
     /// Only these labels are kept (empty = all); matched after lower-casing.
     pub keep_labels: Vec<String>,
     /// Tagger role.
@@ -263,6 +274,11 @@ impl Default for PerceptionParams {
             depth_band_m: 0.35,
             embed_mask_crops: false,
             intra_threads: 0,
+            inter_threads: 0,
+            ort_spinning: false,
+            graph_optimization: GraphOptimization::All,
+            execution_provider: ExecutionProviderKind::Cpu,
+            device_id: 0,
             keep_labels: Vec::new(),
             tagger: TaggerParams::default(),
             grounding_dino: GroundingDinoParams::default(),
@@ -289,6 +305,18 @@ struct RosNode {
 }
 
 impl PerceptionParams {
+    /// The ONNX Runtime session options of every role.
+    pub fn session_options(&self) -> SessionOptions {
+        SessionOptions {
+            intra_threads: self.intra_threads,
+            inter_threads: self.inter_threads,
+            spinning: self.ort_spinning,
+            graph_optimization: self.graph_optimization,
+            execution_provider: self.execution_provider,
+            device_id: self.device_id,
+        }
+    }
+
     /// Parses ROS 2 parameter-file YAML; relative paths resolve against `base_dir`.
     pub fn from_yaml_str(text: &str, base_dir: &Path) -> std::result::Result<Self, serde_norway::Error> {
         let file: RosFile = serde_norway::from_str(text)?;
@@ -326,6 +354,29 @@ impl PerceptionParams {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn session_options_come_from_the_parameters() {
+        let text = "perception:\n  ros__parameters:\n    intra_threads: 2\n    inter_threads: 1\n    ort_spinning: true\n    graph_optimization: basic\n    execution_provider: cuda\n    device_id: 1\n";
+        let o = PerceptionParams::from_yaml_str(text, Path::new(".")).expect("params").session_options();
+        assert_eq!((o.intra_threads, o.inter_threads, o.spinning, o.device_id), (2, 1, true, 1));
+        assert_eq!(
+            (o.graph_optimization, o.execution_provider),
+            (GraphOptimization::Basic, ExecutionProviderKind::Cuda)
+        );
+        let o = PerceptionParams::default().session_options();
+        assert_eq!(
+            (o.execution_provider, o.graph_optimization, o.spinning),
+            (ExecutionProviderKind::Cpu, GraphOptimization::All, false)
+        );
+        // The repository's parameter file sets them all, on the CPU.
+        let repo = crate::runtime::repo_root().join("params/perception.yaml");
+        let text = std::fs::read_to_string(&repo).expect("params/perception.yaml");
+        let o = PerceptionParams::from_yaml_str(&text, Path::new(".")).expect("repo params").session_options();
+        assert_eq!(o.execution_provider, ExecutionProviderKind::Cpu);
+        let bad = "perception:\n  ros__parameters:\n    execution_provider: opencl\n";
+        assert!(PerceptionParams::from_yaml_str(bad, Path::new(".")).is_err());
+    }
 
     #[test]
     fn partial_sections_keep_their_defaults() {

@@ -7,8 +7,8 @@ use image::{imageops, imageops::FilterType, RgbImage};
 use ndarray::{Array2, Array3, Array4};
 
 use crate::error::{PerceptionError, Result};
-use crate::preprocess::{to_nchw_normalised, IMAGENET_MEAN, IMAGENET_STD};
-use crate::runtime::{take, InputArray, OrtModel, PortSpec};
+use crate::preprocess::{resize_rgb8_to_hwc_f32, to_nchw_normalised, IMAGENET_MEAN, IMAGENET_STD};
+use crate::runtime::{take, InputArray, OrtModel, PortSpec, SessionOptions};
 
 /// One detector output before segmentation and embedding.
 #[derive(Debug, Clone, PartialEq)]
@@ -94,14 +94,14 @@ impl CenterNet {
         labels_path: &Path,
         input_size_px: u32,
         score_threshold: f32,
-        intra_threads: usize,
+        session: impl Into<SessionOptions> + Copy,
     ) -> Result<Self> {
         let model = OrtModel::open(
             "detector",
             model_path,
             &[PortSpec::new(CENTERNET_INPUT, 4)],
             &[PortSpec::new(CENTERNET_DETECTIONS, 3)],
-            intra_threads,
+            session,
         )?;
         let labels = read_lines("detector", labels_path)?;
         let side = model.input_shape(CENTERNET_INPUT).and_then(|s| s.get(1).copied()).unwrap_or(-1);
@@ -113,19 +113,20 @@ impl CenterNet {
     pub fn labels(&self) -> &[String] {
         &self.labels
     }
+
+    /// The execution provider the session runs on (the CPU after a fallback).
+    pub fn provider(&self) -> crate::runtime::ExecutionProviderKind {
+        self.model.provider()
+    }
 }
 
 impl Detector for CenterNet {
     fn detect(&self, image: &RgbImage, _prompts: &[String]) -> Result<Vec<RawBox>> {
         let s = self.input_size_px;
-        let resized = imageops::resize(image, s, s, FilterType::Triangle);
         let side = s as usize;
         let mut input = Array4::<f32>::zeros((1, side, side, 3));
-        for (x, y, p) in resized.enumerate_pixels() {
-            for c in 0..3 {
-                input[[0, y as usize, x as usize, c]] = f32::from(p.0[c]);
-            }
-        }
+        let slice = input.as_slice_mut().ok_or_else(|| PerceptionError::BadInput("tensor not contiguous".into()))?;
+        resize_rgb8_to_hwc_f32(image.as_raw(), image.width() as usize, image.height() as usize, side, side, slice)?;
         let mut out =
             self.model.run(vec![(CENTERNET_INPUT, InputArray::F32(input.into_dyn()))], &[CENTERNET_DETECTIONS])?;
         let det = take(&mut out, &self.model, CENTERNET_DETECTIONS)?;
@@ -239,7 +240,7 @@ impl GroundingDino {
         max_text_len: usize,
         box_threshold: f32,
         text_threshold: f32,
-        intra_threads: usize,
+        session: impl Into<SessionOptions> + Copy,
     ) -> Result<Self> {
         let model = OrtModel::open(
             "detector",
@@ -253,7 +254,7 @@ impl GroundingDino {
                 PortSpec::new("text_token_mask", 3),
             ],
             &[PortSpec::new("logits", 3), PortSpec::new("boxes", 3)],
-            intra_threads,
+            session,
         )?;
         if !tokenizer_path.is_file() {
             return Err(PerceptionError::ModelMissing { role: "detector", path: tokenizer_path.to_path_buf() });

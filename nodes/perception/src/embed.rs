@@ -9,7 +9,7 @@ use crate::error::Result;
 use crate::preprocess::{
     l2_normalise, resize_shortest_center_crop, to_nchw_normalised, CLIP_MEAN, CLIP_STD, IMAGENET_MEAN, IMAGENET_STD,
 };
-use crate::runtime::{take, InputArray, OrtModel, PortSpec};
+use crate::runtime::{take, InputArray, OrtModel, PortSpec, SessionOptions};
 
 /// Embeds image crops into one embedding space.
 pub trait ImageEmbedder: Send + Sync {
@@ -59,13 +59,13 @@ pub struct ClipImageEmbedder {
 
 impl ClipImageEmbedder {
     /// Opens the tower.
-    pub fn open(path: &Path, resize_px: u32, crop_px: u32, intra_threads: usize) -> Result<Self> {
+    pub fn open(path: &Path, resize_px: u32, crop_px: u32, session: impl Into<SessionOptions> + Copy) -> Result<Self> {
         let model = OrtModel::open(
             "clip_image",
             path,
             &[PortSpec::new("pixel_values", 4)],
             &[PortSpec::new("image_embeds", 2)],
-            intra_threads,
+            session,
         )?;
         let (resize_px, crop_px) = crop_geometry(&model, resize_px, crop_px);
         Ok(Self { model, resize_px, crop_px })
@@ -120,13 +120,13 @@ pub struct Dinov2Embedder {
 
 impl Dinov2Embedder {
     /// Opens the model.
-    pub fn open(path: &Path, resize_px: u32, crop_px: u32, intra_threads: usize) -> Result<Self> {
+    pub fn open(path: &Path, resize_px: u32, crop_px: u32, session: impl Into<SessionOptions> + Copy) -> Result<Self> {
         let model = OrtModel::open(
             "dinov2",
             path,
             &[PortSpec::new("pixel_values", 4)],
             &[PortSpec::new("last_hidden_state", 3)],
-            intra_threads,
+            session,
         )?;
         let (resize_px, crop_px) = crop_geometry(&model, resize_px, crop_px);
         let use_pooler = model.has_output("pooler_output");

@@ -89,7 +89,7 @@ impl Perceiver {
     /// Builds every configured role; a role whose model path is empty is off. Missing or
     /// mismatching models are errors.
     pub fn from_params(params: PerceptionParams) -> Result<Self> {
-        let threads = params.intra_threads;
+        let threads = &params.session_options();
         let req = |role: &'static str, configured: &str| -> Result<std::path::PathBuf> {
             params.resolve(configured).ok_or_else(|| PerceptionError::Params {
                 path: params.base_dir.clone(),

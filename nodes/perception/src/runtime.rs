@@ -127,6 +127,171 @@ pub fn environment() -> Result<&'static Environment> {
     env.as_ref().map_err(|message| PerceptionError::OrtLibraryLoad { path, message: message.clone() })
 }
 
+/// Which ONNX Runtime execution provider a session asks for (`execution_provider` parameter).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ExecutionProviderKind {
+    /// The CPU provider (always present).
+    #[default]
+    Cpu,
+    /// NVIDIA CUDA (needs the `onnxruntime-gpu` library, `scripts/fetch_onnxruntime.sh --gpu`).
+    Cuda,
+    /// NVIDIA TensorRT (same library; falls back to CUDA, then CPU, per node inside ONNX Runtime).
+    Tensorrt,
+}
+
+impl ExecutionProviderKind {
+    /// The provider's name as ONNX Runtime lists it (`GetAvailableProviders`).
+    pub fn ort_name(self) -> &'static str {
+        match self {
+            Self::Cpu => "CPUExecutionProvider",
+            Self::Cuda => "CUDAExecutionProvider",
+            Self::Tensorrt => "TensorrtExecutionProvider",
+        }
+    }
+}
+
+/// Graph optimisation level of a session (`graph_optimization` parameter).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GraphOptimization {
+    /// No graph rewrites.
+    Disable,
+    /// Constant folding, redundant-node removal, simple fusions.
+    Basic,
+    /// Basic plus the extended (provider-specific) fusions.
+    Extended,
+    /// Everything, including layout optimisation (NCHWc on the CPU); ONNX Runtime's default.
+    #[default]
+    All,
+}
+
+/// How ONNX Runtime sessions are made: threads, spinning, graph optimisation, execution
+/// provider. One value serves every role of a pipeline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SessionOptions {
+    /// Intra-op threads per session; 0 = ONNX Runtime's default (one per core).
+    pub intra_threads: usize,
+    /// Inter-op threads (parallel execution of independent nodes); 0 = sequential execution.
+    pub inter_threads: usize,
+    /// Whether idle pool threads spin before sleeping (burns a core between runs).
+    pub spinning: bool,
+    /// Graph optimisation level.
+    pub graph_optimization: GraphOptimization,
+    /// Execution provider asked for; the CPU is the fallback when it is not in the library.
+    pub execution_provider: ExecutionProviderKind,
+    /// GPU index for the CUDA and TensorRT providers.
+    pub device_id: i32,
+}
+
+impl Default for SessionOptions {
+    fn default() -> Self {
+        Self::threads(0)
+    }
+}
+
+impl SessionOptions {
+    /// CPU sessions with `intra_threads` threads (0 = ONNX Runtime's choice), no spinning.
+    pub const fn threads(intra_threads: usize) -> Self {
+        Self {
+            intra_threads,
+            inter_threads: 0,
+            spinning: false,
+            graph_optimization: GraphOptimization::All,
+            execution_provider: ExecutionProviderKind::Cpu,
+            device_id: 0,
+        }
+    }
+}
+
+impl From<usize> for SessionOptions {
+    fn from(intra_threads: usize) -> Self {
+        Self::threads(intra_threads)
+    }
+}
+
+impl From<&SessionOptions> for SessionOptions {
+    fn from(opts: &SessionOptions) -> Self {
+        *opts
+    }
+}
+
+/// Whether the loaded ONNX Runtime library has an execution provider (by its ORT name).
+pub fn provider_available(kind: ExecutionProviderKind) -> Result<bool> {
+    if kind == ExecutionProviderKind::Cpu {
+        return Ok(true);
+    }
+    environment()?;
+    let ort_err = |e: ort::Error| PerceptionError::Ort { role: "runtime", message: e.to_string() };
+    use ort::ep::ExecutionProvider as _;
+    match kind {
+        ExecutionProviderKind::Cpu => Ok(true),
+        ExecutionProviderKind::Cuda => ort::ep::CUDA::is_available().map_err(ort_err),
+        ExecutionProviderKind::Tensorrt => ort::ep::TensorRT::is_available().map_err(ort_err),
+    }
+}
+
+/// A session builder with `opts` applied; returns the provider actually used (the CPU when the
+/// one asked for is not in the loaded library or fails to register, with a warning).
+fn session_builder(
+    role: &'static str,
+    env: &Environment,
+    opts: &SessionOptions,
+) -> Result<(ort::session::builder::SessionBuilder, ExecutionProviderKind)> {
+    use ort::session::builder::GraphOptimizationLevel as L;
+    let ort_err = |e: String| PerceptionError::Ort { role, message: e };
+    let base = || -> Result<ort::session::builder::SessionBuilder> {
+        let mut b = Session::builder(env).map_err(|e| ort_err(e.to_string()))?;
+        if opts.intra_threads > 0 {
+            b = b.with_intra_threads(opts.intra_threads).map_err(|e| ort_err(e.to_string()))?;
+        }
+        if opts.inter_threads > 0 {
+            b = b.with_parallel_execution(true).map_err(|e| ort_err(e.to_string()))?;
+            b = b.with_inter_threads(opts.inter_threads).map_err(|e| ort_err(e.to_string()))?;
+        }
+        let level = match opts.graph_optimization {
+            GraphOptimization::Disable => L::Disable,
+            GraphOptimization::Basic => L::Level1,
+            GraphOptimization::Extended => L::Level2,
+            GraphOptimization::All => L::All,
+        };
+        b = b.with_optimization_level(level).map_err(|e| ort_err(e.to_string()))?;
+        b = b.with_intra_op_spinning(opts.spinning).map_err(|e| ort_err(e.to_string()))?;
+        b.with_inter_op_spinning(opts.spinning).map_err(|e| ort_err(e.to_string()))
+    };
+    let builder = base()?;
+    let kind = opts.execution_provider;
+    if kind == ExecutionProviderKind::Cpu {
+        return Ok((builder, kind));
+    }
+    if !provider_available(kind)? {
+        tracing::warn!(
+            role,
+            provider = kind.ort_name(),
+            library = %ort_library_path().display(),
+            "execution provider not in the loaded ONNX Runtime library; falling back to the CPU \
+             (scripts/fetch_onnxruntime.sh --gpu fetches the GPU build)"
+        );
+        return Ok((builder, ExecutionProviderKind::Cpu));
+    }
+    let dispatch = match kind {
+        ExecutionProviderKind::Cuda => ort::ep::CUDA::default().with_device_id(opts.device_id).build(),
+        _ => ort::ep::TensorRT::default().with_device_id(opts.device_id).build(),
+    };
+    match builder.with_execution_providers([dispatch.error_on_failure()]) {
+        Ok(b) => Ok((b, kind)),
+        Err(e) => {
+            // A GPU build without a usable GPU (driver, CUDA/cuDNN libraries): the CPU still works.
+            tracing::warn!(
+                role,
+                provider = kind.ort_name(),
+                "execution provider failed to register ({e}); falling back to the CPU"
+            );
+            Ok((base()?, ExecutionProviderKind::Cpu))
+        }
+    }
+}
+
 /// Names and element type a role requires of one model input or output.
 #[derive(Debug, Clone, Copy)]
 pub struct PortSpec {
@@ -163,27 +328,26 @@ pub struct OrtModel {
     session: Mutex<Session>,
     input_types: HashMap<String, (Option<TensorElementType>, Vec<i64>)>,
     output_names: Vec<String>,
+    provider: ExecutionProviderKind,
 }
 
 impl OrtModel {
     /// Opens `path` for `role` and checks that every required input and output exists with
-    /// the required rank; `intra_threads` = 0 lets ONNX Runtime choose.
+    /// the required rank. `session` is a [`SessionOptions`] or just the intra-op thread count
+    /// (0 lets ONNX Runtime choose); a provider missing from the library falls back to the CPU.
     pub fn open(
         role: &'static str,
         path: &Path,
         inputs: &[PortSpec],
         outputs: &[PortSpec],
-        intra_threads: usize,
+        session: impl Into<SessionOptions>,
     ) -> Result<Self> {
+        let opts = &session.into();
         if !path.is_file() {
             return Err(PerceptionError::ModelMissing { role, path: path.to_path_buf() });
         }
         let env = environment()?;
-        let ort_err = |e: String| PerceptionError::Ort { role, message: e };
-        let mut builder = Session::builder(env).map_err(|e| ort_err(e.to_string()))?;
-        if intra_threads > 0 {
-            builder = builder.with_intra_threads(intra_threads).map_err(|e| ort_err(e.to_string()))?;
-        }
+        let (mut builder, provider) = session_builder(role, env, opts)?;
         let session = builder.commit_from_file(path).map_err(|e| PerceptionError::ModelMismatch {
             role,
             path: path.to_path_buf(),
@@ -231,8 +395,13 @@ impl OrtModel {
         };
         check("input", &input_types, inputs)?;
         check("output", &output_types, outputs)?;
-        tracing::info!(role, path = %path.display(), "opened ONNX model");
-        Ok(Self { role, path: path.to_path_buf(), session: Mutex::new(session), input_types, output_names })
+        tracing::info!(role, path = %path.display(), provider = provider.ort_name(), "opened ONNX model");
+        Ok(Self { role, path: path.to_path_buf(), session: Mutex::new(session), input_types, output_names, provider })
+    }
+
+    /// The execution provider the session runs on (the CPU after a fallback).
+    pub fn provider(&self) -> ExecutionProviderKind {
+        self.provider
     }
 
     /// The model file.

@@ -8,7 +8,7 @@ use ndarray::{Array1, Array2, Array3, Array4, ArrayD};
 
 use crate::error::Result;
 use crate::preprocess::box_rect;
-use crate::runtime::{take, InputArray, OrtModel, PortSpec};
+use crate::runtime::{take, InputArray, OrtModel, PortSpec, SessionOptions};
 use crate::types::Mask;
 
 /// Produces one full-image mask per box.
@@ -37,13 +37,18 @@ pub struct SamSegmenter {
 impl SamSegmenter {
     /// Opens both graphs; the encoder's input side (1024 for the real SAM) comes from the
     /// graph when static, else from `input_size_px`.
-    pub fn open(encoder_path: &Path, decoder_path: &Path, input_size_px: u32, intra_threads: usize) -> Result<Self> {
+    pub fn open(
+        encoder_path: &Path,
+        decoder_path: &Path,
+        input_size_px: u32,
+        session: impl Into<SessionOptions> + Copy,
+    ) -> Result<Self> {
         let encoder = OrtModel::open(
             "segmenter",
             encoder_path,
             &[PortSpec::new("image", 4)],
             &[PortSpec::new("image_embeddings", 4)],
-            intra_threads,
+            session,
         )?;
         let decoder = OrtModel::open(
             "segmenter",
@@ -57,7 +62,7 @@ impl SamSegmenter {
                 PortSpec::new("orig_im_size", 1),
             ],
             &[PortSpec::new("masks", 4)],
-            intra_threads,
+            session,
         )?;
         let side = encoder.input_shape("image").and_then(|s| s.get(3).copied()).unwrap_or(-1);
         let input_size_px = if side > 0 { side as u32 } else { input_size_px.max(16) };

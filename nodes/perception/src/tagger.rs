@@ -7,7 +7,7 @@ use image::{imageops, imageops::FilterType, RgbImage};
 
 use crate::error::{PerceptionError, Result};
 use crate::preprocess::{to_nchw_normalised, IMAGENET_MEAN, IMAGENET_STD};
-use crate::runtime::{take, InputArray, OrtModel, PortSpec};
+use crate::runtime::{take, InputArray, OrtModel, PortSpec, SessionOptions};
 
 /// Tags that never make useful object prompts (the paper's filter), always dropped.
 pub const BUILTIN_DROP_TAGS: [&str; 4] = ["wall", "floor", "ceiling", "office"];
@@ -35,14 +35,14 @@ impl RamTagger {
         tags_path: &Path,
         input_size_px: u32,
         threshold: f32,
-        intra_threads: usize,
+        session: impl Into<SessionOptions> + Copy,
     ) -> Result<Self> {
         let model = OrtModel::open(
             "tagger",
             model_path,
             &[PortSpec::new("image", 4)],
             &[PortSpec::new("tag_logits", 2)],
-            intra_threads,
+            session,
         )?;
         if !tags_path.is_file() {
             return Err(PerceptionError::ModelMissing { role: "tagger", path: tags_path.to_path_buf() });

@@ -12,7 +12,7 @@ use unicode_normalization::UnicodeNormalization;
 
 use crate::error::{PerceptionError, Result};
 use crate::preprocess::l2_normalise;
-use crate::runtime::{take, InputArray, OrtModel, PortSpec};
+use crate::runtime::{take, InputArray, OrtModel, PortSpec, SessionOptions};
 
 /// Turns strings into L2-normalised embeddings of one embedding space.
 pub trait TextEncoder: Send + Sync {
@@ -211,13 +211,13 @@ pub struct ClipTextEncoder {
 impl ClipTextEncoder {
     /// Opens the ONNX text tower; `context_length` is CLIP's 77 unless the export is fixed to
     /// another length (then the export's length wins).
-    pub fn open(path: &Path, context_length: usize, intra_threads: usize) -> Result<Self> {
+    pub fn open(path: &Path, context_length: usize, session: impl Into<SessionOptions> + Copy) -> Result<Self> {
         let model = OrtModel::open(
             "clip_text",
             path,
             &[PortSpec::new("input_ids", 2)],
             &[PortSpec::new("text_embeds", 2)],
-            intra_threads,
+            session,
         )?;
         let declared = model.input_shape("input_ids").and_then(|s| s.get(1).copied()).unwrap_or(-1);
         let context_length = if declared > 0 { declared as usize } else { context_length.max(2) };

@@ -73,3 +73,59 @@ fn centernet_finds_chair_and_tv_in_livingroom1() {
     assert!(with_tv >= 2, "tv in only {with_tv} of {n} frames");
     assert!(with_tv * 2 < n, "tv in {with_tv} of {n} frames: it is on the wall in only some");
 }
+
+/// A writer into a shared buffer, for the log lines of one test.
+#[derive(Clone, Default)]
+struct LogBuffer(std::sync::Arc<std::sync::Mutex<Vec<u8>>>);
+
+impl std::io::Write for LogBuffer {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0.lock().map_err(|_| std::io::Error::other("poisoned"))?.extend_from_slice(buf);
+        Ok(buf.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+#[test]
+fn cuda_asked_for_on_a_cpu_library_falls_back_to_the_cpu_with_a_warning_and_the_same_boxes() {
+    use perception::detector::{CenterNet, Detector};
+    use perception::runtime::{provider_available, ExecutionProviderKind, SessionOptions};
+    common::require_ort();
+    let dir = data_dir();
+    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/models/centernet");
+    let (model, labels) = (models.join("centernet_mobilenetv3_coco80.onnx"), models.join("labels.txt"));
+    let cpu = CenterNet::open(&model, &labels, 512, 0.25, SessionOptions::threads(1)).expect("cpu session");
+    assert_eq!(cpu.provider(), ExecutionProviderKind::Cpu);
+    let cuda_in_library = provider_available(ExecutionProviderKind::Cuda).expect("provider list");
+    let logs = LogBuffer::default();
+    let writer = logs.clone();
+    let subscriber = tracing_subscriber::fmt().with_writer(move || writer.clone()).with_ansi(false).finish();
+    let asked = SessionOptions { execution_provider: ExecutionProviderKind::Cuda, ..SessionOptions::threads(1) };
+    let gpu = tracing::subscriber::with_default(subscriber, || CenterNet::open(&model, &labels, 512, 0.25, asked))
+        .expect("a working session although CUDA was asked for");
+    let log = String::from_utf8(logs.0.lock().expect("log").clone()).expect("utf-8 log");
+    if cuda_in_library {
+        // A GPU build of ONNX Runtime (scripts/fetch_onnxruntime.sh --gpu): CUDA, or the CPU after a
+        // failed registration (no GPU), which warns.
+        assert!(gpu.provider() == ExecutionProviderKind::Cuda || log.contains("falling back to the CPU"), "{log}");
+    } else {
+        assert_eq!(gpu.provider(), ExecutionProviderKind::Cpu);
+        assert!(
+            log.contains("WARN") && log.contains("CUDAExecutionProvider") && log.contains("falling back to the CPU"),
+            "{log}"
+        );
+    }
+    for frame in ["00000.jpg", "00060.jpg", "00120.jpg"] {
+        let rgb = image::open(dir.join("image").join(frame)).expect("jpg").into_rgb8();
+        let a = cpu.detect(&rgb, &[]).expect("cpu detect");
+        let b = gpu.detect(&rgb, &[]).expect("fallback detect");
+        assert!(!a.is_empty(), "{frame}: CenterNet sees something");
+        if gpu.provider() == ExecutionProviderKind::Cpu {
+            assert_eq!(a, b, "{frame}: the CPU fallback gives the CPU session's boxes");
+        } else {
+            assert_eq!(a.len(), b.len(), "{frame}: same boxes on the GPU");
+        }
+    }
+}

@@ -96,6 +96,101 @@ pub fn frames_from_bag<'a>(bag: &'a BagReader, cfg: &SyncConfig) -> BagFrames<'a
     }
 }
 
+/// One message of the prefetch worker: a frame (or the error that ended the stream) with the
+/// synchroniser's counters after it, or the end with the final counters.
+enum Prefetched {
+    Frame(Result<PosedFrame, IngestError>, SyncStats),
+    Done(SyncStats),
+}
+
+/// [`frames_from_bag`] read and decoded ahead on a worker thread: while the caller perceives and
+/// fuses frame n, the worker reads, decompresses and decodes frames n+1..n+`depth` into a
+/// bounded queue (at most `depth` decoded frames wait, plus the one being decoded). Same items
+/// in the same order as [`frames_from_bag`]; dropping the iterator early stops the worker.
+pub struct PrefetchedFrames {
+    rx: Option<std::sync::mpsc::Receiver<Prefetched>>,
+    worker: Option<std::thread::JoinHandle<()>>,
+    stats: SyncStats,
+}
+
+impl PrefetchedFrames {
+    /// Synchroniser counters of the frames handed out so far (complete once exhausted).
+    pub fn stats(&self) -> &SyncStats {
+        &self.stats
+    }
+
+    /// Waits for the worker; re-raises its panic, if it had one, on the caller's thread.
+    fn join_worker(&mut self) {
+        self.rx = None;
+        if let Some(w) = self.worker.take() {
+            if let Err(panic) = w.join() {
+                std::panic::resume_unwind(panic);
+            }
+        }
+    }
+}
+
+impl Iterator for PrefetchedFrames {
+    type Item = Result<PosedFrame, IngestError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        match self.rx.as_ref()?.recv() {
+            Ok(Prefetched::Frame(item, stats)) => {
+                self.stats = stats;
+                Some(item)
+            }
+            Ok(Prefetched::Done(stats)) => {
+                self.stats = stats;
+                self.join_worker();
+                None
+            }
+            // The worker ended without `Done`: it panicked (re-raised here).
+            Err(_) => {
+                self.join_worker();
+                None
+            }
+        }
+    }
+}
+
+impl Drop for PrefetchedFrames {
+    fn drop(&mut self) {
+        // Closing the queue first makes a worker blocked on a full queue return.
+        self.rx = None;
+        if let Some(w) = self.worker.take() {
+            let _ = w.join();
+        }
+    }
+}
+
+/// [`frames_from_bag`] with the reading and decoding on a worker thread, `depth` frames ahead
+/// (bounded memory: `depth` + 1 decoded frames at most; 0 is taken as 1). See [`PrefetchedFrames`].
+pub fn frames_from_bag_prefetched(bag: &BagReader, cfg: &SyncConfig, depth: usize) -> PrefetchedFrames {
+    let (tx, rx) = std::sync::mpsc::sync_channel(depth.max(1));
+    let bag = bag.clone();
+    let cfg = cfg.clone();
+    let spawned = std::thread::Builder::new().name("bag-prefetch".into()).spawn(move || {
+        let mut frames = frames_from_bag(&bag, &cfg);
+        while let Some(item) = frames.next() {
+            let failed = item.is_err();
+            if tx.send(Prefetched::Frame(item, frames.stats().clone())).is_err() || failed {
+                break;
+            }
+        }
+        let _ = tx.send(Prefetched::Done(frames.stats().clone()));
+    });
+    match spawned {
+        Ok(worker) => PrefetchedFrames { rx: Some(rx), worker: Some(worker), stats: SyncStats::default() },
+        Err(e) => {
+            // No thread to be had: the stream is that one error.
+            let (tx, rx) = std::sync::mpsc::sync_channel(2);
+            let _ = tx.send(Prefetched::Frame(Err(IngestError::Prefetch(e)), SyncStats::default()));
+            let _ = tx.send(Prefetched::Done(SyncStats::default()));
+            PrefetchedFrames { rx: Some(rx), worker: None, stats: SyncStats::default() }
+        }
+    }
+}
+
 /// Every posed frame of a bag, collected, with the synchroniser's counters.
 pub fn collect_frames(bag: &BagReader, cfg: &SyncConfig) -> Result<(Vec<PosedFrame>, SyncStats), IngestError> {
     let mut it = frames_from_bag(bag, cfg);

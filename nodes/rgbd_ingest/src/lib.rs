@@ -14,7 +14,7 @@ pub mod undistort;
 /// The TF buffer and robot pose (they live in the kit, shared with the goal-sending nodes).
 pub use o3dsim_kit::tf;
 
-pub use bag::{collect_frames, frames_from_bag, BagFrames};
+pub use bag::{collect_frames, frames_from_bag, frames_from_bag_prefetched, BagFrames, PrefetchedFrames};
 pub use sync::{IngestTopics, SyncConfig, SyncInput, SyncStats, Synchronizer, WarningKind};
 
 /// Why ingestion stopped.
@@ -23,4 +23,7 @@ pub enum IngestError {
     /// The bag could not be read (truncated, corrupt, I/O).
     #[error(transparent)]
     Bag(#[from] o3dsim_kit::bag::BagError),
+    /// The prefetch worker thread could not be started.
+    #[error("bag prefetch thread did not start: {0}")]
+    Prefetch(std::io::Error),
 }

@@ -277,3 +277,48 @@ fn frames_from_bag_jpeg_and_raw() {
         }
     }
 }
+
+#[test]
+fn prefetched_frames_are_the_same_frames_with_the_same_counters() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("p.mcap");
+    write_bag(&path, 9, true);
+    let bag = BagReader::open(&path).unwrap();
+    let cfg = SyncConfig::default();
+    let (want, want_stats) = collect_frames(&bag, &cfg).unwrap();
+    for depth in [0, 1, 2, 8] {
+        let mut it = rgbd_ingest::frames_from_bag_prefetched(&bag, &cfg, depth);
+        let got: Vec<_> = it.by_ref().map(|f| f.unwrap()).collect();
+        assert_eq!(got.len(), want.len(), "depth {depth}");
+        for (g, w) in got.iter().zip(&want) {
+            assert_eq!(g.stamp_ns, w.stamp_ns);
+            assert_eq!(g.color_rgb8, w.color_rgb8);
+            assert_eq!(g.depth_m, w.depth_m);
+            assert_eq!(g.world_from_camera, w.world_from_camera);
+        }
+        assert_eq!(it.stats(), &want_stats, "depth {depth}");
+        assert!(it.next().is_none(), "stays exhausted");
+    }
+    // Dropped after two frames: the worker, blocked on the full queue, stops (the drop joins it).
+    let mut it = rgbd_ingest::frames_from_bag_prefetched(&bag, &cfg, 1);
+    assert!(it.next().is_some_and(|f| f.is_ok()));
+    assert!(it.next().is_some_and(|f| f.is_ok()));
+    assert_eq!(it.stats().frames_out, 2);
+    drop(it);
+}
+
+#[test]
+fn prefetched_frames_of_a_truncated_bag_end_with_its_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("t.mcap");
+    write_bag(&path, 9, true);
+    let bytes = std::fs::read(&path).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let bag = BagReader::open(&cut).unwrap();
+    let cfg = SyncConfig::default();
+    let want: Vec<bool> = rgbd_ingest::frames_from_bag(&bag, &cfg).map(|f| f.is_ok()).collect();
+    let got: Vec<bool> = rgbd_ingest::frames_from_bag_prefetched(&bag, &cfg, 2).map(|f| f.is_ok()).collect();
+    assert_eq!(got, want);
+    assert_eq!(got.last(), Some(&false), "ends with the bag's error: {got:?}");
+}

@@ -284,9 +284,20 @@ fn feed(reader: &mut LinearReader, parts: &[&[u8]], fed: &mut usize, need: usize
     reader.notify_read(0);
 }
 
+/// Resident mapped bytes behind a walk that are handed back at once (a few chunks' worth).
+const RELEASE_SLAB_BYTES: usize = 8 << 20;
+/// Alignment of the handed-back ranges: a multiple of every page size Linux uses (4-64 KiB).
+const RELEASE_ALIGN_BYTES: usize = 64 << 10;
+
 /// Iterator over the messages of an MCAP file; see the module doc for what it checks.
 pub(super) struct Scan<'a> {
     bytes: &'a [u8],
+    /// The mapping `bytes` is, when it is one: the pages the walk is past are handed back to the
+    /// kernel (see [`Scan::release_behind`]), so that a walk's resident memory does not grow
+    /// with the file.
+    map: Option<&'a memmap2::Mmap>,
+    /// Bytes at the start of the mapping already handed back.
+    released: usize,
     path: PathBuf,
     limits: ReadLimits,
     reader: LinearReader,
@@ -313,6 +324,8 @@ impl<'a> Scan<'a> {
     pub(super) fn new(bytes: &'a [u8], path: PathBuf, limits: ReadLimits) -> Self {
         Self {
             bytes,
+            map: None,
+            released: 0,
             path,
             limits,
             reader: Self::top_reader(bytes, limits, limits.validate_crcs),
@@ -327,6 +340,33 @@ impl<'a> Scan<'a> {
             check_data_first: limits.validate_crcs,
             done: false,
         }
+    }
+
+    /// A walk over a memory-mapped file that hands the pages behind it back to the kernel.
+    pub(super) fn over_map(map: &'a memmap2::Mmap, path: PathBuf, limits: ReadLimits) -> Self {
+        Self { map: Some(map), ..Self::new(map, path, limits) }
+    }
+
+    /// Drops the mapped pages before `upto` from this process's resident set once at least
+    /// [`RELEASE_SLAB_BYTES`] of them are behind the walk (they are read again from the page
+    /// cache or the file if touched again: the mapping is read-only and file-backed). Messages
+    /// are copies, so nothing handed out points into them. Best effort: errors are ignored.
+    fn release_behind(&mut self, upto: usize) {
+        let Some(map) = self.map else { return };
+        let end = upto.min(map.len()) / RELEASE_ALIGN_BYTES * RELEASE_ALIGN_BYTES;
+        if end < self.released + RELEASE_SLAB_BYTES {
+            return;
+        }
+        #[cfg(unix)]
+        {
+            // SAFETY: MADV_DONTNEED on a read-only, file-backed mapping only drops page-table
+            // entries; later reads fault the same file contents back in (no zero-fill: the
+            // mapping is not private-writable), so every slice of it stays valid.
+            let _ = unsafe {
+                map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, self.released, end - self.released)
+            };
+        }
+        self.released = end;
     }
 
     /// The sans-io reader for the top-level records.
@@ -352,11 +392,19 @@ impl<'a> Scan<'a> {
         };
         // Checked here, once.
         self.reader = Self::top_reader(self.bytes, self.limits, false);
-        let computed = crc32fast::hash(&self.bytes[..at]);
+        // In slabs, each handed back once hashed: the walk that follows reads them again.
+        let mut hasher = crc32fast::Hasher::new();
+        for (i, slab) in self.bytes[..at].chunks(RELEASE_SLAB_BYTES).enumerate() {
+            hasher.update(slab);
+            self.release_behind((i + 1) * RELEASE_SLAB_BYTES);
+        }
+        self.released = 0;
+        let computed = hasher.finalize();
         if computed == stored {
             return Ok(());
         }
         let mut dry = Scan::new(self.bytes, self.path.clone(), self.limits);
+        dry.map = self.map;
         dry.check_data_first = false;
         dry.reader = Self::top_reader(self.bytes, self.limits, false);
         if dry.any(|item| item.is_err()) {
@@ -543,7 +591,7 @@ impl Iterator for Scan<'_> {
                 return None;
             }
             match self.step() {
-                Ok(true) => {}
+                Ok(true) => self.release_behind(self.next_record),
                 Ok(false) => self.done = true,
                 Err(e) => {
                     self.done = true;
