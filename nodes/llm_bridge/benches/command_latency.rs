@@ -91,18 +91,15 @@ fn over_dds(map_path: &Path, commands: &[String], n: usize, start: [f64; 3], dom
         env!("CARGO_BIN_EXE_llm_bridge"),
         "llm_bridge",
         domain,
-        &[
-            "--params-file".into(),
-            repo_root().join("params/llm_bridge.yaml").display().to_string(),
-            "-p".into(),
-            format!("map_path:={}", map_path.display()),
-            "-p".into(),
-            "use_tf_start:=false".into(),
-            "-p".into(),
-            format!("start_pose:=[{}, {}, {}]", start[0], start[1], start[2]),
-            "-p".into(),
-            "nav2_mode:=topic".into(),
-        ],
+        &node_args(
+            "llm_bridge",
+            map_path,
+            &[
+                "use_tf_start:=false",
+                &format!("start_pose:=[{}, {}, {}]", start[0], start[1], start[2]),
+                "nav2_mode:=topic",
+            ],
+        ),
     );
     let mut t = TestNode::new("bench", domain);
     let goals = t.sub::<PoseStamped>("/goal_pose", reliable());

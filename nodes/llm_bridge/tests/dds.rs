@@ -142,38 +142,11 @@ fn spawn_bridge(domain: u16, map: &std::path::Path, mode: &str) -> ChildGuard {
 
 /// The bridge with `extra` `-p` parameters.
 fn spawn_bridge_with(domain: u16, map: &std::path::Path, mode: &str, extra: &[&str]) -> ChildGuard {
-    let mut args: Vec<String> = vec![
-        "--params-file".into(),
-        repo_root().join("params/llm_bridge.yaml").display().to_string(),
-        "-p".into(),
-        format!("map_path:={}", map.display()),
-        "-p".into(),
-        format!("nav2_mode:={mode}"),
-        "-p".into(),
-        "exec.step_timeout_s:=10.0".into(),
-    ];
-    for e in extra {
-        args.push("-p".into());
-        args.push((*e).into());
-    }
+    let mode = format!("nav2_mode:={mode}");
+    let mut overrides = vec![mode.as_str(), "exec.step_timeout_s:=10.0"];
+    overrides.extend_from_slice(extra);
+    let args = node_args("llm_bridge", map, &overrides);
     spawn_node(env!("CARGO_BIN_EXE_llm_bridge"), "llm_bridge", domain, &args)
-}
-
-/// Statuses of command `id` until a final state (or `timeout`).
-fn until_final(sub: &ros2_client::Subscription<CommandStatus>, id: u64, timeout: Duration) -> Vec<CommandStatus> {
-    let end = Instant::now() + timeout;
-    let mut out = Vec::new();
-    while Instant::now() < end {
-        let Some(s) = wait_for(sub, end.saturating_duration_since(Instant::now()), |s| s.command_id == id) else {
-            break;
-        };
-        let done = ![CommandStatus::RECEIVED, CommandStatus::PARSED, CommandStatus::EXECUTING].contains(&s.state);
-        out.push(s);
-        if done {
-            break;
-        }
-    }
-    out
 }
 
 fn states(v: &[CommandStatus]) -> Vec<u8> {

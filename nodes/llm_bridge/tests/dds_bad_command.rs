@@ -22,39 +22,14 @@ fn raw_string(counted: &[u8]) -> RawCdr {
     RawCdr::from_encapsulated(&b).expect("little-endian CDR")
 }
 
-/// The statuses of command `id` until a final state (or `timeout`).
-fn until_final(sub: &ros2_client::Subscription<CommandStatus>, id: u64, timeout: Duration) -> Vec<CommandStatus> {
-    let end = Instant::now() + timeout;
-    let mut out = Vec::new();
-    while let Some(s) = wait_for(sub, end.saturating_duration_since(Instant::now()), |s| s.command_id == id) {
-        let done = ![CommandStatus::RECEIVED, CommandStatus::PARSED, CommandStatus::EXECUTING].contains(&s.state);
-        out.push(s);
-        if done {
-            break;
-        }
-    }
-    out
-}
-
 #[test]
 fn undecodable_commands_are_rejected_with_a_status() {
     o3dsim_kit::testing::require_netns();
     let domain = domain(8);
     let dir = tempfile::tempdir().expect("tempdir");
     let map = write_map(dir.path(), "room.o3dsim", 4);
-    let args: Vec<String> = [
-        "--params-file".to_string(),
-        repo_root().join("params/llm_bridge.yaml").display().to_string(),
-        "-p".into(),
-        format!("map_path:={}", map.display()),
-        "-p".into(),
-        "nav2_mode:=topic".into(),
-        "-p".into(),
-        "use_tf_start:=false".into(),
-        "-p".into(),
-        "start_pose:=[3.0, 3.0, 0.0]".into(),
-    ]
-    .into();
+    let args =
+        node_args("llm_bridge", &map, &["nav2_mode:=topic", "use_tf_start:=false", "start_pose:=[3.0, 3.0, 0.0]"]);
     let mut bridge = spawn_node(env!("CARGO_BIN_EXE_llm_bridge"), "llm_bridge", domain, &args);
     let mut t = TestNode::new("bad_commander", domain);
     let status = t.sub::<CommandStatus>("/o3dsim/command_status", reliable());

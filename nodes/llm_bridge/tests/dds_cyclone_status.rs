@@ -69,18 +69,7 @@ fn cyclone_client_commands_and_reads_every_status_field() {
         env!("CARGO_BIN_EXE_llm_bridge"),
         "llm_bridge",
         domain,
-        &[
-            "--params-file".into(),
-            repo_root().join("params/llm_bridge.yaml").display().to_string(),
-            "-p".into(),
-            format!("map_path:={}", map.display()),
-            "-p".into(),
-            "nav2_mode:=topic".into(),
-            "-p".into(),
-            "use_tf_start:=false".into(),
-            "-p".into(),
-            "start_pose:=[3.0, 3.0, 0.0]".into(),
-        ],
+        &node_args("llm_bridge", &map, &["nav2_mode:=topic", "use_tf_start:=false", "start_pose:=[3.0, 3.0, 0.0]"]),
     );
     let mut args: Vec<String> = ["--timeout-s", "60", "--goal-topic", "/goal_pose"].map(String::from).to_vec();
     args.extend(COMMANDS.iter().map(|(c, _, _)| c.to_string()));

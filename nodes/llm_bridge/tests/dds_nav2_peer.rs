@@ -48,24 +48,18 @@ fn run(layout: &str, offset: u16) {
         env!("CARGO_BIN_EXE_llm_bridge"),
         "llm_bridge",
         domain,
-        &[
-            "--params-file".into(),
-            repo_root().join("params/llm_bridge.yaml").display().to_string(),
-            "-p".into(),
-            format!("map_path:={}", map.display()),
-            "-p".into(),
-            "nav2_mode:=action".into(),
-            "-p".into(),
-            "service_mapping:=cyclone".into(),
-            "-p".into(),
-            format!("nav2_distro:={layout}"),
-            "-p".into(),
-            "use_tf_start:=false".into(),
-            "-p".into(),
-            "start_pose:=[3.0, 3.0, 0.0]".into(),
-            "-p".into(),
-            "exec.step_timeout_s:=10.0".into(),
-        ],
+        &node_args(
+            "llm_bridge",
+            &map,
+            &[
+                "nav2_mode:=action",
+                "service_mapping:=cyclone",
+                &format!("nav2_distro:={layout}"),
+                "use_tf_start:=false",
+                "start_pose:=[3.0, 3.0, 0.0]",
+                "exec.step_timeout_s:=10.0",
+            ],
+        ),
     );
     let first = rx
         .recv_timeout(Duration::from_secs(30))

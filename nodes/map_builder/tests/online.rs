@@ -371,6 +371,18 @@ fn online_map_equals_offline_map_of_the_same_bag() {
 
     // What the peer heard on /o3dsim/map_update: the probe's empty map first, updates every
     // publish_every_frames (10) while playing, frames never going back, the offline map last.
+    // Under load a large last update can still be on its way (reliable, fragmented): give the
+    // peer up to 60 s to hear the map of every frame before stopping it.
+    let end = Instant::now() + Duration::from_secs(60);
+    let heard_last = |h: &[cyclone_peer::Heard]| {
+        h.last()
+            .and_then(|h| h.msg["data"]["file"].as_str().map(PathBuf::from))
+            .and_then(|f| Map::from_bytes(&std::fs::read(&f).ok()?, &f).ok())
+            .is_some_and(|m| m.header.created.frames as usize == FRAMES)
+    };
+    while !heard_last(&updates.heard_so_far()) && Instant::now() < end {
+        std::thread::sleep(Duration::from_millis(500));
+    }
     let heard = updates.stop();
     let maps = heard_updates(&heard);
     let frames: Vec<u64> = maps.iter().map(|m| m.header.created.frames).collect();

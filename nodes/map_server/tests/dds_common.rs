@@ -127,17 +127,45 @@ impl Drop for ChildGuard {
     }
 }
 
-/// `--ros-args` of a node serving `map` in the cyclone service mapping, with its own
-/// `params/<params>.yaml`.
-pub fn cyclone_map_args(params: &str, map: &Path) -> Vec<String> {
-    vec![
+/// `--ros-args` of a node serving `map` with its own `params/<params>.yaml` and the `-p`
+/// overrides `overrides` (`name:=value` each).
+pub fn node_args(params: &str, map: &Path, overrides: &[&str]) -> Vec<String> {
+    let mut args = vec![
         "--params-file".into(),
         repo_root().join(format!("params/{params}.yaml")).display().to_string(),
         "-p".into(),
         format!("map_path:={}", map.display()),
-        "-p".into(),
-        "service_mapping:=cyclone".into(),
-    ]
+    ];
+    for o in overrides {
+        args.push("-p".into());
+        args.push((*o).to_string());
+    }
+    args
+}
+
+/// `--ros-args` of a node serving `map` in the cyclone service mapping, with its own
+/// `params/<params>.yaml`.
+pub fn cyclone_map_args(params: &str, map: &Path) -> Vec<String> {
+    node_args(params, map, &["service_mapping:=cyclone"])
+}
+
+/// The statuses of command `id` heard on `sub` until a final state (or `timeout`).
+pub fn until_final(
+    sub: &ros2_client::Subscription<o3dsim_msgs::CommandStatus>,
+    id: u64,
+    timeout: Duration,
+) -> Vec<o3dsim_msgs::CommandStatus> {
+    use o3dsim_msgs::CommandStatus;
+    let end = Instant::now() + timeout;
+    let mut out = Vec::new();
+    while let Some(s) = wait_for(sub, end.saturating_duration_since(Instant::now()), |s| s.command_id == id) {
+        let done = ![CommandStatus::RECEIVED, CommandStatus::PARSED, CommandStatus::EXECUTING].contains(&s.state);
+        out.push(s);
+        if done {
+            break;
+        }
+    }
+    out
 }
 
 /// Starts a node binary on `domain` with `--ros-args` + `args`.
