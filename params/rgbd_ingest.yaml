@@ -9,7 +9,9 @@ rgbd_ingest:
     queue_size: 10              # unpaired images / pairs waiting for TF kept per queue
     drop_empty_depth: true      # drop frames whose depth has no valid pixel
     undistort: true             # plumb_bob / rational_polynomial camera_info: remap colour, depth, ids to the pinhole K (fusion back-projects pinhole)
-    compressed_color: false     # subscribe to /rgb/image_raw/compressed (jpeg/png) instead of /rgb/image_raw
+    color_transport: raw        # raw | compressed: image_transport name; compressed = /rgb/image_raw/compressed (jpeg/png, ~20x smaller on DDS)
+    depth_transport: raw        # raw | compressedDepth: /depth_to_rgb/image_raw/compressedDepth (16UC1/32FC1 PNG; rvl not read), fewer UDP fragments per frame
+    compressed_color: false     # older name: true = color_transport compressed (kept for existing parameter files)
     instance_ids: true          # also match /semantic/instance_ids (simulator ground truth) when published
     reliable_images: false      # best effort matches reliable and best-effort publishers
     iceoryx_service: o3dsim/rgbd_frames   # same-machine zero-copy output ("" = off)

@@ -22,8 +22,12 @@ pub fn input_from_raw(
         } else {
             SyncInput::Color(o3dsim_msgs::decode::<Image>(cdr)?)
         }
-    } else if is(&topics.depth) {
-        SyncInput::Depth(o3dsim_msgs::decode(cdr)?)
+    } else if is(&topics.depth) || is(&topics.depth_compressed) {
+        if type_name == CompressedImage::TYPE_NAME {
+            SyncInput::CompressedDepth(o3dsim_msgs::decode(cdr)?)
+        } else {
+            SyncInput::Depth(o3dsim_msgs::decode::<Image>(cdr)?)
+        }
     } else if is(&topics.camera_info) {
         SyncInput::CameraInfo(o3dsim_msgs::decode::<CameraInfo>(cdr)?)
     } else if is(&topics.tf_static) {
@@ -221,8 +225,8 @@ pub fn no_frames_reason(stats: &SyncStats, cfg: &SyncConfig, bag_topics: &[Strin
         };
         let found = if bag_topics.is_empty() { "none".to_string() } else { bag_topics.join(", ") };
         return format!(
-            "{missing}: looked for colour on {} or {}, depth on {}; the bag has: {found}",
-            t.color, t.color_compressed, t.depth
+            "{missing}: looked for colour on {} or {}, depth on {} or {}; the bag has: {found}",
+            t.color, t.color_compressed, t.depth, t.depth_compressed
         );
     }
     let mut reasons: Vec<String> = stats

@@ -3,10 +3,12 @@
 //!
 //! * [`sync::Synchronizer`]: ROS-free pairing, calibration and TF posing (unit-tested).
 //! * [`bag::frames_from_bag`]: the same from a rosbag2 MCAP file, offline.
+//! * [`compressed_depth`]: image_transport `compressedDepth` depth (PNG) decode and encode.
 //! * [`node`]: the DDS node (`rgbd_ingest` binary) that publishes frames over iceoryx2
 //!   ([`o3dsim_kit::frames`]) and optionally as `o3dsim_msgs/RgbdFrame` on DDS.
 
 pub mod bag;
+pub mod compressed_depth;
 pub mod decode;
 pub mod node;
 pub mod sync;

@@ -14,6 +14,7 @@ fn main() -> anyhow::Result<()> {
         color: "/rgb/image_raw".into(),
         color_compressed: "/rgb/image_raw/compressed".into(),
         depth: "/depth_to_rgb/image_raw".into(),
+        depth_compressed: "/depth_to_rgb/image_raw/compressedDepth".into(),
         camera_info: "/rgb/camera_info".into(),
         tf: "/tf".into(),
         tf_static: "/tf_static".into(),

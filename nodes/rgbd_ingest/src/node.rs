@@ -37,8 +37,12 @@ pub enum NodeRunError {
 pub struct IngestParams {
     /// Synchroniser settings.
     pub sync: SyncConfig,
-    /// Subscribe to the compressed colour topic instead of the raw one.
+    /// Subscribe to the compressed colour topic (`<colour>/compressed`, image_transport
+    /// `compressed`) instead of the raw one (`color_transport: compressed`).
     pub compressed_color: bool,
+    /// Subscribe to the `compressedDepth` depth topic (`<depth>/compressedDepth`) instead of the
+    /// raw one (`depth_transport: compressedDepth`).
+    pub compressed_depth: bool,
     /// Subscribe to the ground-truth instance-id topic.
     pub instance_ids: bool,
     /// Subscribe to images with reliable QoS (else best effort, which matches any publisher).
@@ -81,9 +85,34 @@ impl IngestParams {
             undistort: ctx.param("undistort", d.undistort)?,
             topics: IngestTopics::default(),
         };
+        // `compressed_color: true` (older parameter files) still selects the compressed colour.
+        let legacy_compressed_color: bool = ctx.param("compressed_color", false)?;
+        let color_transport: String = ctx.param("color_transport", "raw".to_string())?;
+        let compressed_color = match color_transport.as_str() {
+            "raw" => legacy_compressed_color,
+            "compressed" => true,
+            other => {
+                return Err(NodeRunError::BadParam {
+                    name: "color_transport",
+                    why: format!("{other:?} is not raw or compressed"),
+                })
+            }
+        };
+        let depth_transport: String = ctx.param("depth_transport", "raw".to_string())?;
+        let compressed_depth = match depth_transport.as_str() {
+            "raw" => false,
+            "compressedDepth" => true,
+            other => {
+                return Err(NodeRunError::BadParam {
+                    name: "depth_transport",
+                    why: format!("{other:?} is not raw or compressedDepth (rvl is not supported)"),
+                })
+            }
+        };
         Ok(Self {
             sync,
-            compressed_color: ctx.param("compressed_color", false)?,
+            compressed_color,
+            compressed_depth,
             instance_ids: ctx.param("instance_ids", true)?,
             reliable_images: ctx.param("reliable_images", false)?,
             iceoryx_service: ctx.param("iceoryx_service", o3dsim_kit::frames::DEFAULT_SERVICE.to_string())?,
@@ -157,7 +186,13 @@ pub fn run(
     } else {
         None
     };
-    let depth = ctx.subscription::<Image>(&topics.depth, image_qos.clone())?;
+    let depth_raw =
+        if p.compressed_depth { None } else { Some(ctx.subscription::<Image>(&topics.depth, image_qos.clone())?) };
+    let depth_png = if p.compressed_depth {
+        Some(ctx.subscription::<CompressedImage>(&topics.depth_compressed, image_qos.clone())?)
+    } else {
+        None
+    };
     let info = ctx.subscription::<CameraInfo>(&topics.camera_info, image_qos.clone())?;
     let tf = ctx.subscription::<TFMessage>(&topics.tf, tf_qos)?;
     let tf_static = ctx.subscription::<TFMessage>(&topics.tf_static, tf_static_qos)?;
@@ -168,7 +203,7 @@ pub fn run(
         if p.iceoryx_service.is_empty() { None } else { Some(FramePublisher::new(&p.iceoryx_service)?) };
     tracing::info!(
         color = %ctx.resolve_topic(if p.compressed_color { &topics.color_compressed } else { &topics.color }),
-        depth = %ctx.resolve_topic(&topics.depth),
+        depth = %ctx.resolve_topic(if p.compressed_depth { &topics.depth_compressed } else { &topics.depth }),
         iceoryx = %p.iceoryx_service,
         "rgbd_ingest running"
     );
@@ -189,11 +224,16 @@ pub fn run(
             .boxed_local()
         }
         let mut streams: Vec<Boxed<'_>> = vec![
-            wrap(depth.async_stream(), SyncInput::Depth),
             wrap(info.async_stream(), SyncInput::CameraInfo),
             wrap(tf.async_stream(), SyncInput::Tf),
             wrap(tf_static.async_stream(), SyncInput::TfStatic),
         ];
+        if let Some(s) = &depth_raw {
+            streams.push(wrap(s.async_stream(), SyncInput::Depth));
+        }
+        if let Some(s) = &depth_png {
+            streams.push(wrap(s.async_stream(), SyncInput::CompressedDepth));
+        }
         if let Some(s) = &color_raw {
             streams.push(wrap(s.async_stream(), SyncInput::Color));
         }

@@ -21,6 +21,9 @@ pub struct IngestTopics {
     pub color_compressed: String,
     /// Depth registered to colour (`16UC1` mm or `32FC1` m).
     pub depth: String,
+    /// The same depth as image_transport's `compressedDepth` (`sensor_msgs/CompressedImage`,
+    /// PNG; see [`crate::compressed_depth`]).
+    pub depth_compressed: String,
     /// Colour calibration.
     pub camera_info: String,
     /// Dynamic transforms.
@@ -37,6 +40,7 @@ impl Default for IngestTopics {
             color: "/rgb/image_raw".into(),
             color_compressed: "/rgb/image_raw/compressed".into(),
             depth: "/depth_to_rgb/image_raw".into(),
+            depth_compressed: "/depth_to_rgb/image_raw/compressedDepth".into(),
             camera_info: "/rgb/camera_info".into(),
             tf: "/tf".into(),
             tf_static: "/tf_static".into(),
@@ -103,6 +107,8 @@ pub enum SyncInput {
     CompressedColor(CompressedImage),
     /// Registered depth image.
     Depth(Image),
+    /// Registered depth image, image_transport `compressedDepth`.
+    CompressedDepth(CompressedImage),
     /// Colour calibration.
     CameraInfo(CameraInfo),
     /// `/tf`.
@@ -120,7 +126,7 @@ pub enum WarningKind {
     UnknownEncoding,
     /// Image data/step/size inconsistent, or colour, depth, calibration sizes disagree.
     SizeMismatch,
-    /// A compressed colour image failed to decode.
+    /// A compressed colour or `compressedDepth` image failed to decode.
     CodecError,
     /// A pair was dropped because no calibration had arrived.
     MissingCameraInfo,
@@ -215,11 +221,26 @@ impl Color {
     }
 }
 
+#[derive(Debug, Clone)]
+enum Depth {
+    Raw(Image),
+    Compressed(CompressedImage),
+}
+
+impl Depth {
+    fn stamp_ns(&self) -> i64 {
+        match self {
+            Depth::Raw(i) => i.header.stamp.as_nanos(),
+            Depth::Compressed(i) => i.header.stamp.as_nanos(),
+        }
+    }
+}
+
 /// A colour/depth pair waiting for its pose, calibration or instance ids.
 #[derive(Debug, Clone)]
 struct Pair {
     color: Color,
-    depth: Image,
+    depth: Depth,
 }
 
 /// Pairs colour and depth by stamp and poses them from TF; see the module docs.
@@ -228,7 +249,7 @@ pub struct Synchronizer {
     cfg: SyncConfig,
     tf: TfBuffer,
     colors: VecDeque<Color>,
-    depths: VecDeque<Image>,
+    depths: VecDeque<Depth>,
     ids: VecDeque<Image>,
     ids_seen: bool,
     pairs: VecDeque<Pair>,
@@ -324,14 +345,8 @@ impl Synchronizer {
         match input {
             SyncInput::Color(i) => self.push_color(Color::Raw(i)),
             SyncInput::CompressedColor(i) => self.push_color(Color::Compressed(i)),
-            SyncInput::Depth(d) => {
-                self.stats.depth_in += 1;
-                let s = d.header.stamp.as_nanos();
-                if self.check_order(s, Stream::Depth) {
-                    self.depths.push_back(d);
-                    self.trim();
-                }
-            }
+            SyncInput::Depth(d) => self.push_depth(Depth::Raw(d)),
+            SyncInput::CompressedDepth(d) => self.push_depth(Depth::Compressed(d)),
             SyncInput::InstanceIds(i) => {
                 self.ids_seen = true;
                 let s = i.header.stamp.as_nanos();
@@ -387,6 +402,14 @@ impl Synchronizer {
         }
         if r.reset {
             warn(&mut self.stats, WarningKind::TfReset, &"/tf stamp went back: dynamic TF buffer cleared (bag loop?)");
+        }
+    }
+
+    fn push_depth(&mut self, d: Depth) {
+        self.stats.depth_in += 1;
+        if self.check_order(d.stamp_ns(), Stream::Depth) {
+            self.depths.push_back(d);
+            self.trim();
         }
     }
 
@@ -456,7 +479,7 @@ impl Synchronizer {
         while let Some(c) = self.colors.front() {
             let cs = c.stamp_ns();
             // Depth images too old for this colour (and so for every later one) are dropped.
-            while self.depths.front().is_some_and(|d| d.header.stamp.as_nanos() < cs - tol) {
+            while self.depths.front().is_some_and(|d| d.stamp_ns() < cs - tol) {
                 self.depths.pop_front();
                 warn(&mut self.stats, WarningKind::Unpaired, &"depth image without colour dropped");
             }
@@ -464,14 +487,14 @@ impl Synchronizer {
                 .depths
                 .iter()
                 .enumerate()
-                .filter(|(_, d)| (d.header.stamp.as_nanos() - cs).abs() <= tol)
-                .min_by_key(|(_, d)| (d.header.stamp.as_nanos() - cs).abs())
+                .filter(|(_, d)| (d.stamp_ns() - cs).abs() <= tol)
+                .min_by_key(|(_, d)| (d.stamp_ns() - cs).abs())
                 .map(|(i, _)| i);
             match best {
                 Some(i) => {
                     // A closer depth may still come only if the chosen one is older than cs.
-                    let ds = self.depths[i].header.stamp.as_nanos();
-                    let later_exists = self.depths.iter().any(|d| d.header.stamp.as_nanos() > cs);
+                    let ds = self.depths[i].stamp_ns();
+                    let later_exists = self.depths.iter().any(|d| d.stamp_ns() > cs);
                     if ds < cs && !later_exists && self.colors.len() == 1 && !force {
                         break; // wait for a possibly better match
                     }
@@ -480,7 +503,7 @@ impl Synchronizer {
                     self.pairs.push_back(Pair { color, depth });
                 }
                 None => {
-                    if force || self.depths.iter().any(|d| d.header.stamp.as_nanos() > cs + tol) {
+                    if force || self.depths.iter().any(|d| d.stamp_ns() > cs + tol) {
                         self.colors.pop_front();
                         warn(
                             &mut self.stats,
@@ -599,7 +622,13 @@ impl Synchronizer {
                 return None;
             }
         };
-        let depth_m = match decode::depth_to_m(&p.depth, expected) {
+        let depth = match &p.depth {
+            Depth::Raw(d) => decode::depth_to_m(d, expected).map(|m| (d.width, d.height, m)),
+            Depth::Compressed(d) => {
+                crate::compressed_depth::compressed_depth_to_m(d, expected).map(|m| (m.width, m.height, m.data))
+            }
+        };
+        let (depth_width, depth_height, depth_m) = match depth {
             Ok(d) => d,
             Err(e) => {
                 let hint = if matches!(e, DecodeError::UnexpectedSize { .. }) { " (use depth_to_rgb)" } else { "" };
@@ -607,13 +636,13 @@ impl Synchronizer {
                 return None;
             }
         };
-        if (p.depth.width, p.depth.height) != (rgb.width, rgb.height) {
+        if (depth_width, depth_height) != (rgb.width, rgb.height) {
             warn(
                 &mut self.stats,
                 WarningKind::SizeMismatch,
                 &format_args!(
                     "depth {}x{} is not registered to colour {}x{} (use depth_to_rgb)",
-                    p.depth.width, p.depth.height, rgb.width, rgb.height
+                    depth_width, depth_height, rgb.width, rgb.height
                 ),
             );
             return None;

@@ -4,6 +4,7 @@ use o3dsim_kit::bag::{BagReader, BagWriter, RecordedQos};
 use o3dsim_msgs::{
     CameraInfo, CompressedImage, Header, Image, Quaternion, TFMessage, Transform, TransformStamped, Vector3,
 };
+use rgbd_ingest::compressed_depth::{encode_16uc1_mm, encode_32fc1_m};
 use rgbd_ingest::{collect_frames, SyncConfig, SyncInput, Synchronizer, WarningKind};
 
 const W: u32 = 8;
@@ -236,6 +237,41 @@ fn instance_ids_match_by_stamp() {
     assert_eq!(f[0].instance_ids.as_ref().map(|v| v[7]), Some(4));
 }
 
+#[test]
+fn compressed_depth_pairs_like_raw_depth_and_bad_png_is_counted() {
+    let mut s = sync();
+    let header = |st: i64| Header::new(st, "rgb_camera_link");
+    // 16UC1 in mm: exact; 32FC1 in m: within the inverse-depth quantisation step (d^2 / 1100).
+    let mm = vec![1234u16; (W * H) as usize];
+    s.push(SyncInput::Tf(tf(0, "map", "base_link", 0.0)));
+    s.push(SyncInput::Color(color(0)));
+    let f = s.push(SyncInput::CompressedDepth(encode_16uc1_mm(header(0), W, H, &mm).unwrap()));
+    assert_eq!(f.len(), 1, "{:?}", s.stats());
+    assert!(f[0].depth_m.iter().all(|d| (d - 1.234).abs() < 1e-6));
+    let metres = vec![2.5f32; (W * H) as usize];
+    let c32 = encode_32fc1_m(header(33 * MS), W, H, &metres, 10.0, 100.0).unwrap();
+    s.push(SyncInput::Tf(tf(33 * MS, "map", "base_link", 0.0)));
+    s.push(SyncInput::Color(color(33 * MS)));
+    let f = s.push(SyncInput::CompressedDepth(c32));
+    assert_eq!(f.len(), 1, "{:?}", s.stats());
+    assert!(f[0].depth_m.iter().all(|d| (d - 2.5).abs() <= 2.5 * 2.5 / 1100.0), "{:?}", &f[0].depth_m[..3]);
+    // A cut PNG and an RVL image: counted, no frame, no panic.
+    let mut cut = encode_16uc1_mm(header(66 * MS), W, H, &mm).unwrap();
+    cut.data.truncate(30);
+    s.push(SyncInput::Tf(tf(66 * MS, "map", "base_link", 0.0)));
+    s.push(SyncInput::Color(color(66 * MS)));
+    assert!(s.push(SyncInput::CompressedDepth(cut)).is_empty());
+    let mut rvl = encode_16uc1_mm(header(99 * MS), W, H, &mm).unwrap();
+    rvl.format = "16UC1; compressedDepth rvl".into();
+    s.push(SyncInput::Tf(tf(99 * MS, "map", "base_link", 0.0)));
+    s.push(SyncInput::Color(color(99 * MS)));
+    assert!(s.push(SyncInput::CompressedDepth(rvl)).is_empty());
+    s.finish();
+    let st = s.stats();
+    assert_eq!((st.frames_out, st.depth_in), (2, 4));
+    assert_eq!((st.warning(WarningKind::CodecError), st.warning(WarningKind::UnknownEncoding)), (1, 1), "{st:?}");
+}
+
 /// Writes a small Azure-Kinect-style bag like `o3dsim bag import` does.
 fn write_bag(path: &std::path::Path, frames: i64, compressed: bool) {
     let mut w = BagWriter::create(path).unwrap();
@@ -253,7 +289,15 @@ fn write_bag(path: &std::path::Path, frames: i64, compressed: bool) {
         } else {
             w.write_with_qos("/rgb/image_raw", t, &color(st), RecordedQos::SensorData).unwrap();
         }
-        w.write_with_qos("/depth_to_rgb/image_raw", t, &depth(st, 1000 + i as u16), RecordedQos::SensorData).unwrap();
+        if compressed {
+            // The driver's image_transport `compressedDepth` topic.
+            let mm = vec![1000 + i as u16; (W * H) as usize];
+            let d = encode_16uc1_mm(Header::new(st, "rgb_camera_link"), W, H, &mm).unwrap();
+            w.write_with_qos("/depth_to_rgb/image_raw/compressedDepth", t, &d, RecordedQos::SensorData).unwrap();
+        } else {
+            w.write_with_qos("/depth_to_rgb/image_raw", t, &depth(st, 1000 + i as u16), RecordedQos::SensorData)
+                .unwrap();
+        }
         w.write("/tf", t, &tf(st, "map", "base_link", i as f64 * 0.5)).unwrap();
     }
     w.finish().unwrap();
@@ -261,6 +305,7 @@ fn write_bag(path: &std::path::Path, frames: i64, compressed: bool) {
 
 #[test]
 fn frames_from_bag_jpeg_and_raw() {
+    // `compressed`: JPEG colour and compressedDepth depth, as a driver's image_transport topics.
     let dir = tempfile::tempdir().unwrap();
     for compressed in [true, false] {
         let path = dir.path().join(format!("k{compressed}.mcap"));
