@@ -67,8 +67,8 @@ netns=${O3DSIM_NETNS_LO:-$root/../shared/tools/netns-lo}
   "go to the unicorn" \
   "go to the bed, then face the tv"
 
-step 7 "the shelf"
-"$bin" goal "$demo/demo.o3dsim" "the shelf" --start 3.70,0.95,1.5708 --png "$demo/goal_shelf.png"
+step 7 "the farthest shelf"
+"$bin" goal "$demo/demo.o3dsim" "the farthest shelf" --start 3.70,0.95,1.5708 --png "$demo/goal_shelf.png"
 
 step 8 "$demo"
 "$bin" eval --scenes "$demo"

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Renders the README's pictures (docs/img/) from the demo's own output: the map that
-# ./scripts/demo.sh builds (bags/demo/demo.o3dsim) and the demo's offline query ("the shelf"
+# ./scripts/demo.sh builds (bags/demo/demo.o3dsim) and the demo's offline query ("the farthest shelf"
 # from the demo's start). Run ./scripts/demo.sh first; this only draws.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -12,5 +12,5 @@ if [[ ! -f $map || ! -x $bin ]]; then
 fi
 mkdir -p docs/img
 "$bin" map render "$map" -o docs/img/demo_map.png --px-per-m 60
-"$bin" goal "$map" "the shelf" --start 3.70,0.95,1.5708 --png docs/img/demo_goal.png --png-scale 2 >/dev/null
+"$bin" goal "$map" "the farthest shelf" --start 3.70,0.95,1.5708 --png docs/img/demo_goal.png --png-scale 2 >/dev/null
 echo "wrote docs/img/demo_map.png and docs/img/demo_goal.png"
