@@ -164,7 +164,7 @@ fn parse_range(s: &str) -> Result<(usize, usize), String> {
 /// Perception needs no pose: frames without TF to `map` are perceived too, and said so once.
 pub fn run_perceive(a: PerceiveArgs) -> anyhow::Result<()> {
     let bag = BagReader::open(&a.bag)?;
-    let perceiver = pipeline::perceiver(&a.perception, false)?;
+    let perceiver = pipeline::perceiver(&a.perception)?;
     let (start, end) = a.frames.unwrap_or((0, usize::MAX));
     if let Some(dir) = &a.overlay {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;

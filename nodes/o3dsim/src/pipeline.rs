@@ -11,7 +11,7 @@ use map_builder::{FusionParams, FusionStats, Progress};
 use o3dsim_kit::bag::BagReader;
 use o3dsim_msgs::map::Map;
 use o3dsim_msgs::LabelTable;
-use perception::{DetectorKind, Perceiver, PerceptionParams};
+use perception::{Perceiver, PerceptionParams};
 use rgbd_ingest::SyncConfig;
 
 /// Where the parameters live unless given: `<repo>/params/`, found from the working directory.
@@ -52,13 +52,15 @@ pub fn label_table(bag: &BagReader) -> anyhow::Result<HashMap<u32, String>> {
     Ok(out)
 }
 
-/// Loads the perception front end; in ground-truth mode only its text encoder is loaded.
-pub fn perceiver(path: &Path, ground_truth: bool) -> anyhow::Result<Perceiver> {
-    let mut params = PerceptionParams::from_yaml_file(path).with_context(|| format!("reading {}", path.display()))?;
-    if ground_truth {
-        params.detector = DetectorKind::GroundTruth;
-    }
-    Perceiver::from_params(params).context("loading the perception models")
+/// The perception parameters in `path` (`perception.yaml`).
+fn perception_params(path: &Path) -> anyhow::Result<PerceptionParams> {
+    PerceptionParams::from_yaml_file(path).with_context(|| format!("reading {}", path.display()))
+}
+
+/// Loads the perception networks the parameters in `path` name (`o3dsim perceive`; a map build
+/// loads them through [`FramePerception::from_params`], which skips them for ground truth).
+pub fn perceiver(path: &Path) -> anyhow::Result<Perceiver> {
+    Perceiver::from_params(perception_params(path)?).context("loading the perception models")
 }
 
 /// Where a map build's time went, summed over the fused frames (the frame budget): reading and
@@ -133,10 +135,9 @@ pub fn build_map_from_bag(
     let labels = label_table(&bag)?;
     let ground_truth = cfg.ground_truth.unwrap_or(!labels.is_empty());
     let choice = if ground_truth { PerceptionChoice::GroundTruth } else { PerceptionChoice::Networks };
-    let pparams = PerceptionParams::from_yaml_file(&cfg.perception_params)
-        .with_context(|| format!("reading {}", cfg.perception_params.display()))?;
     let mut perception =
-        FramePerception::from_params(pparams, choice, LabelText::Encoder).context("loading the perception models")?;
+        FramePerception::from_params(perception_params(&cfg.perception_params)?, choice, LabelText::Encoder)
+            .context("loading the perception models")?;
     if ground_truth {
         let (ids, names): (Vec<u32>, Vec<String>) = labels.into_iter().unzip();
         perception.add_labels(ids, names);

@@ -13,23 +13,13 @@ use o3dsim_kit::bag::{BagWriter, RecordedQos};
 use o3dsim_kit::node::NodeCtx;
 use o3dsim_kit::params::RosArgs;
 use o3dsim_kit::play::{play, PlayOptions};
-use o3dsim_msgs::{CameraInfo, CompressedImage, Header, Quaternion, TFMessage, Transform, TransformStamped, Vector3};
+use o3dsim_msgs::{CameraInfo, CompressedImage, Header};
 use rgbd_ingest::compressed_depth::encode_16uc1_mm;
 
 const W: u32 = 64;
 const H: u32 = 48;
 const T0: i64 = 1_700_000_000_000_000_000;
 const PERIOD_NS: i64 = 33_333_333;
-
-fn tf(stamp_ns: i64, parent: &str, child: &str, x: f64) -> TFMessage {
-    TFMessage {
-        transforms: vec![TransformStamped {
-            header: Header::new(stamp_ns, parent),
-            child_frame_id: child.into(),
-            transform: Transform { translation: Vector3 { x, y: 0.0, z: 0.0 }, rotation: Quaternion::default() },
-        }],
-    }
-}
 
 /// Depth of pixel (x, y) in frame `i`, mm: varies along both axes and between frames.
 fn depth_mm(i: i64, x: u32, y: u32) -> u16 {

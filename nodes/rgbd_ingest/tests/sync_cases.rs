@@ -1,9 +1,10 @@
 //! Synchronizer and frames_from_bag behaviour, including bad input (no DDS).
 
+mod common;
+
+use common::tf;
 use o3dsim_kit::bag::{BagReader, BagWriter, RecordedQos};
-use o3dsim_msgs::{
-    CameraInfo, CompressedImage, Header, Image, Quaternion, TFMessage, Transform, TransformStamped, Vector3,
-};
+use o3dsim_msgs::{CameraInfo, CompressedImage, Header, Image};
 use rgbd_ingest::compressed_depth::{encode_16uc1_mm, encode_32fc1_m};
 use rgbd_ingest::{collect_frames, SyncConfig, SyncInput, Synchronizer, WarningKind};
 
@@ -39,16 +40,6 @@ fn depth(stamp_ns: i64, mm: u16) -> Image {
 
 fn info() -> CameraInfo {
     CameraInfo::pinhole(Header::new(0, "rgb_camera_link"), W, H, 5.0, 5.0, 4.0, 3.0)
-}
-
-fn tf(stamp_ns: i64, parent: &str, child: &str, x: f64) -> TFMessage {
-    TFMessage {
-        transforms: vec![TransformStamped {
-            header: Header::new(stamp_ns, parent),
-            child_frame_id: child.into(),
-            transform: Transform { translation: Vector3 { x, y: 0.0, z: 0.0 }, rotation: Quaternion::default() },
-        }],
-    }
 }
 
 fn sync() -> Synchronizer {

@@ -25,9 +25,15 @@ pub fn readme() -> String {
 
 const OPEN: &str = "<!-- figure: ";
 
-/// Every `<!-- figure: KEY -->VALUE` of `text`, in order: VALUE runs to the next space or one of
-/// `;()<|`, without a trailing `,` or `.` (sentence punctuation). The key `KEY` itself is the
-/// placeholder of the README's explanation, not a tag.
+/// The VALUE at the start of `rest` (just after a tag): it runs to the next space or one of
+/// `;()<|`, without a trailing `,` or `.` (sentence punctuation).
+fn value_at(rest: &str) -> &str {
+    let stop = rest.find(|c: char| c.is_whitespace() || ";()<|".contains(c)).unwrap_or(rest.len());
+    rest[..stop].trim_end_matches([',', '.'])
+}
+
+/// Every `<!-- figure: KEY -->VALUE` of `text`, in order ([`value_at`]). The key `KEY` itself is
+/// the placeholder of the README's explanation, not a tag.
 pub fn tags(text: &str) -> Vec<(String, String)> {
     let mut out = Vec::new();
     let mut rest = text;
@@ -41,9 +47,7 @@ pub fn tags(text: &str) -> Vec<(String, String)> {
         if key == "KEY" {
             continue;
         }
-        let stop = rest.find(|c: char| c.is_whitespace() || ";()<|".contains(c)).unwrap_or(rest.len());
-        let value = rest[..stop].trim_end_matches([',', '.']).to_string();
-        out.push((key, value));
+        out.push((key, value_at(rest).to_string()));
     }
     out
 }
@@ -66,8 +70,7 @@ fn rewrite(key: &str, value: &str) {
     while let Some(i) = rest.find(&open) {
         out.push_str(&rest[..i + open.len()]);
         rest = &rest[i + open.len()..];
-        let stop = rest.find(|c: char| c.is_whitespace() || ";()<|".contains(c)).unwrap_or(rest.len());
-        let old = rest[..stop].trim_end_matches([',', '.']);
+        let old = value_at(rest);
         out.push_str(value);
         rest = &rest[old.len()..];
     }

@@ -1,4 +1,4 @@
-//! Shared helpers of the DDS integration tests (run them under `shared/tools/netns-lo`).
+//! Shared helpers of the integration tests (the DDS ones run under `shared/tools/netns-lo`).
 #![allow(dead_code)]
 
 use std::path::PathBuf;
@@ -6,6 +6,18 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use o3dsim_kit::frames::{FrameSubscriber, ReceivedFrame};
+use o3dsim_msgs::{Header, Quaternion, TFMessage, Transform, TransformStamped, Vector3};
+
+/// A `/tf` message of one transform `parent` → `child`: `x` m along x, no rotation.
+pub fn tf(stamp_ns: i64, parent: &str, child: &str, x: f64) -> TFMessage {
+    TFMessage {
+        transforms: vec![TransformStamped {
+            header: Header::new(stamp_ns, parent),
+            child_frame_id: child.into(),
+            transform: Transform { translation: Vector3 { x, y: 0.0, z: 0.0 }, rotation: Quaternion::default() },
+        }],
+    }
+}
 
 /// Repository root.
 pub fn repo_root() -> PathBuf {
