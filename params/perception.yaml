@@ -12,7 +12,8 @@ perception:
     min_mask_px: 50              # detections (and ground-truth ids) with smaller masks are dropped
     depth_band_m: 0.35           # without SAM: keep box pixels within this depth of the box's median depth
     embed_mask_crops: false      # false: embed box crops (paper's run script); true: masked crops on black
-    intra_threads: 1             # ONNX Runtime intra-op threads per session; 1: the second core decodes the next frame (prefetch); 2 lost on this shared 2-core box (detector 95 vs 78 ms/frame); 0 = one per core
+    workers: 2                   # frames a map build perceives at once, each on its own thread with its own models (x memory of the models); 2 single-threaded CenterNets beat 1 two-threaded on 2 cores; 1 = one perception thread beside fusion
+    intra_threads: 1             # ONNX Runtime intra-op threads per session; 1 with workers: 2 keeps one session per core; 0 = one per core
     inter_threads: 0             # ONNX Runtime inter-op threads; 0 = sequential node execution (CenterNet is one chain, nothing to overlap)
     ort_spinning: false          # idle ORT pool threads sleep instead of spinning (spinning steals the core that decode and fusion run on)
     graph_optimization: all      # disable | basic | extended | all (ORT's default; NCHWc layouts on the CPU)

@@ -1289,17 +1289,37 @@ pub fn try_build_map<E, P, G>(
     frames: impl IntoIterator<Item = Result<PosedFrame, E>>,
     mut perceive: P,
     params: &FusionParams,
-    mut progress: G,
+    progress: G,
 ) -> Result<(Map, FusionStats), FusionError>
 where
     E: Into<Box<dyn std::error::Error + Send + Sync>>,
     P: FnMut(&PosedFrame) -> Vec<Detection>,
     G: FnMut(&Progress),
 {
+    let perceived = frames.into_iter().map(|r| {
+        r.map(|frame| {
+            let detections = perceive(&frame);
+            (frame, detections)
+        })
+    });
+    try_build_map_perceived(perceived, params, progress)
+}
+
+/// Like [`try_build_map`] for frames perceived elsewhere (each with its detections, in frame
+/// order): what a map build with perception on worker threads fuses
+/// ([`crate::frontend::perceive_in_order`]).
+pub fn try_build_map_perceived<E, G>(
+    perceived: impl IntoIterator<Item = Result<(PosedFrame, Vec<Detection>), E>>,
+    params: &FusionParams,
+    mut progress: G,
+) -> Result<(Map, FusionStats), FusionError>
+where
+    E: Into<Box<dyn std::error::Error + Send + Sync>>,
+    G: FnMut(&Progress),
+{
     let mut fusion = Fusion::new(params.clone())?;
-    for frame in frames {
-        let frame = frame.map_err(|e| FusionError::Source(e.into()))?;
-        let detections = perceive(&frame);
+    for item in perceived {
+        let (frame, detections) = item.map_err(|e| FusionError::Source(e.into()))?;
         let report = fusion.add_frame(&frame, &detections)?;
         progress(&Progress { report, stats: fusion.stats().clone() });
     }

@@ -19,10 +19,12 @@ pub mod keyframe;
 pub mod online;
 pub mod params;
 
-pub use frontend::{FramePerception, LabelText, PerceptionChoice};
-pub use fusion::{build_map, try_build_map, FrameReport, Fusion, FusionError, FusionStats, Progress};
+pub use frontend::{FramePerception, LabelText, PerceivedFrame, PerceptionChoice, PerceptionPool, PoolError};
+pub use fusion::{
+    build_map, try_build_map, try_build_map_perceived, FrameReport, Fusion, FusionError, FusionStats, Progress,
+};
 pub use keyframe::KeyframeSelector;
-pub use online::{OnlineBuilder, OnlineParams};
+pub use online::{OnlineBuilder, OnlineError, OnlineParams};
 pub use params::{FusionParams, NnBackend, ParamsError};
 /// The perception types the fusion consumes, re-exported so callers need no extra dependency.
 pub use perception::types::{Detection, Mask};

@@ -1,5 +1,6 @@
 //! `map_builder` node: O3D-SIM fusion online. Reads posed frames from the ingestion node over
-//! iceoryx2 (same machine, zero copy), runs perception and fusion on each, and writes the map
+//! iceoryx2 (same machine, zero copy), runs perception (on `workers` threads of
+//! perception.yaml, beside the fusion thread) and fusion on each, and writes the map
 //! atomically on shutdown (SIGINT/SIGTERM), every `save_every_frames` frames, and on request.
 //!
 //! | kind    | name                  | type                                                     |
@@ -44,9 +45,9 @@ fn main() -> anyhow::Result<()> {
     let pparams = PerceptionParams::from_yaml_file(&np.perception_params_file)
         .with_context(|| format!("reading {}", np.perception_params_file.display()))?;
     let choice = if np.ground_truth { PerceptionChoice::GroundTruth } else { PerceptionChoice::Networks };
-    let perception =
-        FramePerception::from_params(pparams, choice, LabelText::Encoder).context("loading perception models")?;
-    let mut builder = OnlineBuilder::new(perception, fusion_params, np.label_wait_frames)?;
+    let perceptions = FramePerception::workers(&pparams, choice, LabelText::Encoder, pparams.workers)
+        .context("loading perception models")?;
+    let mut builder = OnlineBuilder::new(perceptions, fusion_params, np.label_wait_frames)?;
 
     // Latched publishers (a simulator) need a transient-local reader for the history; volatile
     // ones (a bag's recorded QoS) only match a volatile reader: take both.
@@ -64,6 +65,15 @@ fn main() -> anyhow::Result<()> {
                 }
             }
             Err(e) => tracing::warn!("map update not encoded: {e}"),
+        }
+    };
+    // The periodic save and map update, when the frames just fused reached their counts.
+    let saves_and_updates = |builder: &OnlineBuilder| {
+        if builder.due(np.save_every_frames) {
+            builder.save(&maps, "", &np.map_path);
+        }
+        if builder.due(np.publish_every_frames) {
+            publish_update(builder);
         }
     };
     let server = Service::<SaveMapRequest, SaveMapResponse>::create(
@@ -104,6 +114,10 @@ fn main() -> anyhow::Result<()> {
             }
         };
         let Some(rf) = received else {
+            // Nothing new: fuse what the perception workers finished meanwhile.
+            if builder.poll() {
+                saves_and_updates(&builder);
+            }
             shutdown.sleep(Duration::from_millis(5));
             continue;
         };
@@ -117,15 +131,11 @@ fn main() -> anyhow::Result<()> {
         }
         last_sequence = Some(rf.sequence);
         if builder.take(rf.frame) {
-            if builder.due(np.save_every_frames) {
-                builder.save(&maps, "", &np.map_path);
-            }
-            if builder.due(np.publish_every_frames) {
-                publish_update(&builder);
-            }
+            saves_and_updates(&builder);
         }
     }
     builder.flush_pending();
+    builder.drain();
     let fused = builder.fused();
     let (map, stats) = builder.finish();
     map.save_atomic(&np.map_path).with_context(|| format!("saving {}", np.map_path.display()))?;

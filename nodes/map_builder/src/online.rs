@@ -6,11 +6,24 @@
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 
-use crate::{FramePerception, Fusion, FusionError, FusionParams, FusionStats, KeyframeSelector};
+use crate::{
+    FramePerception, Fusion, FusionError, FusionParams, FusionStats, KeyframeSelector, PerceptionPool, PoolError,
+};
 use o3dsim_msgs::files::MapsDir;
 use o3dsim_msgs::frame::PosedFrame;
 use o3dsim_msgs::map::{Map, MapFileError};
 use o3dsim_msgs::srv::SaveMapResponse;
+
+/// Why the online builder could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum OnlineError {
+    /// The fusion parameters are invalid.
+    #[error(transparent)]
+    Fusion(#[from] FusionError),
+    /// No perception worker could be started.
+    #[error(transparent)]
+    Workers(#[from] PoolError),
+}
 
 /// The online node's own parameters (`params/map_builder.yaml`; the fusion's are
 /// [`FusionParams`], in the same block).
@@ -51,10 +64,11 @@ impl Default for OnlineParams {
     }
 }
 
-/// Perception + fusion of frames as they come (see the module doc).
+/// Perception + fusion of frames as they come (see the module doc). Frames are perceived on
+/// the pool's worker threads while this one fuses the frames before them.
 pub struct OnlineBuilder {
-    /// The perceive step (networks or ground truth) and its label table.
-    perception: FramePerception,
+    /// The perceive step (networks or ground truth) on worker threads, and its label table.
+    perception: PerceptionPool,
     /// The map being built.
     fusion: Fusion,
     /// Ground-truth frames waiting for the label table.
@@ -63,26 +77,29 @@ pub struct OnlineBuilder {
     label_wait_frames: usize,
     /// Frames fused so far.
     fused: u64,
+    /// Frames fused before the last take (what [`OnlineBuilder::due`] compares with).
+    fused_before_take: u64,
     /// Frames whose camera barely moved since the last fused one are skipped.
     keyframes: KeyframeSelector,
 }
 
 impl OnlineBuilder {
-    /// A builder with the perceive step `perception` and the fusion of `params`; when the
-    /// perception needs ground-truth labels, frames are held (at most `label_wait_frames`) until
-    /// [`OnlineBuilder::add_labels`] gives them.
+    /// A builder with one perception worker per element of `perceptions` and the fusion of
+    /// `params`; when the perception needs ground-truth labels, frames are held (at most
+    /// `label_wait_frames`) until [`OnlineBuilder::add_labels`] gives them.
     pub fn new(
-        perception: FramePerception,
+        perceptions: Vec<FramePerception>,
         params: FusionParams,
         label_wait_frames: usize,
-    ) -> Result<OnlineBuilder, FusionError> {
+    ) -> Result<OnlineBuilder, OnlineError> {
         let keyframes = KeyframeSelector::from_params(&params);
         Ok(OnlineBuilder {
-            perception,
+            perception: PerceptionPool::new(perceptions)?,
             fusion: Fusion::new(params)?,
             pending: VecDeque::new(),
             label_wait_frames,
             fused: 0,
+            fused_before_take: 0,
             keyframes,
         })
     }
@@ -106,30 +123,53 @@ impl OnlineBuilder {
         }
     }
 
-    /// Fuses one frame (a perception failure fuses it without detections, as the offline build).
-    fn fuse(&mut self, f: &PosedFrame) {
+    /// Hands one frame to the perception workers (a keyframe only), waiting while they hold
+    /// two frames each, and fuses every frame they have finished.
+    fn fuse(&mut self, f: PosedFrame) {
         if !self.keyframes.keep(&f.world_from_camera) {
             tracing::debug!(stamp_ns = f.stamp_ns, skipped = self.keyframes.skipped(), "not a keyframe");
             return;
         }
-        let dets = self.perception.perceive(f);
-        match self.fusion.add_frame(f, &dets) {
-            Ok(r) => tracing::debug!(
-                frame = r.frame_index,
-                detections = r.detections,
-                instances = r.instances,
-                ms = r.fusion_ms,
-                "fused"
-            ),
-            Err(e) => tracing::warn!("frame not fused: {e}"),
+        if !self.perception.has_room() {
+            self.fuse_perceived(true, 1);
         }
-        self.fused += 1;
+        if let Err(e) = self.perception.submit(f) {
+            tracing::error!("frame not perceived: {e}");
+        }
+        self.fuse_perceived(false, usize::MAX);
+    }
+
+    /// Fuses up to `most` perceived frames, in order; `wait`: waits for each (a perception
+    /// failure fuses a frame without detections, as the offline build).
+    fn fuse_perceived(&mut self, wait: bool, most: usize) {
+        for _ in 0..most {
+            let (f, dets) = match self.perception.collect(wait) {
+                Ok(Some(done)) => done,
+                Ok(None) => return,
+                Err(e) => {
+                    tracing::error!("{e}");
+                    return;
+                }
+            };
+            match self.fusion.add_frame(&f, &dets) {
+                Ok(r) => tracing::debug!(
+                    frame = r.frame_index,
+                    detections = r.detections,
+                    instances = r.instances,
+                    ms = r.fusion_ms,
+                    "fused"
+                ),
+                Err(e) => tracing::warn!("frame not fused: {e}"),
+            }
+            self.fused += 1;
+        }
     }
 
     /// Takes a received frame: fused now, or held while ground truth waits for its labels.
     /// Returns whether the count of fused frames moved.
     pub fn take(&mut self, f: PosedFrame) -> bool {
         let before = self.fused;
+        self.fused_before_take = before;
         if self.perception.waits_for_labels() {
             if self.pending.len() >= self.label_wait_frames.max(1) {
                 tracing::warn!(
@@ -142,13 +182,14 @@ impl OnlineBuilder {
             return false;
         }
         self.flush_pending();
-        self.fuse(&f);
+        self.fuse(f);
         self.fused > before
     }
 
-    /// Whether a frame just fused makes a multiple of `every` (0: never).
+    /// Whether the frames fused by the last [`OnlineBuilder::take`] or [`OnlineBuilder::poll`] reached a multiple of
+    /// `every` (0: never); a take may fuse several frames the workers finished at once.
     pub fn due(&self, every: u64) -> bool {
-        every > 0 && self.fused > 0 && self.fused.is_multiple_of(every)
+        every > 0 && self.fused / every > self.fused_before_take / every
     }
 
     /// Fuses the held frames (once labels are known, or at shutdown).
@@ -160,11 +201,26 @@ impl OnlineBuilder {
             tracing::warn!(frames = self.pending.len(), "fusing frames without a ground-truth label table");
         }
         while let Some(f) = self.pending.pop_front() {
-            self.fuse(&f);
+            self.fuse(f);
         }
     }
 
-    /// What the final map would be if the run stopped now (refined on a copy).
+    /// Fuses the frames the workers have finished since (without waiting for the others): what
+    /// the node does while no frame arrives. Returns whether the count of fused frames moved.
+    pub fn poll(&mut self) -> bool {
+        let before = self.fused;
+        self.fused_before_take = before;
+        self.fuse_perceived(false, usize::MAX);
+        self.fused > before
+    }
+
+    /// Fuses every frame the workers still hold (waiting for them): at shutdown, before a save.
+    pub fn drain(&mut self) {
+        self.fuse_perceived(true, usize::MAX);
+    }
+
+    /// What the final map would be if the run stopped now (refined on a copy), of the frames
+    /// fused so far (not the few still with the perception workers).
     pub fn snapshot(&self) -> Map {
         self.fusion.finished_snapshot()
     }
@@ -192,9 +248,10 @@ impl OnlineBuilder {
         }
     }
 
-    /// Fuses what is still held and runs the final refinement.
+    /// Fuses what is still held or being perceived and runs the final refinement.
     pub fn finish(mut self) -> (Map, FusionStats) {
         self.flush_pending();
+        self.drain();
         self.fusion.finish()
     }
 }

@@ -76,6 +76,7 @@ pub fn run_build(a: BuildArgs) -> anyhow::Result<()> {
     map.save_atomic_checked(&a.output, &[&a.bag]).with_context(|| format!("saving {}", a.output.display()))?;
     let size = std::fs::metadata(&a.output).map(|m| m.len()).unwrap_or(0);
     let budget = times.per_frame_ms();
+    let roles = times.perception_per_frame_ms();
     if a.json {
         let summary = serde_json::json!({
             "map": a.output.display().to_string(),
@@ -88,7 +89,9 @@ pub fn run_build(a: BuildArgs) -> anyhow::Result<()> {
                 "centroid": i.centroid_m,
             })).collect::<Vec<_>>(),
             "wall_s": t0.elapsed().as_secs_f64(),
+            "ms_per_frame": times.wall_ms / stats.frames.max(1) as f64,
             "stages_ms_per_frame": budget.iter().map(|(k, v)| (k.to_string(), serde_json::json!(v))).collect::<serde_json::Map<_, _>>(),
+            "perception_ms_per_frame": roles.iter().map(|(k, v)| (k.to_string(), serde_json::json!(v))).collect::<serde_json::Map<_, _>>(),
             "stages_ms_total": times,
             "fusion": {
                 "lift_ms": stats.lift_ms, "dbscan_ms": stats.dbscan_ms, "associate_ms": stats.associate_ms,
@@ -125,6 +128,8 @@ pub fn run_build(a: BuildArgs) -> anyhow::Result<()> {
     let total: f64 = budget.iter().map(|(_, v)| v).sum();
     let rows: Vec<String> = budget.iter().filter(|(_, v)| *v >= 0.05).map(|(k, v)| format!("{k} {v:.1}")).collect();
     println!("frame budget {total:.1} ms/frame: {}", rows.join(", "));
+    let roles: Vec<String> = roles.iter().filter(|(_, v)| *v >= 0.05).map(|(k, v)| format!("{k} {v:.1}")).collect();
+    println!("perception on {} worker thread(s), ms/frame of thread time: {}", times.workers, roles.join(", "));
     if times.frames_skipped > 0 {
         println!("{} frames skipped: the camera moved less than the keyframe thresholds", times.frames_skipped);
     }

@@ -191,8 +191,9 @@ impl Pipeline for FullPipeline {
         let reader = BagReader::open(scene.bag)?;
         // Exact closed-set labels: one-hot label text, so fusion is scored without a text model.
         let params = perception::PerceptionParams { min_mask_px: self.min_mask_px, ..Default::default() };
-        let mut front = FramePerception::from_params(params, self.perception, LabelText::OneHot)?;
-        let (map, stats, _) = crate::pipeline::build_map_from_reader(&reader, &mut front, &self.fusion, None, |_| {})
+        let front = FramePerception::from_params(params, self.perception, LabelText::OneHot)?;
+        let mut pool = map_builder::PerceptionPool::new(vec![front])?;
+        let (map, stats, _) = crate::pipeline::build_map_from_reader(&reader, &mut pool, &self.fusion, None, |_| {})
             .map_err(|e| -> PipelineError { format!("{e:#}").into() })?;
         tracing::info!(instances = map.instances.len(), frames = stats.frames, "map built");
         let planner = match Grid::from_map(&map, &self.planner.grid)

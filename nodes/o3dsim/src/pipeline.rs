@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use map_builder::{FramePerception, LabelText, PerceptionChoice};
+use map_builder::{FramePerception, LabelText, PerceptionChoice, PerceptionPool};
 use map_builder::{FusionParams, FusionStats, Progress};
 use o3dsim_kit::bag::BagReader;
 use o3dsim_msgs::map::Map;
@@ -63,8 +63,11 @@ pub fn perceiver(path: &Path) -> anyhow::Result<Perceiver> {
     Perceiver::from_params(perception_params(path)?).context("loading the perception models")
 }
 
-/// Where a map build's time went, summed over the fused frames (the frame budget): reading and
-/// decoding the bag into posed frames, each perception role, and fusion.
+/// Where a map build's time went, summed over the fused frames (the frame budget). Perception
+/// runs on worker threads beside fusion, so the budget has two views: the build's wall time
+/// split by what its fusion thread did or waited for ([`StageTimes::per_frame_ms`]: they add up
+/// to the wall time), and the workers' time per perception role
+/// ([`StageTimes::perception_per_frame_ms`]: thread time, overlapping the rest).
 #[derive(Debug, Clone, Copy, Default, serde::Serialize)]
 pub struct StageTimes {
     /// Frames perceived and fused.
@@ -72,9 +75,15 @@ pub struct StageTimes {
     /// Frames read but not fused: the camera had not moved enough since the last fused one
     /// (`keyframe_min_translation_m` / `keyframe_min_rotation_deg`).
     pub frames_skipped: usize,
-    /// Reading the bag, decoding colour and depth, pairing and posing frames, ms.
+    /// Perception worker threads (`workers` of perception.yaml; 1 in ground-truth mode).
+    pub workers: usize,
+    /// Waiting for the bag's reader: reading, decoding colour and depth, pairing and posing
+    /// frames (prefetched on its own thread), ms.
     pub read_decode_ms: f64,
-    /// Perception per role (detector mode; in ground-truth mode only `total_ms` and `text_ms`).
+    /// Waiting for the perception workers (their time not hidden behind fusion and decoding), ms.
+    pub perception_wait_ms: f64,
+    /// The perception workers' thread time per role (detector mode; in ground-truth mode only
+    /// `total_ms` and `text_ms`).
     pub perception: perception::RoleTimings,
     /// O3D-SIM fusion (lift + DBSCAN, association and merging, refinement, scene cloud, free space), ms.
     pub fusion_ms: f64,
@@ -83,25 +92,32 @@ pub struct StageTimes {
 }
 
 impl StageTimes {
-    /// The per-frame budget as `(stage, ms per frame)` rows, in pipeline order.
+    /// The wall time per frame as `(stage, ms per frame)` rows, in pipeline order; they add up
+    /// to the wall time per frame.
     pub fn per_frame_ms(&self) -> Vec<(&'static str, f64)> {
         let n = self.frames.max(1) as f64;
-        let p = &self.perception;
         let rows = [
             ("read + decode", self.read_decode_ms),
+            ("perception", self.perception_wait_ms),
+            ("fusion", self.fusion_ms),
+            ("setup + other", (self.wall_ms - self.read_decode_ms - self.perception_wait_ms - self.fusion_ms).max(0.0)),
+        ];
+        rows.into_iter().map(|(k, v)| (k, v / n)).collect()
+    }
+
+    /// The perception workers' thread time per frame and role, `(role, ms per frame)`.
+    pub fn perception_per_frame_ms(&self) -> Vec<(&'static str, f64)> {
+        let n = self.frames.max(1) as f64;
+        let p = &self.perception;
+        let named = p.tagger_ms + p.detector_ms + p.segmenter_ms + p.clip_image_ms + p.dinov2_ms + p.text_ms;
+        let rows = [
             ("tagger", p.tagger_ms),
             ("detector", p.detector_ms),
             ("masks", p.segmenter_ms),
             ("clip image", p.clip_image_ms),
             ("dinov2", p.dinov2_ms),
             ("text", p.text_ms),
-            (
-                "perception other",
-                (p.total_ms - p.tagger_ms - p.detector_ms - p.segmenter_ms - p.clip_image_ms - p.dinov2_ms - p.text_ms)
-                    .max(0.0),
-            ),
-            ("fusion", self.fusion_ms),
-            ("setup + other", (self.wall_ms - self.read_decode_ms - p.total_ms - self.fusion_ms).max(0.0)),
+            ("other", (p.total_ms - named).max(0.0)),
         ];
         rows.into_iter().map(|(k, v)| (k, v / n)).collect()
     }
@@ -135,60 +151,62 @@ pub fn build_map_from_bag(
     let labels = label_table(&bag)?;
     let ground_truth = cfg.ground_truth.unwrap_or(!labels.is_empty());
     let choice = if ground_truth { PerceptionChoice::GroundTruth } else { PerceptionChoice::Networks };
-    let mut perception =
-        FramePerception::from_params(perception_params(&cfg.perception_params)?, choice, LabelText::Encoder)
-            .context("loading the perception models")?;
+    let pparams = perception_params(&cfg.perception_params)?;
+    let mut perceptions = FramePerception::workers(&pparams, choice, LabelText::Encoder, pparams.workers)
+        .context("loading the perception models")?;
     if ground_truth {
         let (ids, names): (Vec<u32>, Vec<String>) = labels.into_iter().unzip();
-        perception.add_labels(ids, names);
+        for p in &mut perceptions {
+            p.add_labels(ids.clone(), names.clone());
+        }
     }
-    let params = match &cfg.map_params {
-        Some(p) => FusionParams::load(p).with_context(|| format!("reading {}", p.display()))?,
-        None => FusionParams::default(),
-    };
-    let (mut map, stats, mut times) = build_map_from_reader(&bag, &mut perception, &params, cfg.max_frames, progress)?;
-    map.header.created.source = bag_path.display().to_string();
-    map.header.created.tool = concat!("o3dsim ", env!("CARGO_PKG_VERSION")).into();
-    let pp = perception.perceiver().params();
+    // The map header names the models the workers run (all alike).
+    let mut models = Vec::new();
+    let pp = perceptions[0].perceiver().params();
     if !ground_truth {
         if let Some(p) = pp.resolve(&pp.centernet.model_path) {
-            map.header.models.push(
+            models.push(
                 map_builder::model_info_from_file("detector", "centernet_mobilenetv3_coco80", &p)
                     .with_context(|| format!("hashing {}", p.display()))?,
             );
         }
     }
-    if let Some(enc) = perception.perceiver().text_encoder() {
-        map.header.models.push(o3dsim_msgs::map::ModelInfo {
-            role: "text".into(),
-            name: enc.space().to_string(),
-            sha256: None,
-        });
+    if let Some(enc) = perceptions[0].perceiver().text_encoder() {
+        models.push(o3dsim_msgs::map::ModelInfo { role: "text".into(), name: enc.space().to_string(), sha256: None });
     }
+    let params = match &cfg.map_params {
+        Some(p) => FusionParams::load(p).with_context(|| format!("reading {}", p.display()))?,
+        None => FusionParams::default(),
+    };
+    let mut pool = PerceptionPool::new(perceptions).context("starting the perception workers")?;
+    let (mut map, stats, mut times) = build_map_from_reader(&bag, &mut pool, &params, cfg.max_frames, progress)?;
+    map.header.created.source = bag_path.display().to_string();
+    map.header.created.tool = concat!("o3dsim ", env!("CARGO_PKG_VERSION")).into();
+    map.header.models.extend(models);
     map_builder::stamp_embedding_models(&mut map);
     times.wall_ms = wall.elapsed().as_secs_f64() * 1e3;
     Ok((map, stats, times))
 }
 
-/// The one bag → map front end: the bag's label table into `perception` (unless it has one), its posed frames
-/// (keyframes only, at most `max_frames`) through `perception` and O3D-SIM fusion. The CLI's
-/// `map build` and `o3dsim eval` both call it; the online node runs the same
-/// [`FramePerception`] on frames from iceoryx2. Fails when nothing could be fused, naming what
-/// the bag lacks.
+/// The one bag → map front end: the bag's label table into `pool` (unless it has one), its
+/// posed frames (keyframes only, at most `max_frames`) perceived on the pool's workers and
+/// fused here, in order. The CLI's `map build` and `o3dsim eval` both call it; the online node
+/// runs the same [`PerceptionPool`] on frames from iceoryx2. Fails when nothing could be fused,
+/// naming what the bag lacks.
 pub fn build_map_from_reader(
     bag: &BagReader,
-    perception: &mut FramePerception,
+    pool: &mut PerceptionPool,
     params: &FusionParams,
     max_frames: Option<usize>,
     mut progress: impl FnMut(&Progress),
 ) -> anyhow::Result<(Map, FusionStats, StageTimes)> {
     let wall = std::time::Instant::now();
     let bag_path = bag.path();
-    if perception.waits_for_labels() {
+    if pool.waits_for_labels() {
         let (ids, names): (Vec<u32>, Vec<String>) = label_table(bag)?.into_iter().unzip();
-        perception.add_labels(ids, names);
+        pool.add_labels(ids, names);
     }
-    if perception.waits_for_labels() {
+    if pool.waits_for_labels() {
         anyhow::bail!("{}: ground-truth mode needs a /semantic/labels label table", bag_path.display());
     }
     let sync = SyncConfig::default();
@@ -205,7 +223,10 @@ pub fn build_map_from_reader(
         inner: frame_iter.by_ref().filter(keyframe_filter).take(max_frames.unwrap_or(usize::MAX)),
         ms: &read_ms,
     };
-    let (map, stats) = map_builder::try_build_map(frames, |f| perception.perceive(f), params, |p| progress(p))
+    // Perception on the pool's worker threads, fusion here, in frame order.
+    let perceived_ms = std::cell::Cell::new(0.0);
+    let perceived = Timed { inner: pool.perceive_in_order(frames), ms: &perceived_ms };
+    let (map, stats) = map_builder::try_build_map_perceived(perceived, params, |p| progress(p))
         .with_context(|| format!("building a map from {}", bag_path.display()))?;
     if stats.frames == 0 {
         // An empty map with exit 0 would look like success: say what the bag lacks.
@@ -217,17 +238,17 @@ pub fn build_map_from_reader(
             rgbd_ingest::bag::no_frames_reason(frame_iter.stats(), &sync, &topics)
         );
     }
-    if perception.failures() > 0 {
-        tracing::warn!(
-            failures = perception.failures(),
-            "frames whose perception failed were fused without detections"
-        );
+    if pool.failures() > 0 {
+        tracing::warn!(failures = pool.failures(), "frames whose perception failed were fused without detections");
     }
     let times = StageTimes {
         frames: stats.frames,
         frames_skipped: keyframes.skipped(),
+        workers: pool.workers(),
         read_decode_ms: read_ms.get(),
-        perception: perception.timings(),
+        // The source is read inside the perceived stream's `next`: the rest is waiting on workers.
+        perception_wait_ms: (perceived_ms.get() - read_ms.get()).max(0.0),
+        perception: pool.timings(),
         fusion_ms: stats.total_ms(),
         wall_ms: wall.elapsed().as_secs_f64() * 1e3,
     };

@@ -21,14 +21,20 @@ fn map_build_json_reports_the_per_stage_frame_budget() {
     assert!(v["instances"].as_array().is_some_and(|a| !a.is_empty()), "{out}");
     let per_frame = v["stages_ms_per_frame"].as_object().expect("stages_ms_per_frame");
     let names: Vec<&str> = per_frame.keys().map(String::as_str).collect();
-    for stage in ["read + decode", "detector", "masks", "text", "fusion", "setup + other"] {
+    for stage in ["read + decode", "perception", "fusion", "setup + other"] {
         assert!(names.contains(&stage), "no '{stage}' stage in {names:?}");
     }
     let ms: Vec<f64> = per_frame.values().map(|x| x.as_f64().expect("ms")).collect();
     assert!(ms.iter().all(|m| m.is_finite() && *m >= 0.0), "{per_frame:?}");
-    // Ground-truth mode: no detector ran, the text stage (masks from ids + label embeddings) did.
-    assert_eq!(per_frame["detector"], 0.0, "{out}");
-    assert!(per_frame["text"].as_f64().unwrap_or(0.0) > 0.0, "{out}");
+    // The workers' thread time per role. Ground-truth mode: no detector ran, the text role
+    // (masks from ids + label embeddings) did, on one worker.
+    let roles = v["perception_ms_per_frame"].as_object().expect("perception_ms_per_frame");
+    for role in ["detector", "masks", "text", "other"] {
+        assert!(roles.contains_key(role), "no '{role}' role in {roles:?}");
+    }
+    assert_eq!(roles["detector"], 0.0, "{out}");
+    assert!(roles["text"].as_f64().unwrap_or(0.0) > 0.0, "{out}");
+    assert_eq!(v["stages_ms_total"]["workers"], 1, "{out}");
     // The stages are the wall time, split.
     let total = &v["stages_ms_total"];
     let wall_ms = total["wall_ms"].as_f64().expect("wall_ms");

@@ -136,6 +136,10 @@ pub struct PerceptionParams {
     pub depth_band_m: f32,
     /// Whether crops are box crops (the paper's run script) or mask crops on black.
     pub embed_mask_crops: bool,
+    /// Frames a map build perceives at once, each on its own thread with its own models (the
+    /// networks' throughput on a few cores: two single-threaded CenterNet sessions beat one
+    /// two-threaded); 0 and 1 = one perception thread beside fusion.
+    pub workers: usize,
     /// ONNX Runtime intra-op threads per session; 0 = runtime default.
     pub intra_threads: usize,
     /// ONNX Runtime inter-op threads (parallel execution of independent graph nodes); 0 = sequential.
@@ -273,6 +277,7 @@ impl Default for PerceptionParams {
             min_mask_px: 50,
             depth_band_m: 0.35,
             embed_mask_crops: false,
+            workers: 1,
             intra_threads: 0,
             inter_threads: 0,
             ort_spinning: false,
