@@ -308,8 +308,14 @@ impl BagReader {
         MergeByTime::new(streams, |m: &RawMessage| m.log_time_ns)
     }
 
-    /// The messages of one topic, decoded as `T`.
+    /// The messages of one topic, decoded as `T`, in log-time order. Where every file has an
+    /// MCAP summary with chunk indexes, only the chunks that hold the topic are read (a label
+    /// table written once costs one chunk, not a pass over the bag); otherwise, or when the
+    /// index does not match the file, the whole bag is scanned, which names any damage.
     pub fn read_topic<T: RosMessage>(&self, topic: &str) -> Result<Vec<(u64, T)>, BagError> {
+        if let Some(found) = self.read_topic_indexed::<T>(topic) {
+            return found;
+        }
         let mut out = Vec::new();
         for (index, m) in self.messages().enumerate() {
             let m = m?;
@@ -318,6 +324,44 @@ impl BagReader {
             }
         }
         Ok(out)
+    }
+
+    /// [`BagReader::read_topic`] through the files' chunk indexes; `None` when a file has no
+    /// usable index (no summary, no chunk indexes, an index past the end or a chunk that does
+    /// not decode): the caller scans instead.
+    fn read_topic_indexed<T: RosMessage>(&self, topic: &str) -> Option<Result<Vec<(u64, T)>, BagError>> {
+        let mut out = Vec::new();
+        for f in self.files.iter() {
+            let bytes = f.bytes.bytes();
+            let summary = mcap::Summary::read(bytes).ok()??;
+            if summary.chunk_indexes.is_empty() {
+                return None;
+            }
+            let channels: Vec<u16> =
+                summary.channels.values().filter(|c| c.topic == topic).map(|c| c.id).collect();
+            for chunk in &summary.chunk_indexes {
+                if !channels.iter().any(|id| chunk.message_index_offsets.contains_key(id)) {
+                    continue;
+                }
+                for m in summary.stream_chunk(bytes, chunk).ok()? {
+                    let m = m.ok()?;
+                    if !channels.contains(&m.channel.id) {
+                        continue;
+                    }
+                    let raw = RawMessage {
+                        topic: topic.to_string(),
+                        type_name: m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+                        log_time_ns: m.log_time,
+                        publish_time_ns: m.publish_time,
+                        data: m.data.into_owned(),
+                    };
+                    let index = out.len();
+                    out.push((raw.log_time_ns, raw.decode::<T>(&f.path, index)));
+                }
+            }
+        }
+        out.sort_by_key(|(t, _)| *t);
+        Some(out.into_iter().map(|(t, r)| r.map(|m| (t, m))).collect())
     }
 
     /// Topics, counts, rates and time span. Scans the whole file, so a truncated bag is reported
@@ -569,6 +613,47 @@ mod tests {
         let imgs = r.read_topic::<Image>("/img").unwrap();
         assert_eq!(imgs[4].1.data, vec![1, 2, 3, 4]);
         assert!(r.read_topic::<StringMsg>("/img").is_err());
+    }
+
+    #[test]
+    fn a_topic_is_read_from_its_chunks_alone_and_equals_the_full_scan() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.mcap");
+        let mut w = BagWriter::create(&path).unwrap();
+        w.write("/labels", 5, &StringMsg { data: "table".into() }).unwrap();
+        // Enough bulk for several chunks after the one that holds the label message.
+        for i in 0..400u64 {
+            w.write("/cmd", 10 + i, &StringMsg { data: format!("{i}").repeat(20_000) }).unwrap();
+        }
+        w.write("/labels", 9_000, &StringMsg { data: "late".into() }).unwrap();
+        w.finish().unwrap();
+        let r = BagReader::open(&path).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+        let label_ids: Vec<u16> = summary.channels.values().filter(|c| c.topic == "/labels").map(|c| c.id).collect();
+        let with_labels = summary
+            .chunk_indexes
+            .iter()
+            .filter(|c| label_ids.iter().any(|id| c.message_index_offsets.contains_key(id)))
+            .count();
+        assert!(summary.chunk_indexes.len() > with_labels, "only some chunks hold the topic");
+        let indexed = r.read_topic_indexed::<StringMsg>("/labels").expect("an index").unwrap();
+        let got: Vec<(u64, String)> = indexed.into_iter().map(|(t, m)| (t, m.data)).collect();
+        assert_eq!(got, vec![(5, "table".to_string()), (9_000, "late".to_string())]);
+        let scanned: Vec<(u64, String)> = r
+            .messages()
+            .map(Result::unwrap)
+            .filter(|m| m.topic == "/labels")
+            .map(|m| (m.log_time_ns, m.decode::<StringMsg>(&path, 0).unwrap().data))
+            .collect();
+        assert_eq!(got, scanned);
+        assert!(r.read_topic_indexed::<Image>("/labels").expect("an index").is_err(), "types are checked");
+        // A truncated bag has no summary: the scan reads it, and names the damage.
+        let cut = dir.path().join("cut.mcap");
+        std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+        let rc = BagReader::open(&cut).unwrap();
+        assert!(rc.read_topic_indexed::<StringMsg>("/labels").is_none());
+        assert!(rc.read_topic::<StringMsg>("/labels").is_err());
     }
 
     #[test]
