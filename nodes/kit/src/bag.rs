@@ -337,8 +337,7 @@ impl BagReader {
             if summary.chunk_indexes.is_empty() {
                 return None;
             }
-            let channels: Vec<u16> =
-                summary.channels.values().filter(|c| c.topic == topic).map(|c| c.id).collect();
+            let channels: Vec<u16> = summary.channels.values().filter(|c| c.topic == topic).map(|c| c.id).collect();
             for chunk in &summary.chunk_indexes {
                 if !channels.iter().any(|id| chunk.message_index_offsets.contains_key(id)) {
                     continue;
