@@ -37,3 +37,18 @@ goal_planner:
       max_goal_distance_m: 1.0     # [m] goal farther than this from the target region = unreachable
       start_search_radius_m: 1.0   # [m] blocked start: search this far for the nearest free cell
       allow_unknown_start: true    # [bool] a start in unknown space is allowed (Nav2); false: moved like a blocked one
+    # Phrase grounding: the same values as llm_bridge.yaml (a test compares them), so the
+    # goal_planner node, `o3dsim goal` and the llm_bridge pick the same instance for the same words.
+    resolver:
+      policy: ask                   # ask = name candidates on ties (robot); best_guess = always answer (ReferIt3D)
+      tie_margin_m: 0.15            # runner-up within this cost of the best -> ambiguous (ask policy)
+      support_gap_m: 0.25           # "on": target bottom within this of the anchor top
+      vertical_slack_m: 0.1         # "above"/"below": how far boxes may reach into each other vertically
+      between_off_segment_weight: 2.0   # "between": cost per metre beyond the segment's ends
+      side_convention: observer_facing_front  # left/right of objects with a front, as seen facing it (Sr3D: 98% vs 94%)
+      side_sector_half_angle_rad: 1.0471975511965979  # pi/3: left/right/front/behind hold within 60 deg of the side direction
+      distance: box                 # closest/farthest by box gap (Sr3D 99-100%) or center
+      loose_vertical: true          # "the box under the table" holds though the table's box reaches the floor
+    matcher:
+      threshold: 0.5                # label score needed to match (1 same, 0.9 label ends phrase, 0.7 phrase ends label, 0.6 same head noun)
+      variant_penalty: 0.08         # the literal label beats its plural/synonym variants when both exist

@@ -27,7 +27,7 @@ pub use export::{
     OCCUPIED_THRESH, PGM_FREE, PGM_OCCUPIED, PGM_UNKNOWN,
 };
 pub use grid::{CellState, Grid, GridStats, Observations, OccupancyLayer};
-pub use params::{GoalPlannerNodeParams, GridParams, PlannerParams};
+pub use params::{GoalPlannerNodeParams, GridParams, PhraseParams, PlannerParams};
 pub use planner::{path_length_m, GoalKind, GoalPlan, GoalPlanner, Pose2D, Reachability, Target, TargetObject};
 pub use render::{draw_text, instance_rgb, render_map, render_top_down, MapPicture, PictureOptions, RenderMark};
 pub use request::{plan_instance, GoalRequest, MapGoals};

@@ -8,7 +8,8 @@
 //! | action | `navigate_to_pose`     | `nav2_msgs/action/NavigateToPose` client (`nav2_mode` action/both) |
 //!
 //! Parameters: `params/goal_planner.yaml` (`map_frame`, `robot_frame`, `use_tf_start`,
-//! `start_pose`, `grid.*`, `planner.*`) plus `map_path` (the `.o3dsim` map), `nav2_mode`
+//! `start_pose`, `grid.*`, `planner.*`, and `resolver.*` / `matcher.*`: phrase grounding, the
+//! llm_bridge's values) plus `map_path` (the `.o3dsim` map), `nav2_mode`
 //! (`topic` default | `action` | `both`), `nav2_distro` (`jazzy` default | `humble`: the result
 //! layout), `nav2_action` (`navigate_to_pose`), `nav2_server_timeout_s` (10), `service_mapping` (`auto`),
 //! `minilm_model_dir`.
@@ -20,8 +21,8 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use clip_query::models::TextModels;
-use goal_planner::{GoalPlanner, GoalPlannerNodeParams, Grid, MapGoals, Pose2D};
-use grounding::{LabelMatcher, PhraseGrounder, ResolverConfig};
+use goal_planner::{GoalPlanner, GoalPlannerNodeParams, Grid, MapGoals, PhraseParams, Pose2D};
+use grounding::PhraseGrounder;
 use o3dsim_kit::map_follow::MapFollower;
 use o3dsim_kit::nav2::{GoalSender, Nav2Options, Nav2Outcome, PendingGoal};
 use o3dsim_kit::node::NodeCtx;
@@ -31,9 +32,20 @@ use o3dsim_msgs::snapshot::MapVersion;
 use o3dsim_msgs::StringMsg;
 use tracing::{info, warn};
 
+/// The node's typed parameters: the grid and planner's, and how phrases are grounded (the
+/// same `resolver:` and `matcher:` values as the llm_bridge's).
+#[derive(serde::Serialize, serde::Deserialize)]
+struct NodeParams {
+    #[serde(flatten)]
+    node: GoalPlannerNodeParams,
+    #[serde(flatten)]
+    phrase: PhraseParams,
+}
+
 fn main() -> anyhow::Result<()> {
     o3dsim_kit::logging::init("info");
-    let (mut ctx, params, _rest) = NodeCtx::from_env_typed::<GoalPlannerNodeParams>("goal_planner", &[])?;
+    let (mut ctx, NodeParams { node: params, phrase }, _rest) =
+        NodeCtx::from_env_typed::<NodeParams>("goal_planner", &[])?;
     let map_path: String = ctx.param("map_path", String::new())?;
     let mut models = TextModels::new("", &ctx.param("minilm_model_dir", String::new())?);
     let nav2 = Nav2Options::from_ctx(&ctx, "topic", 10.0)?;
@@ -41,9 +53,8 @@ fn main() -> anyhow::Result<()> {
         let grid = Grid::from_map(&v.map, &params.grid).with_context(|| format!("occupancy grid of {}", v.source))?;
         info!(version = v.version, source = %v.source, cells = ?(grid.width_cells(), grid.height_cells()), "grid built");
         let planner = GoalPlanner::new(grid, params.planner.clone()).context("planner parameters")?;
-        let resolver =
-            grounding::resolver_for(&v.map, &LabelMatcher::default(), &ResolverConfig::default(), "auto", &mut models)
-                .map_err(anyhow::Error::msg)?;
+        let resolver = grounding::resolver_for(&v.map, &phrase.matcher, &phrase.resolver, "auto", &mut models)
+            .map_err(anyhow::Error::msg)?;
         Ok((v.version, MapGoals::new((*v.map).clone(), planner, PhraseGrounder::new(resolver))))
     };
     // The served map (map_server's /o3dsim/map_snapshot), or map_path until one is served.

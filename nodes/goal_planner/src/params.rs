@@ -205,3 +205,51 @@ impl GoalPlannerNodeParams {
         }
     }
 }
+
+/// How phrases are grounded (`resolver:` and `matcher:` of a node's `ros__parameters`): the
+/// goal_planner node and `o3dsim goal` read them from `params/goal_planner.yaml`, the llm_bridge
+/// from `params/llm_bridge.yaml`, and the two files hold the same values (a test compares
+/// them), so every query side picks the same instance for the same words.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PhraseParams {
+    /// Spatial relations, ordinals, ties.
+    pub resolver: grounding::ResolverConfig,
+    /// Label matching.
+    pub matcher: grounding::LabelMatcher,
+}
+
+impl PhraseParams {
+    /// The `resolver:` and `matcher:` blocks of `node_name`'s `ros__parameters` (defaults where
+    /// absent; other keys are not read).
+    pub fn from_ros_yaml(text: &str, node_name: &str) -> Result<Self, serde_norway::Error> {
+        let doc: serde_norway::Value = serde_norway::from_str(text)?;
+        match doc.get(node_name).and_then(|n| n.get("ros__parameters")) {
+            Some(v) => serde_norway::from_value(v.clone()),
+            None => Ok(Self::default()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod phrase_tests {
+    use super::*;
+
+    fn read(file: &str, node: &str) -> serde_norway::Value {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../params").join(file);
+        let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let p = PhraseParams::from_ros_yaml(&text, node).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        serde_norway::to_value(p).expect("serialises")
+    }
+
+    #[test]
+    fn goal_planner_and_llm_bridge_ground_phrases_with_the_same_parameters() {
+        let goal_planner = read("goal_planner.yaml", "goal_planner");
+        assert_eq!(goal_planner, read("llm_bridge.yaml", "llm_bridge"));
+        // The files are read, not defaulted: a changed value shows.
+        let text = "goal_planner:\n  ros__parameters:\n    matcher:\n      threshold: 0.9\n";
+        let changed = serde_norway::to_value(PhraseParams::from_ros_yaml(text, "goal_planner").expect("yaml"))
+            .expect("serialises");
+        assert_ne!(changed, goal_planner);
+    }
+}

@@ -122,7 +122,12 @@ pub(crate) fn instance_marks(map: &Map) -> Vec<RenderMark> {
 pub fn run(args: GoalArgs) -> Result<()> {
     let map = Map::load(&args.map).with_context(|| format!("loading map {}", args.map.display()))?;
     let kind: GoalKind = args.kind.parse()?;
-    let gp = match read_params(&args.planner_params, "params/goal_planner.yaml")? {
+    let planner_text = read_params(&args.planner_params, "params/goal_planner.yaml")?;
+    let phrase = match &planner_text {
+        Some(t) => goal_planner::PhraseParams::from_ros_yaml(t, "goal_planner").context("goal_planner params")?,
+        None => goal_planner::PhraseParams::default(),
+    };
+    let gp = match planner_text {
         Some(t) => GoalPlannerNodeParams::from_ros_yaml(&t, "goal_planner").context("goal_planner params")?,
         None => GoalPlannerNodeParams::default(),
     };
@@ -185,14 +190,8 @@ pub fn run(args: GoalArgs) -> Result<()> {
     // The instance of each phrase: the one parser and resolver of every query side (the same
     // instance the llm_bridge and the goal_planner node pick for these words); the ranking
     // above is shown for its scores.
-    let resolver = grounding::resolver_for(
-        &map,
-        &grounding::LabelMatcher::default(),
-        &grounding::ResolverConfig::default(),
-        "auto",
-        &mut models,
-    )
-    .map_err(anyhow::Error::msg)?;
+    let resolver = grounding::resolver_for(&map, &phrase.matcher, &phrase.resolver, "auto", &mut models)
+        .map_err(anyhow::Error::msg)?;
     let grounder = grounding::PhraseGrounder::new(resolver);
     let (objects, _) = grounding::scene_objects(&map);
     let viewer = grounding::Viewpoint::at_floor(start);
