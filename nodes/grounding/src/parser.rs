@@ -145,7 +145,10 @@ impl RuleParser {
             match parsed {
                 Ok(Some(step)) => {
                     if let Some(r) = step.references().first() {
-                        let r = (*r).clone();
+                        let mut r = (*r).clone();
+                        // Lenient: what nests deeper (or holds more relations) than the limits
+                        // allow is dropped from the end, not fatal.
+                        trim_to_limits(&mut r, 1, &self.limits);
                         crate::program::validate(&[Step::GoTo { target: r.clone() }], &self.limits)?;
                         return Ok((r, ctx.context.clone()));
                     }
@@ -157,6 +160,34 @@ impl RuleParser {
             }
         }
         Err(first_error.unwrap_or_else(|| ParseError::Unrecognized { fragment: cut(text) }))
+    }
+}
+
+/// Drop the relations of `r` (at nesting `depth`, the target being 1) that the limits do not
+/// allow: those past the most relations per reference, and all of them at the deepest level.
+fn trim_to_limits(r: &mut Reference, depth: usize, limits: &ProgramLimits) {
+    if depth >= limits.max_depth {
+        r.relations.clear();
+    }
+    r.relations.truncate(limits.max_relations);
+    for rel in &mut r.relations {
+        match rel {
+            Relation::Between { a, b } => {
+                trim_to_limits(a, depth + 1, limits);
+                trim_to_limits(b, depth + 1, limits);
+            }
+            Relation::Closest { anchor }
+            | Relation::Farthest { anchor }
+            | Relation::On { anchor }
+            | Relation::Above { anchor }
+            | Relation::Below { anchor }
+            | Relation::Supporting { anchor }
+            | Relation::LeftOf { anchor }
+            | Relation::RightOf { anchor }
+            | Relation::InFrontOf { anchor }
+            | Relation::Behind { anchor }
+            | Relation::Facing { anchor } => trim_to_limits(anchor, depth + 1, limits),
+        }
     }
 }
 
@@ -719,6 +750,16 @@ const FILLERS: &[&str] = &[
     "right",
     "directly",
     "immediately",
+    "partly",
+    "partially",
+    "slightly",
+    "almost",
+    "somewhat",
+    "closely",
+    "mostly",
+    "mainly",
+    "exactly",
+    "squarely",
 ];
 
 /// The position an ordinal word names: "second" = 2, "21st" = 21, "hundredth" = 100. A word
@@ -825,11 +866,40 @@ fn is_np_boundary(t: &[&str], lenient: bool) -> bool {
     if matches!(*w, "," | "that" | "which" | "who" | "with" | "from" | "to" | "not" | "facing" | "and") {
         return true;
     }
-    if lenient && matches!(*w, "is" | "are" | "its" | "if" | "when" | "in" | "at" | "of") {
+    if lenient && (matches!(*w, "is" | "are" | "its" | "if" | "when" | "in" | "at" | "of") || POSSESSIVE.contains(w)) {
+        return true;
+    }
+    // "the chair directly in front of the desk": an adverb before a relation ends the name.
+    if ADVERBS.contains(w) && longest(&t[1..], RELATIONS).is_some() {
         return true;
     }
     longest(t, RELATIONS).is_some() || longest(t, SIDES).is_some()
 }
+
+/// Verbs of having, read as "with" by the lenient parser.
+const POSSESSIVE: &[&str] = &["has", "have", "holds", "contains", "carries", "supports", "houses", "hosts"];
+
+/// Degree adverbs that may stand before a relation ("directly in front of", "partly behind").
+const ADVERBS: &[&str] = &[
+    "directly",
+    "right",
+    "just",
+    "immediately",
+    "partly",
+    "partially",
+    "slightly",
+    "almost",
+    "somewhat",
+    "closely",
+    "mostly",
+    "mainly",
+    "exactly",
+    "squarely",
+    "far",
+    "further",
+    "farther",
+    "all",
+];
 
 fn pronoun(t: &[&str]) -> bool {
     matches!(t, ["it"] | ["them"] | ["that", "one"] | ["there"] | ["it", "again"])
@@ -1008,7 +1078,22 @@ fn parse_reference(t: &[&str], ctx: &Ctx) -> Result<Reference, ParseError> {
             i += n + end;
             continue;
         }
-        if ctx.lenient && rest[0] == "with" {
+        if ctx.lenient && matches!(rest[0], "in" | "inside" | "within" | "into") {
+            // "the door in the bathroom", "the box inside the cabinet": containment, read as
+            // nearest by box distance (0 when the boxes overlap).
+            let skip = 1 + usize::from(rest.get(1) == Some(&"of"));
+            let end = anchor_end(&rest[skip..]);
+            if end > 0 {
+                if let Ok(anchor) = parse_reference(&rest[skip..skip + end], ctx) {
+                    relations.push(relation_of(Rel::Closest, anchor));
+                    i += skip + end;
+                    continue;
+                }
+            }
+        }
+        // Lenient: "the desk that has a lamp on it", "the cabinet holding the sink" read as "with".
+        let with = rest[0] == "with" || (ctx.lenient && POSSESSIVE.contains(&rest[0]));
+        if ctx.lenient && with {
             // "the chair with a window behind it": the target is in front of the window.
             let stop = anchor_end(&rest[1..]) + 1;
             let hit = (2..stop).find_map(|p| {
@@ -1034,7 +1119,7 @@ fn parse_reference(t: &[&str], ctx: &Ctx) -> Result<Reference, ParseError> {
                 }
             }
         }
-        if rest[0] == "with" {
+        if with {
             // "with a lamp on top (of it)", "with a tv on its top", "with a plant on it"
             if let Some(on) = rest.iter().position(|w| *w == "on") {
                 let tail = &rest[on + 1..];
@@ -1229,6 +1314,31 @@ mod tests {
         assert_eq!(r.description, "bookshelf");
         // Strict parsing is unchanged: between needs two objects.
         assert!(RuleParser::default().parse("go between the chairs").is_err());
+    }
+
+    #[test]
+    fn lenient_general_rules() {
+        // Containment, read as nearest by box distance.
+        let (r, _) = lenient("The door in the bathroom.");
+        assert_eq!((r.description.as_str(), r.relations[0].name()), ("door", "closest"));
+        assert_eq!(r.relations[0].anchors()[0].description, "bathroom");
+        // Verbs of having read as "with".
+        let (r, _) = lenient("the desk that has a lamp on it");
+        assert_eq!((r.description.as_str(), r.relations[0].name()), ("desk", "supporting"));
+        let (r, _) = lenient("This kitchen counter holds the sink");
+        assert_eq!((r.description.as_str(), r.relations[0].name()), ("kitchen counter", "closest"));
+        // Too deep a nesting is cut, not fatal.
+        let (r, _) = lenient("the cup on the table next to the chair by the bed near the door under the window");
+        assert_eq!(r.description, "cup");
+        assert!(crate::program::validate(&[Step::GoTo { target: r }], &ProgramLimits::default()).is_ok());
+    }
+
+    #[test]
+    fn adverb_before_relation_ends_the_name() {
+        let r = target(&p("go to the chair directly in front of the desk")[0]).clone();
+        assert_eq!((r.description.as_str(), r.relations[0].name()), ("chair", "in_front_of"));
+        let r = target(&p("go to the picture partly behind the sofa")[0]).clone();
+        assert_eq!((r.description.as_str(), r.relations[0].name()), ("picture", "behind"));
     }
 
     #[test]

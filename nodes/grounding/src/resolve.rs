@@ -259,6 +259,32 @@ impl Resolver {
         scores.iter().enumerate().filter(|(_, s)| **s >= floor).map(|(i, _)| i).collect()
     }
 
+    /// Indices of the description's matches for which every relation of `reference` holds
+    /// (its ordinal is not applied); empty when none does or an anchor matches nothing.
+    pub fn satisfying(&self, reference: &Reference, objects: &[SceneObject], viewer: &Viewpoint) -> Vec<usize> {
+        let mut anchor_sets = Vec::new();
+        for relation in &reference.relations {
+            let mut sets = Vec::new();
+            for anchor in relation.anchors() {
+                match self.anchor_set(anchor, objects, viewer) {
+                    Ok(set) => sets.push(set),
+                    Err(_) => return Vec::new(),
+                }
+            }
+            anchor_sets.push(sets);
+        }
+        self.candidates(&reference.description, objects)
+            .into_iter()
+            .filter(|&i| {
+                reference
+                    .relations
+                    .iter()
+                    .zip(&anchor_sets)
+                    .all(|(relation, sets)| self.relation_cost(relation, &objects[i], sets, objects, viewer).1)
+            })
+            .collect()
+    }
+
     /// The anchor instances for a relation: all matches of a plain description, or the one
     /// instance a qualified anchor ("the second table") resolves to.
     fn anchor_set(
@@ -729,4 +755,45 @@ fn box_gap_m(a: &SceneObject, b: &SceneObject) -> f64 {
         g2 += g * g;
     }
     g2.sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn obj(id: u32, label: &str, center: [f64; 3], size: [f64; 3]) -> SceneObject {
+        let half = size.map(|s| s / 2.0);
+        SceneObject {
+            id,
+            label: label.to_string(),
+            center,
+            aabb_min: [center[0] - half[0], center[1] - half[1], center[2] - half[2]],
+            aabb_max: [center[0] + half[0], center[1] + half[1], center[2] + half[2]],
+            front_point: None,
+            yaw_rad: None,
+        }
+    }
+
+    #[test]
+    fn satisfying_keeps_the_instances_that_have_every_relation() {
+        let objects = vec![
+            obj(1, "cup", [0.0, 0.0, 0.85], [0.1, 0.1, 0.1]),
+            obj(2, "cup", [3.0, 0.0, 0.05], [0.1, 0.1, 0.1]),
+            obj(3, "table", [0.0, 0.0, 0.4], [1.0, 1.0, 0.8]),
+        ];
+        let viewer = Viewpoint::at_centroid(&objects.iter().map(|o| o.center).collect::<Vec<_>>());
+        let resolver = Resolver::default();
+        let on = Reference {
+            description: "cup".into(),
+            ordinal: None,
+            relations: vec![Relation::On { anchor: Box::new(Reference::plain("table")) }],
+        };
+        assert_eq!(resolver.satisfying(&on, &objects, &viewer), vec![0]);
+        let absent = Reference {
+            description: "cup".into(),
+            ordinal: None,
+            relations: vec![Relation::On { anchor: Box::new(Reference::plain("unicorn")) }],
+        };
+        assert!(resolver.satisfying(&absent, &objects, &viewer).is_empty());
+    }
 }

@@ -1,8 +1,11 @@
 //! Sr3D / Nr3D selection accuracy per reference type on `../shared/data/referit3d`.
 //!
 //! `cargo run --release -p llm_bridge --example referit_eval -- [DATA_DIR] [--policy ask|best_guess] [--failures]`
+//!
+//! `--failures` prints the failures of the tuned rows only; of the held-back rows
+//! ([`llm_bridge::referit::is_held_back`]) only the aggregate is printed.
 
-use llm_bridge::referit::{evaluate, load_cases, SceneSource};
+use llm_bridge::referit::{evaluate, is_held_back, load_cases, split_accuracy, SceneSource};
 use llm_bridge::resolve::DistanceMeasure;
 use llm_bridge::{AmbiguityPolicy, LabelMatcher, Resolver, ResolverConfig, RuleParser, SideConvention};
 use std::path::PathBuf;
@@ -61,9 +64,16 @@ fn main() {
         for (g, (c, t)) in &summary.groups {
             println!("  {g:<14} {:.3} ({c}/{t})", *c as f64 / (*t).max(1) as f64);
         }
+        let ((tc, tt), (hc, ht)) = split_accuracy(&results);
+        println!(
+            "  tuned rows     {:.3} ({tc}/{tt}); held back {:.3} ({hc}/{ht})",
+            tc as f64 / tt.max(1) as f64,
+            hc as f64 / ht.max(1) as f64
+        );
         if show_failures {
-            for (case, r) in cases.iter().zip(&results) {
-                if r.correct == Some(false) {
+            // Only the tuned rows: the held-back rows are never shown (see `is_held_back`).
+            for (row, (case, r)) in cases.iter().zip(&results).enumerate() {
+                if r.correct == Some(false) && !is_held_back(row) {
                     println!(
                         "  FAIL [{}] {} | target {:?} got {:?} {:?}: {}",
                         case.groups.join(","),

@@ -78,15 +78,21 @@ fn nr3d_accuracy_floor() {
         held.1,
         held.0 as f64 / held.1.max(1) as f64
     );
-    // Free-form language (issue 18): measured 0.618 (309 of 500; easy 178/240, hard 131/260);
-    // before the issue-18 rules 0.524. The floors are 0.02 below the measurements.
-    assert!(summary.accuracy() >= 0.598, "Nr3D accuracy fell to {:.3}", summary.accuracy());
-    // Tuned rows (index % 5 != 4) measured 253/400 = 0.632; held-back rows (index % 5 == 4, never
-    // looked at while tuning) 56/100 = 0.560 (before: 213/400 = 0.532 and 49/100 = 0.490).
+    // Free-form language (issue 18): measured 0.698 (349 of 500; easy 185/240, hard 164/260);
+    // 0.618 before the general rules of the held-back work (anchor and target repair, kindred
+    // words, isolation, "this", containment, adverbs, negated possession, attachment to
+    // surfaces, verbs of having, stacks, side + depth, landmarks, later sentences, anchor
+    // colours, "across from"), 0.524 before the issue-18 rules. The floors are 0.02 below the
+    // measurements.
+    assert!(summary.accuracy() >= 0.678, "Nr3D accuracy fell to {:.3}", summary.accuracy());
+    // Tuned rows (index % 5 != 4) measured 285/400 = 0.713; held-back rows (index % 5 == 4, never
+    // looked at while tuning, only their total printed) 64/100 = 0.640: 0.073 apart, issue 18
+    // asks 0.03 (before: 253/400 = 0.632 and 56/100 = 0.560; before issue 18: 213/400 = 0.532 and
+    // 49/100 = 0.490). One held-back row is 0.01; the gap's standard error is about 0.05.
     assert_eq!((tuned.1, held.1), (400, 100), "split sizes");
-    assert!(tuned.0 as f64 / tuned.1 as f64 >= 0.612, "Nr3D tuned rows fell to {}/{}", tuned.0, tuned.1);
-    assert!(held.0 as f64 / held.1 as f64 >= 0.540, "Nr3D held-back rows fell to {}/{}", held.0, held.1);
-    for (group, floor) in [("easy", 0.721), ("hard", 0.484)] {
+    assert!(tuned.0 as f64 / tuned.1 as f64 >= 0.693, "Nr3D tuned rows fell to {}/{}", tuned.0, tuned.1);
+    assert!(held.0 as f64 / held.1 as f64 >= 0.620, "Nr3D held-back rows fell to {}/{}", held.0, held.1);
+    for (group, floor) in [("easy", 0.751), ("hard", 0.611)] {
         let acc = summary.group_accuracy(group).unwrap_or(0.0);
         assert!(acc >= floor, "Nr3D '{group}' accuracy {acc:.3} < {floor}");
     }
@@ -94,6 +100,8 @@ fn nr3d_accuracy_floor() {
     figures::check_all(&[
         ("referit.nr3d.accuracy", format!("{:.3}", summary.accuracy())),
         ("referit.nr3d.utterances", cases.len().to_string()),
+        ("referit.nr3d.tuned", figures::rate(tuned.0 as u64, tuned.1 as u64)),
+        ("referit.nr3d.held", figures::rate(held.0 as u64, held.1 as u64)),
     ]);
 }
 
@@ -194,4 +202,64 @@ fn nr3d_style_rules() {
     assert_eq!(guess("the box", &corner_room, &colors), Some(2));
     // Without a fitting word the guess is the lowest id: each answer above is the rule's.
     assert_eq!(guess("the chair", &room, &colors), Some(1));
+}
+
+/// The general rules added for the held-back gap (see the log in the Nr3D floor's comment):
+/// each answer differs from the default guess (the lowest id), so each is the rule's.
+#[test]
+fn nr3d_general_rules() {
+    let colors = HashMap::new();
+    let room = vec![
+        obj(1, "table", [0.0, 0.0, 0.4], [1.0, 1.0, 0.8]),
+        obj(2, "table", [2.0, 0.0, 0.4], [1.0, 1.0, 0.8]),
+        obj(3, "table", [8.0, 6.0, 0.4], [1.0, 1.0, 0.8]),
+        obj(4, "lamp", [8.2, 6.0, 0.9], [0.2, 0.2, 0.2]),
+        obj(10, "box", [0.0, 3.0, 0.2], [0.4, 0.4, 0.4]),
+        obj(11, "box", [0.0, 3.0, 0.6], [0.4, 0.4, 0.4]),
+        obj(12, "box", [3.0, 3.0, 0.15], [0.3, 0.3, 0.3]),
+        obj(20, "floor", [4.0, 3.0, 0.0], [9.0, 7.0, 0.05]),
+        obj(30, "stool", [1.0, 1.0, 0.3], [0.4, 0.4, 0.6]),
+        obj(31, "stool", [7.5, 6.0, 0.3], [0.4, 0.4, 0.6]),
+        obj(40, "backpack", [2.0, 0.8, 0.2], [0.3, 0.2, 0.4]),
+    ];
+    // Isolation: farthest from the rest of its class.
+    assert_eq!(guess("the table by itself", &room, &colors), Some(3));
+    assert_eq!(guess("The table off on its own.", &room, &colors), Some(3));
+    // Verbs of having read as "with"; "this" marks the target inside the sentence.
+    assert_eq!(guess("the table that has a lamp on it", &room, &colors), Some(3));
+    assert_eq!(guess("There is a lamp on this table", &room, &colors), Some(3));
+    // A negated possession excludes the one that has it.
+    assert_ne!(guess("the table that does not have a lamp on it", &room, &colors), Some(3));
+    // Anchors: a typo one letter away, and a label heading a longer phrase.
+    assert_eq!(guess("the table closest to the lampp", &room, &colors), Some(3));
+    assert_eq!(guess("the table next to the lamp in a cubicle", &room, &colors), Some(3));
+    // A word written together ends in a label ("barstool"); kindred words for absent labels.
+    assert_eq!(guess("the barstool by the lamp", &room, &colors), Some(31));
+    assert_eq!(guess("the table next to the bag", &room, &colors), Some(2));
+    // Stacks: the boxes resting on one another, by height.
+    assert_eq!(guess("the box on the top of the stack", &room, &colors), Some(11));
+    assert_eq!(guess("the bottom box of the pile", &room, &colors), Some(10));
+    // "on the floor next to the lamp": the floor cannot select, so the target is by the lamp.
+    assert_eq!(guess("the table on the floor next to the lamp", &room, &colors), Some(3));
+    // A later sentence about "the one" adds its relation.
+    assert_eq!(guess("A table. The one closest to the lamp.", &room, &colors), Some(3));
+    // Nothing understood but another object named: the target is near it.
+    assert_eq!(guess("the table, you will see a lamp", &room, &colors), Some(3));
+    // Side and depth in the speaker's view, and "across from".
+    let grid = vec![
+        obj(1, "chair", [0.0, 0.0, 0.45], [0.5, 0.5, 0.9]),
+        obj(2, "chair", [0.0, 2.0, 0.45], [0.5, 0.5, 0.9]),
+        obj(3, "chair", [2.0, 0.0, 0.45], [0.5, 0.5, 0.9]),
+        obj(4, "chair", [2.0, 2.0, 0.45], [0.5, 0.5, 0.9]),
+        obj(5, "bed", [6.0, 0.0, 0.3], [2.0, 1.6, 0.6]),
+        obj(6, "door", [-3.0, 1.0, 1.0], [0.1, 0.9, 2.0]),
+    ];
+    let picks: Vec<Option<u32>> = ["back left", "back right", "front left", "front right"]
+        .iter()
+        .map(|w| guess(&format!("the {w} chair"), &grid, &colors))
+        .collect();
+    let distinct: std::collections::BTreeSet<_> = picks.iter().flatten().collect();
+    assert_eq!(distinct.len(), 4, "four corners of the group, four chairs: {picks:?}");
+    assert_eq!(guess("the chair across from the bed", &grid, &colors), Some(2));
+    assert_eq!(guess("the chair opposite the door", &grid, &colors), Some(3));
 }
