@@ -71,23 +71,39 @@ impl FramePerception {
     /// The perceive step of a perception parameter set: the networks it names, or (when `choice`
     /// needs labels) only its text encoder, which is all ground truth and boxes use.
     pub fn from_params(
+        params: PerceptionParams,
+        choice: PerceptionChoice,
+        label_text: LabelText,
+    ) -> perception::Result<Self> {
+        Self::from_params_sharing(params, choice, label_text, None)
+    }
+
+    /// Like [`FramePerception::from_params`], with another perceive step's text encoder (one
+    /// model and one label cache for all the workers of a build).
+    fn from_params_sharing(
         mut params: PerceptionParams,
         choice: PerceptionChoice,
         label_text: LabelText,
+        text: Option<perception::SharedTextEncoder>,
     ) -> perception::Result<Self> {
         if choice.needs_labels() {
             params.detector = DetectorKind::GroundTruth;
         }
-        if label_text == LabelText::OneHot {
-            params.minilm.enabled = false;
-            params.clip_text.model_path.clear();
-        }
-        Ok(Self::new(Perceiver::from_params(params)?, choice, label_text))
+        let text = match label_text {
+            LabelText::OneHot => {
+                params.minilm.enabled = false;
+                params.clip_text.model_path.clear();
+                None
+            }
+            LabelText::Encoder => text,
+        };
+        Ok(Self::new(Perceiver::from_params_sharing(params, text)?, choice, label_text))
     }
 
     /// `n` perceive steps of one parameter set (at least one), for a [`PerceptionPool`]: ground
-    /// truth and boxes get one (they perceive in a fraction of fusion's time, and each extra
-    /// would load another text model); the networks get `n`, loaded at once on `n` threads.
+    /// truth and boxes get one (they perceive in a fraction of fusion's time); the networks get
+    /// `n`, which share the first one's text encoder and load their networks at once on `n - 1`
+    /// threads.
     pub fn workers(
         params: &PerceptionParams,
         choice: PerceptionChoice,
@@ -95,9 +111,15 @@ impl FramePerception {
         n: usize,
     ) -> perception::Result<Vec<Self>> {
         let n = if choice.needs_labels() { 1 } else { n.max(1) };
-        std::thread::scope(|scope| {
-            let loads: Vec<_> =
-                (0..n).map(|_| scope.spawn(|| Self::from_params(params.clone(), choice, label_text))).collect();
+        let first = Self::from_params(params.clone(), choice, label_text)?;
+        let text = first.perceiver.shared_text();
+        let rest: perception::Result<Vec<Self>> = std::thread::scope(|scope| {
+            let loads: Vec<_> = (1..n)
+                .map(|_| {
+                    let text = text.clone();
+                    scope.spawn(move || Self::from_params_sharing(params.clone(), choice, label_text, text))
+                })
+                .collect();
             loads
                 .into_iter()
                 .map(|h| {
@@ -106,7 +128,8 @@ impl FramePerception {
                     })
                 })
                 .collect()
-        })
+        });
+        Ok(std::iter::once(first).chain(rest?).collect())
     }
 
     /// Ground truth with exact closed-set labels and no model at all: masks from the id image

@@ -28,6 +28,6 @@ pub use gt::{
     depth_component_mask, detections_from_instance_boxes, detections_from_instance_ids, BoxMask, BoxModeParams,
 };
 pub use overlay::{draw_overlay, summarize, DetectionSummary, FrameSummary};
-pub use pipeline::{Perceiver, RoleTimings};
+pub use pipeline::{Perceiver, RoleTimings, SharedTextEncoder};
 pub use text::{CachedTextEncoder, ClipTextEncoder, ClipTokenizer, MiniLmEncoder, TextEncoder};
 pub use types::{Detection, Mask};

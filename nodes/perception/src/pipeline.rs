@@ -63,8 +63,9 @@ pub struct Perceiver {
     depth_segmenter: DepthBoxSegmenter,
     clip_image: Option<Box<dyn ImageEmbedder>>,
     dinov2: Option<Box<dyn ImageEmbedder>>,
-    /// Cached: every role (detections, ground truth, queries) embeds each distinct text once.
-    text: Option<CachedTextEncoder<Box<dyn TextEncoder>>>,
+    /// Cached: every role (detections, ground truth, queries) embeds each distinct text once;
+    /// shared by the perceivers of one map build's workers.
+    text: Option<SharedTextEncoder>,
 }
 
 impl std::fmt::Debug for Perceiver {
@@ -80,6 +81,9 @@ impl std::fmt::Debug for Perceiver {
     }
 }
 
+/// A text encoder with its cache that several perceivers share (one model in memory).
+pub type SharedTextEncoder = std::sync::Arc<CachedTextEncoder<Box<dyn TextEncoder>>>;
+
 impl Perceiver {
     /// Reads `params/perception.yaml`-style parameters and builds the pipeline.
     pub fn from_yaml_file(path: &Path) -> Result<Self> {
@@ -89,6 +93,13 @@ impl Perceiver {
     /// Builds every configured role; a role whose model path is empty is off. Missing or
     /// mismatching models are errors.
     pub fn from_params(params: PerceptionParams) -> Result<Self> {
+        Self::from_params_sharing(params, None)
+    }
+
+    /// Like [`Perceiver::from_params`], with `text` (another perceiver's
+    /// [`Perceiver::shared_text`]) as the text encoder instead of loading one: the workers of a
+    /// map build hold one text model and one label cache between them.
+    pub fn from_params_sharing(params: PerceptionParams, text: Option<SharedTextEncoder>) -> Result<Self> {
         let threads = &params.session_options();
         let req = |role: &'static str, configured: &str| -> Result<std::path::PathBuf> {
             params.resolve(configured).ok_or_else(|| PerceptionError::Params {
@@ -162,13 +173,19 @@ impl Perceiver {
             }
             None => None,
         };
-        let text: Option<Box<dyn TextEncoder>> = match params.resolve(&params.clip_text.model_path) {
-            Some(p) => Some(Box::new(ClipTextEncoder::open(&p, params.clip_text.context_length, threads)?)),
-            None if params.minilm.enabled => {
-                let dir = params.resolve(&params.minilm.model_dir).unwrap_or_else(default_minilm_dir);
-                Some(Box::new(MiniLmEncoder::open(&dir)?))
+        let text: Option<SharedTextEncoder> = match (text, params.resolve(&params.clip_text.model_path)) {
+            (Some(shared), _) => Some(shared),
+            (None, Some(p)) => {
+                let enc: Box<dyn TextEncoder> =
+                    Box::new(ClipTextEncoder::open(&p, params.clip_text.context_length, threads)?);
+                Some(std::sync::Arc::new(CachedTextEncoder::new(enc)))
             }
-            None => None,
+            (None, None) if params.minilm.enabled => {
+                let dir = params.resolve(&params.minilm.model_dir).unwrap_or_else(default_minilm_dir);
+                let enc: Box<dyn TextEncoder> = Box::new(MiniLmEncoder::open(&dir)?);
+                Some(std::sync::Arc::new(CachedTextEncoder::new(enc)))
+            }
+            (None, None) => None,
         };
         if detector.as_ref().is_some_and(|d| d.is_text_prompted())
             && tagger.is_none()
@@ -177,7 +194,6 @@ impl Perceiver {
             tracing::warn!("text-prompted detector without tagger or tagger.add_classes: it will find nothing");
         }
         let depth_segmenter = DepthBoxSegmenter { band_m: params.depth_band_m };
-        let text = text.map(CachedTextEncoder::new);
         Ok(Self { params, tagger, detector, sam, depth_segmenter, clip_image, dinov2, text })
     }
 
@@ -188,7 +204,12 @@ impl Perceiver {
 
     /// The text encoder (CLIP text tower or MiniLM), for embedding queries in the same space.
     pub fn text_encoder(&self) -> Option<&dyn TextEncoder> {
-        self.text.as_ref().map(|t| t as &dyn TextEncoder)
+        self.text.as_ref().map(|t| t.as_ref() as &dyn TextEncoder)
+    }
+
+    /// The text encoder with its cache, for [`Perceiver::from_params_sharing`].
+    pub fn shared_text(&self) -> Option<SharedTextEncoder> {
+        self.text.clone()
     }
 
     /// Detections for one RGB8 frame (`width * height * 3` bytes) with optional depth in

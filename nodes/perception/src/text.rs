@@ -425,6 +425,20 @@ mod cache_tests {
     }
 
     #[test]
+    fn perceivers_built_sharing_a_text_encoder_hold_one_model_and_one_cache() {
+        let enc: Box<dyn TextEncoder> = Box::new(Counting(AtomicUsize::new(0)));
+        let shared: crate::SharedTextEncoder = std::sync::Arc::new(CachedTextEncoder::new(enc));
+        let params = crate::PerceptionParams { detector: crate::DetectorKind::GroundTruth, ..Default::default() };
+        let a = crate::Perceiver::from_params_sharing(params.clone(), Some(shared.clone())).expect("no model to load");
+        let b = crate::Perceiver::from_params_sharing(params, a.shared_text()).expect("no model to load");
+        let (ta, tb) = (a.shared_text().expect("text"), b.shared_text().expect("text"));
+        assert!(std::sync::Arc::ptr_eq(&ta, &tb) && std::sync::Arc::ptr_eq(&ta, &shared));
+        a.text_encoder().expect("text").embed(&["chair"]).expect("embed");
+        b.text_encoder().expect("text").embed(&["chair"]).expect("embed");
+        assert_eq!(shared.cached(), 1, "one cache: the second perceiver's label was a hit");
+    }
+
+    #[test]
     fn the_cache_is_bounded() {
         let enc = CachedTextEncoder::with_capacity(Counting(AtomicUsize::new(0)), 2);
         let texts: Vec<String> = (0..10).map(|i| "x".repeat(i + 1)).collect();
