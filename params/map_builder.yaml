@@ -29,11 +29,14 @@ map_builder:
     delta_nn_m: 0.025            # nnratio neighbour radius, m (paper: the voxel size)
     match_threshold: 1.2         # join best instance when semantic + volumetric similarity > this (0..2)
     assoc_other_box_share_min: 0.5  # don't join an instance whose visible points project this share into another box of the frame and less into this one (0 = off; 0..1)
-    assoc_trim_vetoed_points: false  # with that guard: drop a detection's points near an instance it vetoed (another box's object leaking in)
+    assoc_trim_vetoed_points: true  # with that guard: drop a detection's points near an instance it vetoed (another box's object leaking in; box-mode clutter seeds: merged 0.070 -> 0.049)
     refine_every_frames: 25      # merge + filter instances every N frames (0 = only at the end)
     merge_overlap_min: 0.7       # refinement merge: nnratio either way at least this (0..1)
     merge_semantic_min: 0.9      # refinement merge: (1 + cos) / 2 at least this (0.9 = cosine 0.8)
     merge_apart_codetected_frames: 0  # refinement: never merge two instances detected (as separate detections) in this many common frames (0 = off), frames
+    merge_fragments_min_box_frames: 2  # refinement: merge same-label instances when one lay inside the box that fused into the other (itself undetected) in this many frames and in at least half the frames both were in view (the one same-label box it lay in): parts of one object that box masks saw apart, e.g. an office chair's base and seat (0 = off), frames
+    merge_fragments_max_codetected_share: 0.25  # ... and they were detected in one frame in at most this share of the frames both were in view (one object gets one box a frame, touching objects two; a stray other-label detection may join one) (0..1)
+    merge_fragments_max_gap_m: 0.15  # ... and their boxes meet, each grown by this, and it lies no more than this behind the detection's points (an office chair's base and seat are 7-11 cm apart; a same-label object or background seen through the box lies farther), m
     obj_min_points: 50           # drop instances with fewer points
     obj_min_detections: 2        # drop instances fused from fewer detections
     obj_min_detection_rate: 0.1  # final filter: drop instances detected in fewer than this share of the frames that had them in view (0 = off)

@@ -203,6 +203,20 @@ impl FusedInstance {
         4 * seen >= tried
     }
 
+    /// [`FusedInstance::visible_pixels`] and how many points were tried: with 64 samples,
+    /// [`FusedInstance::in_view`] is `4 * pixels >= tried` (and `tried > 0`).
+    pub fn visible_pixels_tried(
+        &self,
+        frame: &PosedFrame,
+        camera_from_world: &nalgebra::Isometry3<f64>,
+        tolerance_m: f32,
+        samples: usize,
+    ) -> (Vec<[f32; 2]>, usize) {
+        let n = self.points_m().len();
+        let step = n.div_ceil(samples.max(1)).max(1);
+        (self.visible_pixels(frame, camera_from_world, tolerance_m, samples), n.div_ceil(step))
+    }
+
     /// Pixels `(u, v)` of (up to `samples` evenly spread of) its points that project into
     /// `frame` onto a measured depth within `tolerance_m` of their own (visible, unoccluded).
     pub fn visible_pixels(
@@ -381,6 +395,9 @@ pub struct Fusion {
     /// Ray-carved free space (`None` when `free_space_resolution_m` is 0).
     free_space: Option<FreeSpaceCarver>,
     stats: FusionStats,
+    /// Per instance id pair (smaller first): frames in which one, undetected, lay inside the box
+    /// of a same-label detection fused into the other (the fragment merge's evidence).
+    box_mates: BTreeMap<(u32, u32), u32>,
     dbscan_ns: std::cell::Cell<u64>,
     dbscan_points: std::cell::Cell<usize>,
 }
@@ -413,6 +430,7 @@ impl Fusion {
             trajectory: Vec::new(),
             free_space,
             stats: FusionStats::default(),
+            box_mates: BTreeMap::new(),
             dbscan_ns: std::cell::Cell::new(0),
             dbscan_points: std::cell::Cell::new(0),
         })
@@ -673,26 +691,77 @@ impl Fusion {
         } else {
             self.associate_with_vetoes(&observations, &vetoes, n_before, &mut matches);
         }
+        // (instance id, detection box, label, farthest point's camera depth) of every
+        // observation fused in this frame.
+        let want_mates = self.params.merge_fragments_min_box_frames > 0;
+        let camera_from_world = frame.world_from_camera.inverse();
+        let mut fused: Vec<(u32, [f32; 4], String, f32)> = Vec::with_capacity(observations.len());
         for (obs, m) in observations.into_iter().zip(matches) {
-            match m {
+            let bbox = detections.get(obs.source.detection_index as usize).map(|d| d.bbox_px);
+            let label = obs.label.clone();
+            let far_m = if want_mates { farthest_depth_m(&obs.cloud.points_m, &camera_from_world) } else { 0.0 };
+            let id = match m {
                 Some(i) => {
                     self.instances[i].absorb_observation(obs, fi, &self.params);
                     report.merged += 1;
+                    self.instances[i].id
                 }
                 None => {
                     self.create_instance(obs, fi);
                     report.created += 1;
+                    self.next_id - 1
                 }
+            };
+            if let Some(b) = bbox {
+                fused.push((id, b, label, far_m));
             }
         }
         self.stats.merged += report.merged;
         self.stats.created += report.created;
-        // Negative evidence: instances in view but not detected in this frame.
-        let camera_from_world = frame.world_from_camera.inverse();
+        // Negative evidence: instances in view but not detected in this frame; and, for the
+        // fragment merge, undetected instances lying inside a same-label box fused elsewhere.
         let tol = self.params.visibility_depth_tolerance_m;
-        for inst in self.instances.iter_mut().filter(|i| !i.view_frames.contains(fi)) {
-            if inst.in_view(frame, &camera_from_world, tol) {
+        let want_mates = want_mates && !fused.is_empty();
+        let gap_m = self.params.merge_fragments_max_gap_m;
+        let Self { instances, box_mates, .. } = self;
+        for inst in instances.iter_mut().filter(|i| !i.view_frames.contains(fi)) {
+            if !want_mates {
+                if inst.in_view(frame, &camera_from_world, tol) {
+                    inst.view_frames.insert(fi);
+                }
+                continue;
+            }
+            let (pixels, tried) = inst.visible_pixels_tried(frame, &camera_from_world, tol, GUARD_SAMPLES);
+            if tried > 0 && 4 * pixels.len() >= tried {
                 inst.view_frames.insert(fi);
+            }
+            if pixels.len() < GUARD_MIN_VISIBLE {
+                continue;
+            }
+            let label = inst.label();
+            let w = frame.intrinsics.width as usize;
+            // The one same-label box it lies in (none when it lies in two: ambiguous).
+            let mut found: Option<u32> = None;
+            let mut boxes_in = 0usize;
+            for (id, b, _, far_m) in fused.iter().filter(|f| f.1 != [0.0; 4] && f.2 == label && f.0 != inst.id) {
+                let mut depths: Vec<f32> = pixels
+                    .iter()
+                    .filter(|p| p[0] >= b[0] && p[0] <= b[2] && p[1] >= b[1] && p[1] <= b[3])
+                    .filter_map(|p| frame.depth_m.get(p[1].round() as usize * w + p[0].round() as usize).copied())
+                    .collect();
+                if (depths.len() as f32) < FRAGMENT_BOX_SHARE * pixels.len() as f32 {
+                    continue;
+                }
+                // Not behind the detection's object (background seen around it in its box).
+                let mid = depths.len() / 2;
+                let (_, median_m, _) = depths.select_nth_unstable_by(mid, f32::total_cmp);
+                boxes_in += 1;
+                if *median_m <= far_m + gap_m {
+                    found = Some(*id);
+                }
+            }
+            if let (Some(id), 1) = (found, boxes_in) {
+                *box_mates.entry((inst.id.min(id), inst.id.max(id))).or_insert(0) += 1;
             }
         }
         self.stats.associate_ms += ms_since(t);
@@ -850,7 +919,8 @@ impl Fusion {
         }
         for i in 0..n {
             for j in (i + 1)..n {
-                if !aabbs_overlap(&self.instances[i].aabb, &self.instances[j].aabb, 0.5 * p.delta_nn_m) {
+                let fragments = fragments_of_one_object(&self.instances[i], &self.instances[j], &self.box_mates, &p);
+                if !fragments && !aabbs_overlap(&self.instances[i].aabb, &self.instances[j].aabb, 0.5 * p.delta_nn_m) {
                     continue;
                 }
                 self.stats.nn_pairs += 1;
@@ -859,6 +929,13 @@ impl Fusion {
                     a.semantic_similarity(&b.embeddings, b.label())
                 };
                 if semantic < p.merge_semantic_min {
+                    continue;
+                }
+                if fragments {
+                    let (ri, rj) = (root(&mut parent, i), root(&mut parent, j));
+                    if ri != rj {
+                        parent[ri.max(rj)] = ri.min(rj);
+                    }
                     continue;
                 }
                 if p.merge_apart_codetected_frames > 0
@@ -1008,8 +1085,47 @@ pub fn part_detections(detections: &[Detection], containment_min: f32) -> Vec<bo
     flags
 }
 
+/// Whether `a` and `b` are fragments of one object: their boxes meet when each is grown by
+/// `merge_fragments_max_gap_m`, in enough frames one of them lay (its
+/// visible points, mostly) inside the box of a same-label detection that fused into the other,
+/// not farther than that detection's points plus the gap (not background around it), while it
+/// was itself not detected (`box_mates`, by id pair; in at least half the frames they were in
+/// view together: mostly seen as one object), and they were rarely detected in one frame (at
+/// most `merge_fragments_max_codetected_share`
+/// of the frames they were in view together: one object gets one box per frame, two touching
+/// objects get two). The caller checks the labels.
+fn fragments_of_one_object(
+    a: &FusedInstance,
+    b: &FusedInstance,
+    box_mates: &BTreeMap<(u32, u32), u32>,
+    p: &FusionParams,
+) -> bool {
+    if p.merge_fragments_min_box_frames == 0 || !aabbs_overlap(&a.aabb, &b.aabb, p.merge_fragments_max_gap_m) {
+        return false;
+    }
+    let key = (a.id.min(b.id), a.id.max(b.id));
+    let mates = box_mates.get(&key).copied().unwrap_or(0) as usize;
+    let codetected = a.detected_frames.intersection_len(&b.detected_frames);
+    let covisible = a.view_frames.intersection_len(&b.view_frames);
+    mates >= p.merge_fragments_min_box_frames
+        && 2 * mates >= covisible
+        && codetected as f32 <= p.merge_fragments_max_codetected_share * covisible as f32
+}
+
+/// The largest camera-frame depth of `points_m` (map frame), m (0 when none is in front).
+fn farthest_depth_m(points_m: &[[f32; 3]], camera_from_world: &nalgebra::Isometry3<f64>) -> f32 {
+    points_m
+        .iter()
+        .map(|p| (camera_from_world * nalgebra::Point3::new(p[0] as f64, p[1] as f64, p[2] as f64)).z as f32)
+        .fold(0.0, f32::max)
+}
+
 /// Points sampled per instance for the reprojection guard.
 const GUARD_SAMPLES: usize = 64;
+
+/// Share of an undetected instance's visible points inside a same-label detection's box that
+/// counts as "lying inside" it, for the fragment merge (`merge_fragments_min_box_frames`).
+const FRAGMENT_BOX_SHARE: f32 = 0.5;
 
 /// Fewest visible points for the reprojection guard to decide anything.
 const GUARD_MIN_VISIBLE: usize = 8;
@@ -1504,6 +1620,50 @@ mod tests {
         let (_, labels) = run(0.3);
         assert!(!labels.contains(&"table".to_string()), "{labels:?}");
         assert!(labels.contains(&"sofa".to_string()), "the always-detected sofa stays: {labels:?}");
+    }
+
+    /// An instance of `label` with points on a 10 cm square at height `z_m`, detected in
+    /// `detected` and in view in `viewed` (plus `detected`).
+    fn instance(id: u32, z_m: f32, detected: &[usize], viewed: &[usize]) -> FusedInstance {
+        let points_m: Vec<[f32; 3]> = (0..16).map(|k| [0.025 * (k % 4) as f32, 0.025 * (k / 4) as f32, z_m]).collect();
+        let cloud = ColoredCloud { colors_rgb8: vec![[0; 3]; points_m.len()], points_m };
+        let mut detected_frames = FrameSet::default();
+        let mut view_frames = FrameSet::default();
+        detected.iter().for_each(|&f| detected_frames.insert(f));
+        detected.iter().chain(viewed).for_each(|&f| view_frames.insert(f));
+        FusedInstance {
+            id,
+            aabb: aabb_of(&cloud.points_m),
+            grid: VoxelGrid::from_cloud(&cloud, 0.025),
+            label_histogram: BTreeMap::from([("chair".to_string(), detected.len() as u32)]),
+            embeddings: EmbeddingSet::default(),
+            sources: Vec::new(),
+            last_seen_frame: 0,
+            detected_frames,
+            view_frames,
+            index: None,
+        }
+    }
+
+    #[test]
+    fn fragments_merge_when_mostly_seen_in_one_box_near_and_rarely_detected_together() {
+        let p = FusionParams::default();
+        // A seat seen in frames 0..10, its base (10 cm below) detected only in 10 and 11.
+        let seat = instance(1, 0.5, &(0..10).collect::<Vec<_>>(), &[10, 11]);
+        let base = instance(2, 0.4, &[10, 11], &(0..10).collect::<Vec<_>>());
+        let mates = |n: u32| BTreeMap::from([((1, 2), n)]);
+        assert!(fragments_of_one_object(&seat, &base, &mates(8), &p));
+        // Lying in the seat's box in too few of the 12 frames in view together: two objects.
+        assert!(!fragments_of_one_object(&seat, &base, &mates(4), &p));
+        // Detected side by side in most frames: two touching objects, whatever the boxes say.
+        let other = instance(2, 0.4, &(0..8).collect::<Vec<_>>(), &[8, 9, 10, 11]);
+        assert!(!fragments_of_one_object(&seat, &other, &mates(8), &p));
+        // Boxes that do not meet when each is grown by merge_fragments_max_gap_m (0.4 m apart).
+        let far = instance(2, 0.1, &[10, 11], &(0..10).collect::<Vec<_>>());
+        assert!(!fragments_of_one_object(&seat, &far, &mates(8), &p));
+        // Off.
+        let off = FusionParams { merge_fragments_min_box_frames: 0, ..FusionParams::default() };
+        assert!(!fragments_of_one_object(&seat, &base, &mates(8), &off));
     }
 
     #[test]

@@ -255,3 +255,70 @@ impl OnlineBuilder {
         self.fusion.finish()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{LabelText, PerceptionChoice};
+    use o3dsim_msgs::frame::Intrinsics;
+    use synth::fixture::BoxRoom;
+
+    fn intr() -> Intrinsics {
+        Intrinsics { width: 160, height: 120, fx: 130.0, fy: 130.0, cx: 80.0, cy: 60.0 }
+    }
+
+    fn labels_and_sizes(m: &Map) -> Vec<(String, usize)> {
+        let mut v: Vec<(String, usize)> = m.instances.iter().map(|i| (i.label.clone(), i.points_m.len())).collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn frames_perceived_on_two_workers_make_the_map_one_perceive_step_makes() {
+        let scene = BoxRoom::living_room(4);
+        let frames: Vec<PosedFrame> = scene.frames(12, intr(), 0.0).collect();
+        let params = FusionParams::default();
+        let mut one = FramePerception::exact_labels(scene.labels(), 50).expect("no model");
+        let (offline, _) =
+            crate::build_map(frames.iter().cloned(), |f| one.perceive(f), &params, |_| {}).expect("offline map");
+        let workers = (0..2).map(|_| FramePerception::exact_labels(scene.labels(), 50).expect("no model")).collect();
+        let mut online = OnlineBuilder::new(workers, params, 10).expect("builder");
+        let mut saw_due = 0;
+        for f in frames {
+            if online.take(f) && online.due(4) {
+                saw_due += 1;
+            }
+        }
+        while online.poll() || online.fused() < 12 {
+            if online.due(4) {
+                saw_due += 1;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        assert_eq!(online.fused(), 12, "every frame fused once");
+        assert_eq!(saw_due, 3, "every 4th fused frame is due once, though a take may fuse several");
+        let (map, stats) = online.finish();
+        assert_eq!(stats.frames, 12);
+        assert_eq!(labels_and_sizes(&map), labels_and_sizes(&offline), "same instances as one perceive step");
+    }
+
+    #[test]
+    fn ground_truth_frames_wait_for_the_label_table_then_fuse_in_order() {
+        let scene = BoxRoom::living_room(3);
+        let params = perception::PerceptionParams { min_mask_px: 50, ..Default::default() };
+        let workers =
+            FramePerception::workers(&params, PerceptionChoice::GroundTruth, LabelText::OneHot, 2).expect("no model");
+        assert_eq!(workers.len(), 1, "ground truth perceives on one worker");
+        let mut online = OnlineBuilder::new(workers, FusionParams::default(), 3).expect("builder");
+        for f in scene.frames(5, intr(), 0.0) {
+            assert!(!online.take(f), "nothing fused before the labels");
+        }
+        assert_eq!(online.pending(), 3, "the oldest frames beyond label_wait_frames are dropped");
+        let (ids, labels): (Vec<u32>, Vec<String>) = scene.labels().into_iter().unzip();
+        online.add_labels(ids, labels);
+        online.drain();
+        assert_eq!((online.pending(), online.fused()), (0, 3));
+        let (map, _) = online.finish();
+        assert!(!map.instances.is_empty(), "the held frames were perceived with the labels");
+    }
+}

@@ -88,6 +88,20 @@ pub struct FusionParams {
     /// detection fuses into one instance, so in such a frame they were two separate detections
     /// (two objects, e.g. touching desks) (0 = off), frames.
     pub merge_apart_codetected_frames: usize,
+    /// Refinement also merges two same-label instances (semantic similarity at least
+    /// `merge_semantic_min`, no overlap needed) when, in at least this many frames and in at
+    /// least half the frames they were in view together, one of them lay inside the box of the
+    /// detection that fused into the other (the one same-label box it lay in) while not detected
+    /// itself: fragments of one object that box masks saw in parts (an office chair's base and
+    /// its seat) (0 = off), frames.
+    pub merge_fragments_min_box_frames: usize,
+    /// ... and when they were detected in one frame in at most this share of the frames they
+    /// were in view together (one object gets one box per frame; two touching objects two) (0..1).
+    pub merge_fragments_max_codetected_share: f32,
+    /// ... and when their boxes meet, each grown by this (parts of one object are near; a
+    /// same-label object seen through the box, farther away, is not a part of it); also how far
+    /// behind the detection's farthest point the lying-inside instance may be, m.
+    pub merge_fragments_max_gap_m: f32,
     /// Instances with fewer points are dropped at refinement.
     pub obj_min_points: usize,
     /// Instances fused from fewer detections are dropped at refinement.
@@ -150,11 +164,14 @@ impl Default for FusionParams {
             delta_nn_m: 0.025,
             match_threshold: 1.2,
             assoc_other_box_share_min: 0.5,
-            assoc_trim_vetoed_points: false,
+            assoc_trim_vetoed_points: true,
             refine_every_frames: 25,
             merge_overlap_min: 0.7,
             merge_semantic_min: 0.9,
             merge_apart_codetected_frames: 0,
+            merge_fragments_min_box_frames: 2,
+            merge_fragments_max_codetected_share: 0.25,
+            merge_fragments_max_gap_m: 0.15,
             obj_min_points: 50,
             obj_min_detections: 2,
             obj_min_detection_rate: 0.1,
@@ -284,6 +301,12 @@ impl FusionParams {
         }
         if !(0.0..=1.0).contains(&self.merge_overlap_min) {
             return bad("merge_overlap_min", "must be in 0..1");
+        }
+        if !(self.merge_fragments_max_gap_m.is_finite() && self.merge_fragments_max_gap_m >= 0.0) {
+            return bad("merge_fragments_max_gap_m", "must be >= 0");
+        }
+        if !(0.0..=1.0).contains(&self.merge_fragments_max_codetected_share) {
+            return bad("merge_fragments_max_codetected_share", "must be in 0..1");
         }
         if !(0.0..=1.0).contains(&self.merge_semantic_min) {
             return bad("merge_semantic_min", "must be in 0..1");

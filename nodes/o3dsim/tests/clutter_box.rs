@@ -33,12 +33,16 @@ fn box_mode_on_one_clutter_seed_keeps_its_instance_accuracy() {
     );
     // Measured (2026-12-17, component masks, params/map_builder.yaml): precision 0.759, recall
     // 0.700, merged 0.138, split 0.033; with the reprojection guard of association
-    // (assoc_other_box_share_min 0.5): 0.793 / 0.733 / 0.103 / 0.033. Floors a little below (the
-    // issue's targets are not met yet: 0.95 / 0.90 / 0.02 / 0.05).
-    const PRECISION_FLOOR: f64 = 0.75;
-    const RECALL_FLOOR: f64 = 0.70;
-    const MERGED_CEILING: f64 = 0.15;
-    const SPLIT_CEILING: f64 = 0.10;
+    // (assoc_other_box_share_min 0.5): 0.793 / 0.733 / 0.103 / 0.033; later 0.818 / 0.867 /
+    // 0.091 / 0.033. With the floor set aside and touching objects split between their boxes in
+    // the mask step, leaked points trimmed (assoc_trim_vetoed_points) and fragments of one object
+    // merged in refinement (merge_fragments_*) (2026-12-18): 0.871 / 0.867 / 0.097 / 0.033; on
+    // the ten tuning seeds 101-105 and 111-115 together 0.903 / 0.931 / 0.063 / 0.010. Floors a
+    // little below (the targets are not met yet: 0.95 / 0.90 / 0.02 / 0.05).
+    const PRECISION_FLOOR: f64 = 0.84;
+    const RECALL_FLOOR: f64 = 0.84;
+    const MERGED_CEILING: f64 = 0.12;
+    const SPLIT_CEILING: f64 = 0.06;
     assert!(precision >= PRECISION_FLOOR, "precision fell to {precision:.3}");
     assert!(recall >= RECALL_FLOOR, "recall fell to {recall:.3}");
     assert!(merged <= MERGED_CEILING, "merged rose to {merged:.3}");

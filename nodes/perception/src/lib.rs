@@ -25,7 +25,8 @@ pub mod types;
 pub use config::{DetectorKind, PerceptionParams};
 pub use error::{PerceptionError, Result};
 pub use gt::{
-    depth_component_mask, detections_from_instance_boxes, detections_from_instance_ids, BoxMask, BoxModeParams,
+    depth_component_mask, depth_component_masks, detections_from_instance_boxes, detections_from_instance_ids, BoxMask,
+    BoxModeParams,
 };
 pub use overlay::{draw_overlay, summarize, DetectionSummary, FrameSummary};
 pub use pipeline::{Perceiver, RoleTimings, SharedTextEncoder};
