@@ -9,6 +9,7 @@ pub mod files;
 pub mod frame;
 pub mod goal;
 pub mod map;
+pub mod params;
 pub mod ros;
 pub mod snapshot;
 pub mod srv;

@@ -213,11 +213,7 @@ impl ClipQueryNodeParams {
     /// Parses the `ros__parameters` of `node_name` from a ROS 2 params YAML (missing keys keep
     /// their defaults).
     pub fn from_ros_yaml(text: &str, node_name: &str) -> Result<Self, serde_norway::Error> {
-        let doc: serde_norway::Value = serde_norway::from_str(text)?;
-        match doc.get(node_name).and_then(|n| n.get("ros__parameters")) {
-            Some(v) => serde_norway::from_value(v.clone()),
-            None => Ok(Self::default()),
-        }
+        o3dsim_msgs::params::node_parameters(text, node_name)
     }
     /// The configured space, `None` for `auto`.
     pub fn space(&self) -> Result<Option<EmbeddingSpace>, QueryError> {

@@ -171,22 +171,8 @@ fn trim_to_limits(r: &mut Reference, depth: usize, limits: &ProgramLimits) {
     }
     r.relations.truncate(limits.max_relations);
     for rel in &mut r.relations {
-        match rel {
-            Relation::Between { a, b } => {
-                trim_to_limits(a, depth + 1, limits);
-                trim_to_limits(b, depth + 1, limits);
-            }
-            Relation::Closest { anchor }
-            | Relation::Farthest { anchor }
-            | Relation::On { anchor }
-            | Relation::Above { anchor }
-            | Relation::Below { anchor }
-            | Relation::Supporting { anchor }
-            | Relation::LeftOf { anchor }
-            | Relation::RightOf { anchor }
-            | Relation::InFrontOf { anchor }
-            | Relation::Behind { anchor }
-            | Relation::Facing { anchor } => trim_to_limits(anchor, depth + 1, limits),
+        for anchor in rel.anchors_mut() {
+            trim_to_limits(anchor, depth + 1, limits);
         }
     }
 }

@@ -288,6 +288,24 @@ impl Relation {
             | Relation::Facing { anchor } => vec![anchor],
         }
     }
+
+    /// The anchor references, to edit in place (what [`Relation::anchors`] gives, mutably).
+    pub fn anchors_mut(&mut self) -> Vec<&mut Reference> {
+        match self {
+            Relation::Between { a, b } => vec![a, b],
+            Relation::Closest { anchor }
+            | Relation::Farthest { anchor }
+            | Relation::On { anchor }
+            | Relation::Above { anchor }
+            | Relation::Below { anchor }
+            | Relation::Supporting { anchor }
+            | Relation::LeftOf { anchor }
+            | Relation::RightOf { anchor }
+            | Relation::InFrontOf { anchor }
+            | Relation::Behind { anchor }
+            | Relation::Facing { anchor } => vec![anchor],
+        }
+    }
 }
 
 /// Bounds every program must respect; from `params/llm_bridge.yaml`.

@@ -762,16 +762,7 @@ mod tests {
     use super::*;
 
     fn obj(id: u32, label: &str, center: [f64; 3], size: [f64; 3]) -> SceneObject {
-        let half = size.map(|s| s / 2.0);
-        SceneObject {
-            id,
-            label: label.to_string(),
-            center,
-            aabb_min: [center[0] - half[0], center[1] - half[1], center[2] - half[2]],
-            aabb_max: [center[0] + half[0], center[1] + half[1], center[2] + half[2]],
-            front_point: None,
-            yaw_rad: None,
-        }
+        SceneObject::axis_aligned(id, label, center, size)
     }
 
     #[test]

@@ -28,6 +28,20 @@ pub struct SceneObject {
 }
 
 impl SceneObject {
+    /// An object of `label` whose axis-aligned box has `center` and `size` (m), without a front.
+    pub fn axis_aligned(id: u32, label: &str, center: [f64; 3], size: [f64; 3]) -> Self {
+        let half = size.map(|s| s / 2.0);
+        SceneObject {
+            id,
+            label: label.to_string(),
+            center,
+            aabb_min: [center[0] - half[0], center[1] - half[1], center[2] - half[2]],
+            aabb_max: [center[0] + half[0], center[1] + half[1], center[2] + half[2]],
+            front_point: None,
+            yaw_rad: None,
+        }
+    }
+
     /// Unit xy vector of the intrinsic front (centre → front point), when the object has one.
     pub fn front_dir_xy(&self) -> Option<[f64; 2]> {
         let f = self.front_point?;

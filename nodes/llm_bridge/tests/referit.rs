@@ -133,16 +133,7 @@ fn robot_policy_asks_on_real_scene() {
 }
 
 fn obj(id: u32, label: &str, center: [f64; 3], size: [f64; 3]) -> llm_bridge::SceneObject {
-    let half = size.map(|s| s / 2.0);
-    llm_bridge::SceneObject {
-        id,
-        label: label.to_string(),
-        center,
-        aabb_min: [center[0] - half[0], center[1] - half[1], center[2] - half[2]],
-        aabb_max: [center[0] + half[0], center[1] + half[1], center[2] + half[2]],
-        front_point: None,
-        yaw_rad: None,
-    }
+    llm_bridge::SceneObject::axis_aligned(id, label, center, size)
 }
 
 fn guess(utterance: &str, objects: &[llm_bridge::SceneObject], colors: &HashMap<u32, [f64; 3]>) -> Option<u32> {
