@@ -30,6 +30,8 @@ map_builder:
     match_threshold: 1.2         # join best instance when semantic + volumetric similarity > this (0..2)
     assoc_other_box_share_min: 0.5  # don't join an instance whose visible points project this share into another box of the frame and less into this one (0 = off; 0..1)
     assoc_trim_vetoed_points: true  # with that guard: drop a detection's points near an instance it vetoed (another box's object leaking in; box-mode clutter seeds: merged 0.070 -> 0.049)
+    box_carve_margin_frac: 0.05  # after a frame: drop an instance's points seen outside its own detection's box (grown by this share of its size + 1 px) and inside another box: a neighbour's surface a box mask took in from another view (0 = off; 0..1)
+    box_carve_shared_points: true  # with box carving: also drop a seen point inside its own box that another box's instance holds within delta_nn_m (the seam two box masks both took goes to neither)
     refine_every_frames: 25      # merge + filter instances every N frames (0 = only at the end)
     merge_overlap_min: 0.7       # refinement merge: nnratio either way at least this (0..1)
     merge_semantic_min: 0.9      # refinement merge: (1 + cos) / 2 at least this (0.9 = cosine 0.8)

@@ -249,6 +249,83 @@ impl FusedInstance {
         out
     }
 
+    /// Box carving, step one: per point of the instance, whether it stays. A point `frame`
+    /// sees (on measured depth within `tolerance_m`) goes when it lies outside every box in
+    /// `own` (the boxes of this frame's detections fused into it, each grown by `margin_frac`
+    /// of its size plus a pixel) and inside one of `others` (the boxes of other instances'
+    /// detections): a box holds its object's whole visible extent, so such a point is a
+    /// neighbour's, taken in through a box mask in another view. With `shared`, a seen point
+    /// inside its own box also goes when it lies inside another box whose instance (in
+    /// `shared`, with that box) holds a point within `delta_m`: the seam two box masks both
+    /// took (touching desks, a chair pushed under a table) belongs to neither for sure.
+    #[allow(clippy::too_many_arguments)]
+    pub fn carve_keep(
+        &self,
+        frame: &PosedFrame,
+        camera_from_world: &nalgebra::Isometry3<f64>,
+        tolerance_m: f32,
+        own: &[[f32; 4]],
+        others: &[[f32; 4]],
+        shared: &[(&FusedInstance, [f32; 4])],
+        margin_frac: f32,
+        delta_m: f32,
+    ) -> Vec<bool> {
+        let n = self.points_m().len();
+        if own.is_empty() || others.is_empty() || margin_frac <= 0.0 {
+            return vec![true; n];
+        }
+        let grown: Vec<[f32; 4]> = own
+            .iter()
+            .map(|b| {
+                let (mx, my) = (margin_frac * (b[2] - b[0]) + 1.0, margin_frac * (b[3] - b[1]) + 1.0);
+                [b[0] - mx, b[1] - my, b[2] + mx, b[3] + my]
+            })
+            .collect();
+        let inside = |b: &[f32; 4], u: f32, v: f32| u >= b[0] && u <= b[2] && v >= b[1] && v <= b[3];
+        let intr = &frame.intrinsics;
+        let (w, h) = (intr.width as usize, intr.height as usize);
+        self.points_m()
+            .iter()
+            .map(|p| {
+                let c = camera_from_world * nalgebra::Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                if c.z <= 1e-3 {
+                    return true;
+                }
+                let (u, v) = (intr.fx * c.x / c.z + intr.cx, intr.fy * c.y / c.z + intr.cy);
+                let (ur, vr) = (u.round(), v.round());
+                if !(ur >= 0.0 && vr >= 0.0 && ur < w as f64 && vr < h as f64) {
+                    return true;
+                }
+                let visible = frame
+                    .depth_m
+                    .get(vr as usize * w + ur as usize)
+                    .is_some_and(|&z| z.is_finite() && z > 0.0 && (z as f64 - c.z).abs() <= tolerance_m as f64);
+                let (u, v) = (u as f32, v as f32);
+                if !visible {
+                    return true;
+                }
+                if grown.iter().any(|b| inside(b, u, v)) {
+                    return !shared.iter().any(|(o, b)| inside(b, u, v) && o.grid.has_neighbour(p, delta_m));
+                }
+                !others.iter().any(|b| inside(b, u, v))
+            })
+            .collect()
+    }
+
+    /// Box carving, step two: keeps the points `keep` flags ([`Self::carve_keep`]), unless
+    /// that drops half of them or more (the association, not the points, is wrong then).
+    /// Returns how many voxels were dropped.
+    pub fn carve(&mut self, keep: &[bool]) -> usize {
+        let dropped = keep.iter().filter(|k| !**k).count();
+        if dropped == 0 || 2 * dropped >= keep.len() {
+            return 0;
+        }
+        let dropped = self.grid.retain(keep);
+        self.aabb = aabb_of(self.points_m());
+        self.index = None;
+        dropped
+    }
+
     /// The instance's points (voxel means).
     pub fn points_m(&self) -> &[[f32; 3]] {
         &self.grid.cloud().points_m
@@ -349,6 +426,8 @@ pub struct FusionStats {
     pub created: usize,
     /// Instance pairs merged by refinement.
     pub refine_merges: usize,
+    /// Voxels dropped by box carving (`box_carve_margin_frac`).
+    pub box_carved_points: usize,
     /// Instances removed by the point / detection filters.
     pub filtered: usize,
     /// Pairs whose nnratio was computed (after the box prefilter).
@@ -696,24 +775,72 @@ impl Fusion {
         let want_mates = self.params.merge_fragments_min_box_frames > 0;
         let camera_from_world = frame.world_from_camera.inverse();
         let mut fused: Vec<(u32, [f32; 4], String, f32)> = Vec::with_capacity(observations.len());
+        // (instance index, detection box) of every observation fused, for box carving.
+        let mut carve: Vec<(usize, [f32; 4])> = Vec::with_capacity(observations.len());
         for (obs, m) in observations.into_iter().zip(matches) {
             let bbox = detections.get(obs.source.detection_index as usize).map(|d| d.bbox_px);
             let label = obs.label.clone();
             let far_m = if want_mates { farthest_depth_m(&obs.cloud.points_m, &camera_from_world) } else { 0.0 };
-            let id = match m {
+            let (id, index) = match m {
                 Some(i) => {
                     self.instances[i].absorb_observation(obs, fi, &self.params);
                     report.merged += 1;
-                    self.instances[i].id
+                    (self.instances[i].id, i)
                 }
                 None => {
                     self.create_instance(obs, fi);
                     report.created += 1;
-                    self.next_id - 1
+                    (self.next_id - 1, self.instances.len() - 1)
                 }
             };
             if let Some(b) = bbox {
                 fused.push((id, b, label, far_m));
+                carve.push((index, b));
+            }
+        }
+        if self.params.box_carve_margin_frac > 0.0 && carve.len() >= 2 {
+            let p = &self.params;
+            let (tol, margin, delta) = (p.visibility_depth_tolerance_m, p.box_carve_margin_frac, p.delta_nn_m);
+            let mut indices: Vec<usize> = carve.iter().map(|c| c.0).collect();
+            indices.sort_unstable();
+            indices.dedup();
+            let meets = |a: &[f32; 4], b: &[f32; 4]| a[0] < b[2] && b[0] < a[2] && a[1] < b[3] && b[1] < a[3];
+            // Every instance's flags against the map as fused, then the drops.
+            let keeps: Vec<(usize, Vec<bool>)> = indices
+                .iter()
+                .filter_map(|&i| {
+                    let inst = self.instances.get(i)?;
+                    let own: Vec<[f32; 4]> = carve.iter().filter(|c| c.0 == i).map(|c| c.1).collect();
+                    let others: Vec<[f32; 4]> = carve.iter().filter(|c| c.0 != i).map(|c| c.1).collect();
+                    // Only where another box meets its own (grown): a neighbour's surface lies
+                    // next to the object, in the image too; elsewhere carving costs and finds
+                    // nothing.
+                    let grown = |b: &[f32; 4]| {
+                        let (mx, my) = (margin * (b[2] - b[0]) + 1.0, margin * (b[3] - b[1]) + 1.0);
+                        [b[0] - mx, b[1] - my, b[2] + mx, b[3] + my]
+                    };
+                    if !own.iter().any(|b| others.iter().any(|o| meets(&grown(b), o))) {
+                        return None;
+                    }
+                    let shared: Vec<(&FusedInstance, [f32; 4])> = if p.box_carve_shared_points {
+                        carve
+                            .iter()
+                            .filter(|c| c.0 != i && own.iter().any(|b| meets(b, &c.1)))
+                            .filter_map(|c| {
+                                let o = self.instances.get(c.0)?;
+                                aabbs_overlap(&o.aabb, &inst.aabb, delta).then_some((o, c.1))
+                            })
+                            .collect()
+                    } else {
+                        Vec::new()
+                    };
+                    Some((i, inst.carve_keep(frame, &camera_from_world, tol, &own, &others, &shared, margin, delta)))
+                })
+                .collect();
+            for (i, keep) in keeps {
+                if let Some(inst) = self.instances.get_mut(i) {
+                    self.stats.box_carved_points += inst.carve(&keep);
+                }
             }
         }
         self.stats.merged += report.merged;

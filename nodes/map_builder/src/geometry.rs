@@ -347,6 +347,29 @@ impl VoxelGrid {
         }
     }
 
+    /// Keeps only the voxels whose flag in `keep` (one per voxel, in [`Self::cloud`] order) is
+    /// set; a missing flag keeps its voxel. Returns how many voxels were dropped.
+    pub fn retain(&mut self, keep: &[bool]) -> usize {
+        let n = self.accum.len();
+        let kept: Vec<usize> = (0..n).filter(|&i| keep.get(i).copied().unwrap_or(true)).collect();
+        if kept.len() == n {
+            return 0;
+        }
+        let mut g = Self::new(self.voxel_size_m);
+        g.slots.reserve(kept.len());
+        for &i in &kept {
+            let p = self.cloud.points_m[i];
+            let slot = g.accum.len();
+            g.slots.insert(voxel_key(&p, self.inv), slot as u32);
+            g.accum.push(self.accum[i]);
+            g.cloud.points_m.push(p);
+            g.cloud.colors_rgb8.push(self.cloud.colors_rgb8[i]);
+            g.grow(&p);
+        }
+        *self = g;
+        n - kept.len()
+    }
+
     /// True when some voxel mean lies within `radius_m` of `q` (the centre cell first, then the
     /// neighbours: a handful of hash look-ups).
     pub fn has_neighbour(&self, q: &[f32; 3], radius_m: f32) -> bool {
@@ -1079,6 +1102,23 @@ mod tests {
                 assert_eq!(a, b, "seed {seed} point {i}");
             }
         }
+    }
+
+    #[test]
+    fn voxel_grid_retain_keeps_the_flagged_voxels_and_their_neighbour_test() {
+        let cloud = ColoredCloud {
+            points_m: vec![[0.01, 0.01, 0.01], [0.51, 0.01, 0.01], [1.01, 0.01, 0.01]],
+            colors_rgb8: vec![[1, 2, 3]; 3],
+        };
+        let mut g = VoxelGrid::from_cloud(&cloud, 0.05);
+        assert_eq!(g.retain(&[true, false, true]), 1);
+        assert_eq!(g.len(), 2);
+        assert_eq!(g.cloud().points_m, vec![[0.01, 0.01, 0.01], [1.01, 0.01, 0.01]]);
+        assert!(g.has_neighbour(&[1.0, 0.0, 0.0], 0.05));
+        assert!(!g.has_neighbour(&[0.5, 0.0, 0.0], 0.05));
+        g.insert(&[0.52, 0.01, 0.01], &[0, 0, 0]);
+        assert_eq!(g.len(), 3);
+        assert_eq!(g.retain(&[true, true, true]), 0);
     }
 
     #[test]

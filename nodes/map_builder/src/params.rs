@@ -78,6 +78,16 @@ pub struct FusionParams {
     /// (another box's object, leaking into this box through a box mask) are dropped before
     /// association and fusion.
     pub assoc_trim_vetoed_points: bool,
+    /// Box carving: after a frame is fused, an instance's points that the frame sees outside
+    /// the box of its own detection (grown by this share of the box's size plus a pixel) and
+    /// inside another detection's box are dropped: a neighbour's surface that a box mask took in
+    /// from another view (touching desks, chairs pushed in side by side) (0 = off; 0..1).
+    pub box_carve_margin_frac: f32,
+    /// With box carving: a point seen inside its own detection's box is also dropped when it
+    /// lies inside another detection's box of the frame whose instance holds a point within
+    /// `delta_nn_m`: the seam two box masks both took (touching desks, a chair pushed under a
+    /// table) is given to neither.
+    pub box_carve_shared_points: bool,
     /// Merge and filter instances every this many frames (0 = only at the end).
     pub refine_every_frames: usize,
     /// Refinement merges two instances whose nnratio (either way) reaches this (0..1).
@@ -165,6 +175,8 @@ impl Default for FusionParams {
             match_threshold: 1.2,
             assoc_other_box_share_min: 0.5,
             assoc_trim_vetoed_points: true,
+            box_carve_margin_frac: 0.05,
+            box_carve_shared_points: true,
             refine_every_frames: 25,
             merge_overlap_min: 0.7,
             merge_semantic_min: 0.9,
@@ -298,6 +310,9 @@ impl FusionParams {
         }
         if !(0.0..=1.0).contains(&self.assoc_other_box_share_min) {
             return bad("assoc_other_box_share_min", "must be in 0..1");
+        }
+        if !(0.0..=1.0).contains(&self.box_carve_margin_frac) {
+            return bad("box_carve_margin_frac", "must be in 0..1");
         }
         if !(0.0..=1.0).contains(&self.merge_overlap_min) {
             return bad("merge_overlap_min", "must be in 0..1");

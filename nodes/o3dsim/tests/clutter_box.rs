@@ -37,11 +37,13 @@ fn box_mode_on_one_clutter_seed_keeps_its_instance_accuracy() {
     // 0.091 / 0.033. With the floor set aside and touching objects split between their boxes in
     // the mask step, leaked points trimmed (assoc_trim_vetoed_points) and fragments of one object
     // merged in refinement (merge_fragments_*) (2026-12-18): 0.871 / 0.867 / 0.097 / 0.033; on
-    // the ten tuning seeds 101-105 and 111-115 together 0.903 / 0.931 / 0.063 / 0.010. Floors a
-    // little below (the targets are not met yet: 0.95 / 0.90 / 0.02 / 0.05).
-    const PRECISION_FLOOR: f64 = 0.84;
-    const RECALL_FLOOR: f64 = 0.84;
-    const MERGED_CEILING: f64 = 0.12;
+    // the ten tuning seeds 101-105 and 111-115 together 0.903 / 0.931 / 0.063 / 0.010. With box
+    // carving (box_carve_margin_frac, box_carve_shared_points) (2026-12-18): 0.935 / 0.933 /
+    // 0.032 / 0.033; the ten tuning seeds 0.931 / 0.961 / 0.035 / 0.010. Floors a little below
+    // (the targets are not met yet: 0.95 / 0.90 / 0.02 / 0.05).
+    const PRECISION_FLOOR: f64 = 0.90;
+    const RECALL_FLOOR: f64 = 0.90;
+    const MERGED_CEILING: f64 = 0.07;
     const SPLIT_CEILING: f64 = 0.06;
     assert!(precision >= PRECISION_FLOOR, "precision fell to {precision:.3}");
     assert!(recall >= RECALL_FLOOR, "recall fell to {recall:.3}");
