@@ -416,7 +416,7 @@ fn box_object_component(
                     }
                 }
                 let t = tol(d);
-                let mut visit = |nx: usize, ny: usize| {
+                let visit = |nx: usize, ny: usize| {
                     let i = ny * bw + nx;
                     let gi = (r.y0 + ny) * w + r.x0 + nx;
                     if comp[i] == u32::MAX && usable[gi] && (depth_m[gi] - d).abs() <= t {
@@ -424,18 +424,7 @@ fn box_object_component(
                         stack.push((nx, ny));
                     }
                 };
-                if x > 0 {
-                    visit(x - 1, y);
-                }
-                if x + 1 < bw {
-                    visit(x + 1, y);
-                }
-                if y > 0 {
-                    visit(x, y - 1);
-                }
-                if y + 1 < bh {
-                    visit(x, y + 1);
-                }
+                for_each_neighbour4(x, y, bw, bh, visit);
             }
             valid_total += c.count;
             comps.push(c);
@@ -566,25 +555,14 @@ pub fn depth_component_masks(
         let (x, y) = (i % w, i / w);
         let d = depth_m[i];
         let t = tol(d);
-        let mut visit = |nx: usize, ny: usize| {
+        let visit = |nx: usize, ny: usize| {
             let ni = ny * w + nx;
             if owner[ni] == u32::MAX && count[ni] >= 2 && claims(k, nx, ny) && (depth_m[ni] - d).abs() <= t {
                 owner[ni] = k as u32;
                 queue.push_back(ni);
             }
         };
-        if x > 0 {
-            visit(x - 1, y);
-        }
-        if x + 1 < w {
-            visit(x + 1, y);
-        }
-        if y > 0 {
-            visit(x, y - 1);
-        }
-        if y + 1 < h {
-            visit(x, y + 1);
-        }
+        for_each_neighbour4(x, y, w, h, visit);
     }
     rects
         .iter()
@@ -620,6 +598,23 @@ pub fn depth_component_mask(
         height,
         bits: vec![false; width as usize * height as usize],
     })
+}
+
+/// Calls `visit` with each of the four neighbours of pixel `(x, y)` that lie inside a `w` x `h`
+/// image: the step of every flood fill here.
+fn for_each_neighbour4(x: usize, y: usize, w: usize, h: usize, mut visit: impl FnMut(usize, usize)) {
+    if x > 0 {
+        visit(x - 1, y);
+    }
+    if x + 1 < w {
+        visit(x + 1, y);
+    }
+    if y > 0 {
+        visit(x, y - 1);
+    }
+    if y + 1 < h {
+        visit(x, y + 1);
+    }
 }
 
 #[cfg(test)]
